@@ -1,0 +1,1 @@
+"""Built-in stages of meshseg, one module each."""
