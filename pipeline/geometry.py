@@ -55,6 +55,24 @@ class DualGraph:
         base = np.clip(1.0 - self.cos_angle, 0.0, 2.0)
         return np.where(self.convex, eta * base, base)
 
+    def katz_tal_weights(self, delta: float, eta: float) -> np.ndarray:
+        """Katz & Tal's distance between adjacent faces, shape (m,).
+
+        ``delta * geod / mean(geod) + (1 - delta) * ang / mean(ang)``, with
+        ``ang`` from :meth:`angular`. A term whose mean is zero (a flat mesh
+        has no angular distance) is left out rather than divided by zero.
+        """
+        geod = self.geodesic
+        ang = self.angular(eta)
+        geod_mean = float(geod.mean()) if len(geod) else 0.0
+        ang_mean = float(ang.mean()) if len(ang) else 0.0
+        weights = np.zeros(len(geod))
+        if geod_mean > 0:
+            weights += delta * geod / geod_mean
+        if ang_mean > 0:
+            weights += (1.0 - delta) * ang / ang_mean
+        return weights
+
     def adjacency(self, weights: np.ndarray) -> sp.csr_matrix:
         """Symmetric (n, n) sparse matrix with ``weights`` (m,) on the dual edges."""
         i, j = self.pairs[:, 0], self.pairs[:, 1]
