@@ -1,0 +1,128 @@
+"""Read and write ``.seg`` label files, the Princeton Segmentation Benchmark format.
+
+A ``.seg`` file has one line per face of its mesh; line ``i`` holds the
+integer segment label of face ``i``. The labels refer to the mesh's face order
+as stored in the file, so a ``.seg`` file only makes sense next to the exact
+mesh it was made for, loaded without merging or reordering faces.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+from meshseg.atomic import atomic_open
+from meshseg.errors import SegFileError
+
+_INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
+
+
+def read_seg(
+    path: str | os.PathLike[str],
+    n_faces: int | None = None,
+    *,
+    mesh_name: str | None = None,
+) -> np.ndarray:
+    """Read a ``.seg`` file: one integer label per line.
+
+    Blank lines at the end of the file are ignored; a blank line anywhere else
+    is an error, because it would shift every later label to the wrong face.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.seg`` file.
+    n_faces : int, optional
+        Face count of the mesh the labels belong to. When given, the file
+        must have exactly this many labels.
+    mesh_name : str, optional
+        Name of that mesh, only used in error messages.
+
+    Returns
+    -------
+    labels : (n,) int64
+        Label of each face, in file order.
+
+    Raises
+    ------
+    SegFileError
+        The file cannot be read, a line is not a non-negative integer, the
+        file has no labels, or the label count differs from ``n_faces``.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="ascii")
+    except FileNotFoundError:
+        raise SegFileError(f"{path}: segmentation file not found; check the path") from None
+    except UnicodeDecodeError as exc:
+        raise SegFileError(
+            f"{path}: not a .seg text file (byte {exc.start} is not ASCII); "
+            "a .seg file holds one integer label per line"
+        ) from None
+    except OSError as exc:
+        raise SegFileError(f"{path}: cannot read segmentation file: {exc.strerror}") from None
+
+    lines = text.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        raise SegFileError(f"{path}: segmentation file has no labels; expected one per face")
+    for number, line in enumerate(lines, start=1):
+        if not _INTEGER.fullmatch(line.strip()):
+            shown = line.strip()[:40] or "<blank line>"
+            raise SegFileError(
+                f"{path}:{number}: {shown!r} is not an integer label; "
+                "a .seg file holds one integer label per line (face i on line i)"
+            )
+    labels = np.array([int(line) for line in lines], dtype=np.int64)
+    negative = np.flatnonzero(labels < 0)
+    if len(negative):
+        first = int(negative[0])
+        raise SegFileError(
+            f"{path}:{first + 1}: label {labels[first]} is negative; "
+            "segment labels must be 0 or greater"
+        )
+    if n_faces is not None and len(labels) != n_faces:
+        mesh = f"mesh {mesh_name}" if mesh_name else "the mesh"
+        raise SegFileError(
+            f"{path}: has {len(labels)} labels but {mesh} has {n_faces} faces; "
+            f"pair it with the mesh it was made for (one with {len(labels)} faces, "
+            "loaded without merging vertices or reordering faces)"
+        )
+    return labels
+
+
+def write_seg(path: str | os.PathLike[str], labels: np.ndarray) -> None:
+    """Write ``labels`` as a ``.seg`` file (one label per line), atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Destination; its directory must exist.
+    labels : (n,) int
+        Non-negative integer label of each face.
+
+    Raises
+    ------
+    SegFileError
+        ``labels`` is not a non-empty 1-D array of non-negative integers.
+    """
+    values = np.asarray(labels)
+    if values.ndim != 1 or len(values) == 0:
+        raise SegFileError(
+            f"{path}: labels must be a non-empty 1-D array (one per face), got shape {values.shape}"
+        )
+    if values.dtype.kind == "f":
+        if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
+            raise SegFileError(f"{path}: labels must be integers, got non-integer values")
+    elif values.dtype.kind not in "iub":
+        raise SegFileError(f"{path}: labels must be integers, got dtype {values.dtype}")
+    values = values.astype(np.int64)
+    if values.min() < 0:
+        face = int(np.flatnonzero(values < 0)[0])
+        raise SegFileError(f"{path}: label of face {face} is {values[face]}; labels must be >= 0")
+    with atomic_open(path, "w") as handle:
+        handle.write("\n".join(map(str, values.tolist())))
+        handle.write("\n")
