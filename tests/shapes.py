@@ -14,8 +14,8 @@ exact geometry:
   hull puts over each circle is removed and the limb's first ring *is* that
   circle, so the limb is stitched in without any gap.
 
-Resolution is set by ``target_faces`` (the count is met within a few per
-cent) or directly by ``edge_length``. All functions are deterministic.
+Resolution is set by ``target_faces`` (met within ~3 % from a few thousand
+faces up, ~10 % at a few hundred) or directly by ``edge_length``. All functions are deterministic.
 
 Shapes (defaults)
 -----------------
@@ -334,11 +334,17 @@ def _resolve_edge(
     probe = 0.25 * scale
     count = len(build(probe)[0].faces)
     edge = probe * np.sqrt(count / target_faces)
-    result = build(edge)
-    count = len(result[0].faces)
-    if abs(count - target_faces) > 0.03 * target_faces:  # one refinement step
-        result = build(edge * np.sqrt(count / target_faces))
-    return result
+    best, best_err = None, np.inf
+    for _ in range(4):  # ring sizes are integers, so refine a few times at small counts
+        result = build(edge)
+        count = len(result[0].faces)
+        err = abs(count - target_faces) / target_faces
+        if err < best_err:
+            best, best_err = result, err
+        if err <= 0.03:
+            break
+        edge *= np.sqrt(count / target_faces)
+    return best
 
 
 def body_with_limbs(
@@ -358,7 +364,7 @@ def body_with_limbs(
     n_limbs : int
         Number of limbs (1..~10 with the default radii).
     target_faces : int or None
-        Approximate face count (within ~3 %); ignored when ``edge_length`` is given.
+        Approximate face count (within ~3 %, ~10 % below 1000 faces); ignored when ``edge_length`` is given.
         Scales from a few hundred to millions of faces.
     edge_length : float, optional
         Target triangle edge length instead of a face count.
