@@ -15,7 +15,8 @@ exact geometry:
   circle, so the limb is stitched in without any gap.
 
 Resolution is set by ``target_faces`` (met within ~3 % from a few thousand
-faces up, ~10 % at a few hundred) or directly by ``edge_length``. All functions are deterministic.
+faces up, ~10 % at a few hundred) or directly by ``edge_length``. All
+functions are deterministic.
 
 Shapes (defaults)
 -----------------
@@ -364,8 +365,8 @@ def body_with_limbs(
     n_limbs : int
         Number of limbs (1..~10 with the default radii).
     target_faces : int or None
-        Approximate face count (within ~3 %, ~10 % below 1000 faces); ignored when ``edge_length`` is given.
-        Scales from a few hundred to millions of faces.
+        Approximate face count (within ~3 %, ~10 % below 1000 faces); ignored
+        when ``edge_length`` is given. Scales from a few hundred to millions of faces.
     edge_length : float, optional
         Target triangle edge length instead of a face count.
     directions : (n_limbs, 3) float, optional
