@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse import csgraph
 import trimesh
+from scipy.sparse import csgraph
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,517 @@
+"""YAML configs: load, apply ``--set`` overrides, and check everything before any work.
+
+A config names a ``seed`` and the stages in order, each with its parameters::
+
+    seed: 0
+    stages:
+      - simplify: {target_faces: 3000}
+      - distance: {delta: 0.03, eta: 0.15}
+      - affinity
+      - embed: {k: auto}
+      - seed
+      - kmeans
+      - project
+
+Checking collects every problem at once (YAML syntax, unknown stage or
+parameter, wrong type or range, a requirement no earlier stage provides) and
+each message names the file, the line, the YAML path, the bad value, the valid
+choices and a suggestion where one is close.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError, ConfigProblem, PluginError
+from .params import check_params, suggest
+from .registry import Registry, default_registry
+from .stage import COMPONENT_SCOPE, Stage
+from .state import INITIAL_FIELDS
+
+TOP_LEVEL_KEYS = ("seed", "stages", "description")
+
+#: (source, line) of every YAML path, e.g. marks["stages[3].k"] = ("a.yaml", 12).
+Marks = dict[str, tuple[str, int | None]]
+
+
+@dataclass
+class StageSpec:
+    """One checked stage entry of a config.
+
+    Attributes
+    ----------
+    name : str
+        Registry name or ``module:Class`` reference as written.
+    cls : type[Stage]
+    values : dict
+        Checked parameter values, defaults filled in.
+    path : str
+        YAML path of the entry, e.g. ``stages[2]``.
+    nested : dict of str to PipelineSpec
+        Checked sub-pipelines of parameters listed in ``cls.nested_pipelines``.
+    """
+
+    name: str
+    cls: type[Stage]
+    values: dict[str, Any]
+    path: str
+    nested: dict[str, PipelineSpec] = field(default_factory=dict)
+
+    def build(self) -> Stage:
+        """Instantiate the stage (nested sub-pipelines are passed as PipelineSpec)."""
+        values = dict(self.values)
+        values.update(self.nested)
+        stage = self.cls.from_checked(values)
+        stage.name = self.name
+        return stage
+
+
+@dataclass
+class PipelineSpec:
+    """A fully checked config.
+
+    Attributes
+    ----------
+    seed : int
+    stages : list of StageSpec
+    source : str
+        File name, or ``<python>`` for configs given as dicts.
+    data : dict
+        The config as run (overrides applied), for the run report.
+    """
+
+    seed: int
+    stages: list[StageSpec]
+    source: str
+    data: dict[str, Any]
+
+
+def _line(node: yaml.Node) -> int:
+    return node.start_mark.line + 1
+
+
+def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
+    """Parse YAML text, recording the line of every path.
+
+    Raises
+    ------
+    ConfigError
+        On a YAML syntax error or a duplicated key, with the line.
+    """
+    loader = yaml.SafeLoader(text)
+    marks: Marks = {}
+    problems: list[ConfigProblem] = []
+    try:
+        root = loader.get_single_node()
+
+        def build(node: yaml.Node, path: str) -> Any:
+            marks[path] = (source, _line(node))
+            if isinstance(node, yaml.MappingNode):
+                result: dict[Any, Any] = {}
+                for key_node, value_node in node.value:
+                    key = loader.construct_object(key_node, deep=True)
+                    child = f"{path}.{key}" if path else str(key)
+                    if key in result:
+                        problems.append(
+                            ConfigProblem(
+                                source, _line(key_node), child, "key given twice; keep one"
+                            )
+                        )
+                    result[key] = build(value_node, child)
+                return result
+            if isinstance(node, yaml.SequenceNode):
+                return [build(item, f"{path}[{i}]") for i, item in enumerate(node.value)]
+            return loader.construct_object(node, deep=True)
+
+        data = None if root is None else build(root, "")
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        reason = exc.problem or str(exc)
+        raise ConfigError(
+            [ConfigProblem(source, line, "", f"invalid YAML: {reason}; fix the syntax there")]
+        ) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError([ConfigProblem(source, None, "", f"invalid YAML: {exc}")]) from None
+    finally:
+        loader.dispose()
+    if problems:
+        raise ConfigError(problems)
+    return data, marks
+
+
+def _stage_entry(entry: Any) -> tuple[str | None, Any]:
+    """Split a stage entry into (name, params); name None when malformed."""
+    if isinstance(entry, str):
+        return entry, {}
+    if isinstance(entry, Mapping) and len(entry) == 1:
+        name, params = next(iter(entry.items()))
+        return (str(name), {} if params is None else params)
+    return None, None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split ``key=value`` into the key and the YAML-parsed value.
+
+    Raises
+    ------
+    ConfigError
+        When ``text`` has no ``=`` or an empty key.
+    """
+    key, sep, raw = text.partition("=")
+    source = f"--set {text}"
+    if not sep or not key.strip():
+        raise ConfigError(
+            [
+                ConfigProblem(
+                    source, None, "", "write overrides as stage.param=value, e.g. embed.k=6"
+                )
+            ]
+        )
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        value = raw
+    return key.strip(), value
+
+
+def apply_overrides(
+    data: dict[str, Any], marks: Marks, overrides: Iterable[str]
+) -> list[ConfigProblem]:
+    """Apply ``--set`` overrides to ``data`` in place.
+
+    Keys are ``seed``, ``<stage name>.<param>`` (the stage must appear once) or
+    ``stages[i].<param>``. Values are checked later with the rest of the config.
+    """
+    problems: list[ConfigProblem] = []
+    stages = data.get("stages") if isinstance(data.get("stages"), list) else []
+    for text in overrides:
+        source = f"--set {text}"
+        try:
+            key, value = parse_override(text)
+        except ConfigError as exc:
+            problems.extend(exc.problems)
+            continue
+        if "." not in key:
+            if key not in TOP_LEVEL_KEYS or key == "stages":
+                problems.append(
+                    ConfigProblem(
+                        source,
+                        None,
+                        key,
+                        f"unknown top-level key{suggest(key, ['seed'])}; "
+                        "write stage.param=value to set a stage parameter",
+                    )
+                )
+                continue
+            data[key] = value
+            marks[key] = (source, None)
+            continue
+        target, _, param = key.rpartition(".")
+        index: int | None = None
+        if target.startswith("stages[") and target.endswith("]"):
+            try:
+                index = int(target[7:-1])
+            except ValueError:
+                index = None
+            if index is None or not 0 <= index < len(stages):
+                problems.append(
+                    ConfigProblem(
+                        source, None, target, f"no such stage; the config has {len(stages)}"
+                    )
+                )
+                continue
+        else:
+            names = [_stage_entry(entry)[0] for entry in stages]
+            hits = [i for i, name in enumerate(names) if name == target]
+            if not hits:
+                valid = sorted({n for n in names if n})
+                problems.append(
+                    ConfigProblem(
+                        source,
+                        None,
+                        target,
+                        f"no stage named {target!r} in the config{suggest(target, valid)} "
+                        f"(stages: {', '.join(valid) or 'none'})",
+                    )
+                )
+                continue
+            if len(hits) > 1:
+                forms = ", ".join(f"stages[{i}].{param}" for i in hits)
+                problems.append(
+                    ConfigProblem(
+                        source,
+                        None,
+                        target,
+                        f"stage {target!r} appears more than once; use {forms}",
+                    )
+                )
+                continue
+            index = hits[0]
+        name, params = _stage_entry(stages[index])
+        if name is None or not isinstance(params, Mapping):
+            problems.append(
+                ConfigProblem(source, None, f"stages[{index}]", "malformed stage entry")
+            )
+            continue
+        params = dict(params)
+        params[param] = value
+        stages[index] = {name: params}
+        marks[f"stages[{index}].{param}"] = (source, None)
+    return problems
+
+
+class _Checker:
+    """Collects problems while checking one config (and its sub-pipelines)."""
+
+    def __init__(self, marks: Marks, source: str, registry: Registry, base_dir: Path | None):
+        self.marks = marks
+        self.source = source
+        self.registry = registry
+        self.base_dir = base_dir
+        self.problems: list[ConfigProblem] = []
+
+    def add(self, path: str, message: str) -> None:
+        source, line = self.marks.get(path, (self.source, None))
+        if line is None and path not in self.marks:
+            # fall back to the closest enclosing path that has a line
+            parent = path
+            while parent and parent not in self.marks:
+                parent = parent.rpartition(".")[0] if "." in parent else ""
+            source, line = self.marks.get(parent, (self.source, None))
+        self.problems.append(ConfigProblem(source, line, path, message))
+
+    def check_stage_list(self, stages: Any, path: str) -> list[StageSpec]:
+        if not isinstance(stages, list) or not stages:
+            self.add(
+                path,
+                "must be a non-empty list of stages, "
+                "e.g. [distance, affinity, embed, seed, kmeans]",
+            )
+            return []
+        specs: list[StageSpec] = []
+        for i, entry in enumerate(stages):
+            entry_path = f"{path}[{i}]"
+            name, params = _stage_entry(entry)
+            if name is None:
+                self.add(
+                    entry_path,
+                    "a stage entry is a stage name or a mapping with exactly one key, the stage "
+                    f"name, e.g. '- distance: {{delta: 0.03}}'; got {entry!r}",
+                )
+                continue
+            if not isinstance(params, Mapping):
+                self.add(
+                    entry_path,
+                    f"parameters of stage {name!r} must be a mapping, e.g. {{k: 4}}; "
+                    f"got {params!r}",
+                )
+                continue
+            try:
+                cls = self.registry.get(name)
+            except PluginError as exc:
+                self.add(entry_path, str(exc))
+                continue
+            plain = {k: v for k, v in params.items() if k not in cls.nested_pipelines}
+            values, problems = check_params(cls.params, plain)
+            for param, message in problems:
+                self.add(f"{entry_path}.{param}", message)
+            spec = StageSpec(name, cls, values, entry_path)
+            for param in cls.nested_pipelines:
+                if param not in params:
+                    self.add(
+                        f"{entry_path}.{param}", "is required: a list of stages or a config file"
+                    )
+                    continue
+                nested = self.check_nested(params[param], f"{entry_path}.{param}")
+                if nested is not None:
+                    spec.nested[param] = nested
+            specs.append(spec)
+        return specs
+
+    def check_nested(self, value: Any, path: str) -> PipelineSpec | None:
+        if isinstance(value, str):
+            file = Path(value)
+            if not file.is_absolute() and self.base_dir is not None:
+                file = self.base_dir / file
+            try:
+                text = file.read_text()
+            except OSError as exc:
+                self.add(path, f"cannot read sub-pipeline config {str(file)!r}: {exc.strerror}")
+                return None
+            try:
+                data, marks = load_yaml(text, str(file))
+            except ConfigError as exc:
+                self.problems.extend(exc.problems)
+                return None
+            sub = _Checker(marks, str(file), self.registry, file.parent)
+            stages = data.get("stages") if isinstance(data, dict) else None
+            specs = sub.check_stage_list(stages, "stages")
+            self.problems.extend(sub.problems)
+            return PipelineSpec(0, specs, str(file), data if isinstance(data, dict) else {})
+        specs = self.check_stage_list(value, path)
+        return PipelineSpec(0, specs, self.source, {"stages": value})
+
+    def check_flow(self, specs: list[StageSpec], initial: frozenset[str] = INITIAL_FIELDS) -> None:
+        available = set(initial)
+        replaced: StageSpec | None = None
+        group_start: set[str] | None = None
+        for spec in specs:
+            cls = spec.cls
+            if cls.scope == COMPONENT_SCOPE and group_start is None:
+                group_start = set(available)
+            elif cls.scope != COMPONENT_SCOPE and group_start is not None:
+                # per-component results other than labels do not survive the join
+                available = group_start | ({"labels"} & available)
+                group_start = None
+            missing = [name for name in cls.requires if name not in available]
+            for name in missing:
+                providers = self._providers(name)
+                hint = f" (provided by: {', '.join(providers)})" if providers else ""
+                self.add(
+                    spec.path,
+                    f"stage {spec.name!r} requires {name!r}, which no earlier stage provides; "
+                    f"add a stage that provides it before this one{hint}",
+                )
+            available.update(cls.provides)
+            if cls.replaces_mesh:
+                replaced = spec
+                available.discard("labels")
+            if cls.restores_mesh:
+                replaced = None
+        if group_start is not None:
+            available = group_start | ({"labels"} & available)
+        if specs and "labels" not in available:
+            self.add(
+                specs[-1].path,
+                "the pipeline ends without labels; end it with a stage that provides 'labels' "
+                f"(provided by: {', '.join(self._providers('labels')) or 'kmeans'})",
+            )
+        if replaced is not None:
+            self.add(
+                replaced.path,
+                f"stage {replaced.name!r} replaces the working mesh but no later stage carries the "
+                "labels back to the full mesh; add '- project' at the end",
+            )
+
+    def _providers(self, field_name: str) -> list[str]:
+        found = []
+        for name in self.registry.names():
+            try:
+                cls = self.registry.get(name)
+            except PluginError:
+                continue
+            if field_name in cls.provides:
+                found.append(name)
+        return found
+
+
+def check_config(
+    data: Any,
+    marks: Marks,
+    source: str,
+    registry: Registry | None = None,
+    base_dir: Path | None = None,
+) -> PipelineSpec:
+    """Check a loaded config and return its spec.
+
+    Raises
+    ------
+    ConfigError
+        Listing every problem found.
+    """
+    checker = _Checker(marks, source, registry or default_registry, base_dir)
+    if not isinstance(data, Mapping):
+        checker.add(
+            "",
+            "a config is a mapping with 'seed' and 'stages' keys; got "
+            f"{type(data).__name__ if data is not None else 'an empty file'}",
+        )
+        raise ConfigError(checker.problems)
+    for key in data:
+        if key not in TOP_LEVEL_KEYS:
+            checker.add(
+                str(key),
+                f"unknown top-level key{suggest(str(key), TOP_LEVEL_KEYS)} "
+                f"(valid: {', '.join(TOP_LEVEL_KEYS)})",
+            )
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        checker.add("seed", f"must be a non-negative int; got {seed!r}")
+        seed = 0
+    if "stages" not in data:
+        checker.add("", "missing key 'stages': list the stages to run in order")
+        specs: list[StageSpec] = []
+    else:
+        specs = checker.check_stage_list(data["stages"], "stages")
+    if not checker.problems:
+        checker.check_flow(specs)
+        for spec in specs:
+            for nested in spec.nested.values():
+                checker.check_flow(nested.stages, spec.cls.nested_initial_fields)
+    if checker.problems:
+        raise ConfigError(checker.problems)
+    return PipelineSpec(seed, specs, source, copy.deepcopy(dict(data)))
+
+
+def load_config(
+    path: str | Path,
+    overrides: Iterable[str] = (),
+    registry: Registry | None = None,
+) -> PipelineSpec:
+    """Read, override and check a YAML config file.
+
+    Parameters
+    ----------
+    path : path-like
+        The YAML file.
+    overrides : iterable of str
+        ``key=value`` strings as given to ``--set``.
+    registry : Registry, optional
+        Where stage names are looked up (default: the global registry).
+
+    Raises
+    ------
+    ConfigError
+        Listing every problem, each with file, line and YAML path.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(
+            [ConfigProblem(str(path), None, "", f"cannot read config: {exc.strerror}")]
+        ) from None
+    data, marks = load_yaml(text, str(path))
+    return config_from_data(data, marks, str(path), overrides, registry, path.parent)
+
+
+def config_from_data(
+    data: Any,
+    marks: Marks | None = None,
+    source: str = "<python>",
+    overrides: Iterable[str] = (),
+    registry: Registry | None = None,
+    base_dir: Path | None = None,
+) -> PipelineSpec:
+    """Check a config given as Python data (for example a dict), with overrides."""
+    data = copy.deepcopy(data)
+    marks = dict(marks or {})
+    problems: list[ConfigProblem] = []
+    overrides = list(overrides)
+    if overrides:
+        if isinstance(data, dict):
+            problems = apply_overrides(data, marks, overrides)
+    try:
+        spec = check_config(data, marks, source, registry, base_dir)
+    except ConfigError as exc:
+        raise ConfigError(problems + exc.problems) from None
+    if problems:
+        raise ConfigError(problems)
+    return spec

@@ -1,0 +1,315 @@
+"""Run a checked pipeline on a mesh: timing, per-component splitting, reports.
+
+The runner is small on purpose. Timing and progress hang on hooks
+(:class:`RunHooks`), and the only structural work it does is to split the
+working mesh into connected components around each run of per-component
+stages, as the paper segments every component separately.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from .config import PipelineSpec, StageSpec, _Checker, config_from_data, load_config
+from .errors import ConfigError, StageError
+from .geometry import face_components
+from .registry import Registry, default_registry
+from .stage import COMPONENT_SCOPE, Stage
+from .state import ComponentInfo, State
+
+log = logging.getLogger("meshseg")
+
+
+def stage_rng(seed: int, key: Sequence[int]) -> np.random.Generator:
+    """The random generator of one stage run, from the run's seed and a key.
+
+    ``key`` holds the stage index, the component index and, inside a
+    recursion, the node path, so a generator never depends on the order in
+    which other stages or segments ran.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
+
+
+class RunHooks:
+    """Callbacks around stage runs; override what you need (all do nothing here)."""
+
+    def before_stage(self, index: int, stage: Stage, faces: int) -> None:
+        """Called before stage ``index`` runs on a mesh of ``faces`` faces."""
+
+    def after_stage(self, index: int, stage: Stage, faces: int, seconds: float) -> None:
+        """Called after stage ``index`` finished (summed over components)."""
+
+    def on_component(self, done: int, total: int) -> None:
+        """Called after each connected component of a per-component group."""
+
+
+class LoggingHooks(RunHooks):
+    """Logs one line per stage: stage, faces in, seconds."""
+
+    def after_stage(self, index: int, stage: Stage, faces: int, seconds: float) -> None:
+        log.info("stage %-10s %9d faces in %8.3f s", stage.name, faces, seconds)
+
+
+@dataclass
+class Result:
+    """What a run returns.
+
+    Attributes
+    ----------
+    labels : (n_faces,) int64
+        Segment of every face of the input mesh, numbered 0..k-1 in order of
+        each segment's first face.
+    report : dict
+        Seed, per-stage seconds, faces and notes (chosen k, affinity curve...).
+    mesh : trimesh.Trimesh
+        The input mesh.
+    state : State
+        The final pipeline state (embedding etc. of the last component run).
+    """
+
+    labels: np.ndarray
+    report: dict[str, Any]
+    mesh: trimesh.Trimesh
+    state: State = field(repr=False)
+
+    @property
+    def k(self) -> int:
+        """Number of segments."""
+        return int(self.labels.max()) + 1 if len(self.labels) else 0
+
+
+def renumber(labels: np.ndarray) -> np.ndarray:
+    """Relabel to 0..k-1 in order of first appearance, shape (n,) int64."""
+    labels = np.asarray(labels)
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[inverse.reshape(-1)]
+
+
+class Pipeline:
+    """An ordered, checked list of stages with a seed.
+
+    Parameters
+    ----------
+    stages : sequence of Stage
+        Stage instances in run order.
+    seed : int
+        Controls every random choice of the run.
+    spec : PipelineSpec, optional
+        The config the stages were built from (kept for the run report).
+
+    Raises
+    ------
+    ConfigError
+        When a stage requires a field no earlier stage provides.
+    """
+
+    def __init__(
+        self, stages: Sequence[Stage], seed: int = 0, spec: PipelineSpec | None = None
+    ) -> None:
+        self.stages = list(stages)
+        self.seed = int(seed)
+        self.spec = spec
+        if spec is None:
+            checker = _Checker({}, "<python>", default_registry, None)
+            specs = [
+                StageSpec(s.name, type(s), s.values, f"stages[{i}]")
+                for i, s in enumerate(self.stages)
+            ]
+            checker.check_flow(specs)
+            if checker.problems:
+                raise ConfigError(checker.problems)
+
+    @classmethod
+    def from_spec(cls, spec: PipelineSpec) -> Pipeline:
+        """Build the stages of a checked config."""
+        return cls([s.build() for s in spec.stages], seed=spec.seed, spec=spec)
+
+    @classmethod
+    def from_yaml(
+        cls, path: str | Path, overrides: Sequence[str] = (), registry: Registry | None = None
+    ) -> Pipeline:
+        """Load, check and build a YAML config file (see :func:`meshseg.config.load_config`)."""
+        return cls.from_spec(load_config(path, overrides, registry))
+
+    @classmethod
+    def from_dict(
+        cls, data: dict[str, Any], overrides: Sequence[str] = (), registry: Registry | None = None
+    ) -> Pipeline:
+        """Check and build a config given as a dict."""
+        return cls.from_spec(config_from_data(data, None, "<python>", overrides, registry))
+
+    def run(
+        self,
+        mesh: trimesh.Trimesh,
+        hooks: RunHooks | None = None,
+        seed_key: Sequence[int] = (),
+    ) -> Result:
+        """Run every stage on ``mesh``.
+
+        Parameters
+        ----------
+        mesh : trimesh.Trimesh
+            The full mesh; the returned labels refer to its faces.
+        hooks : RunHooks, optional
+            Progress and timing callbacks (default: one log line per stage).
+        seed_key : sequence of int
+            Extra key mixed into every stage's generator (used by recursion).
+        """
+        hooks = hooks or LoggingHooks()
+        start = time.perf_counter()
+        state = State(mesh=mesh, full_mesh=mesh, rng=stage_rng(self.seed, (*seed_key, 0)))
+        records: list[dict[str, Any]] = []
+        i = 0
+        while i < len(self.stages):
+            if self.stages[i].scope == COMPONENT_SCOPE:
+                j = i
+                while j < len(self.stages) and self.stages[j].scope == COMPONENT_SCOPE:
+                    j += 1
+                state = self._run_components(state, i, j, hooks, records, seed_key)
+                i = j
+            else:
+                state = self._run_one(state, i, hooks, records, seed_key)
+                i += 1
+        if state.labels is None or len(state.labels) != len(mesh.faces):
+            got = "no labels" if state.labels is None else f"{len(state.labels)} labels"
+            raise StageError(
+                f"the pipeline finished with {got} for a mesh of {len(mesh.faces)} faces; "
+                "the last stage must provide one label per face of the input mesh"
+            )
+        labels = renumber(state.labels)
+        report = {
+            "seed": self.seed,
+            "n_faces": len(mesh.faces),
+            "k": int(labels.max()) + 1 if len(labels) else 0,
+            "stages": records,
+            "seconds": round(time.perf_counter() - start, 4),
+        }
+        if self.spec is not None:
+            report["config"] = self.spec.data
+            report["config_source"] = self.spec.source
+        return Result(labels=labels, report=report, mesh=mesh, state=state)
+
+    def _call(self, index: int, stage: Stage, state: State) -> State:
+        try:
+            result = stage.run(state)
+        except StageError as exc:
+            raise StageError(f"stages[{index}] ({stage.name}): {exc}") from exc
+        except MemoryError as exc:
+            raise StageError(
+                f"stages[{index}] ({stage.name}) ran out of memory on {len(state.mesh.faces)} "
+                "faces; add or lower a 'simplify' stage before it"
+            ) from exc
+        if not isinstance(result, State):
+            raise TypeError(f"stage {stage.name!r} returned {type(result).__name__}, not State")
+        return result
+
+    def _run_one(
+        self,
+        state: State,
+        index: int,
+        hooks: RunHooks,
+        records: list[dict[str, Any]],
+        seed_key: Sequence[int],
+    ) -> State:
+        stage = self.stages[index]
+        faces = len(state.mesh.faces)
+        state.rng = stage_rng(self.seed, (*seed_key, index))
+        state.notes = {}
+        hooks.before_stage(index, stage, faces)
+        tick = time.perf_counter()
+        state = self._call(index, stage, state)
+        seconds = time.perf_counter() - tick
+        hooks.after_stage(index, stage, faces, seconds)
+        records.append(
+            {
+                "index": index,
+                "stage": stage.name,
+                "faces_in": faces,
+                "seconds": round(seconds, 4),
+                "notes": state.notes,
+            }
+        )
+        state.notes = {}
+        return state
+
+    def _run_components(
+        self,
+        state: State,
+        first: int,
+        stop: int,
+        hooks: RunHooks,
+        records: list[dict[str, Any]],
+        seed_key: Sequence[int],
+    ) -> State:
+        mesh = state.mesh
+        comp = face_components(mesh)
+        count = int(comp.max()) + 1 if len(comp) else 0
+        areas = np.bincount(comp, weights=mesh.area_faces, minlength=count)
+        total_area = areas.sum()
+        fractions = areas / total_area if total_area > 0 else np.full(count, 1.0 / max(count, 1))
+        seconds = np.zeros(stop - first)
+        notes: list[list[dict[str, Any]]] = [[] for _ in range(stop - first)]
+        labels = np.zeros(len(mesh.faces), dtype=np.int64)
+        offset = 0
+        last = state
+        faces_total = len(mesh.faces)
+        for index in range(first, stop):
+            hooks.before_stage(index, self.stages[index], faces_total)
+        for c in range(count):
+            faces = np.flatnonzero(comp == c)
+            sub_mesh = mesh if count == 1 else mesh.submesh([faces], append=True)
+            sub = State(
+                mesh=sub_mesh,
+                full_mesh=state.full_mesh,
+                rng=state.rng,
+                component=ComponentInfo(c, count, fractions, faces),
+                extras=state.extras,
+            )
+            for index in range(first, stop):
+                stage = self.stages[index]
+                sub.rng = stage_rng(self.seed, (*seed_key, index, c))
+                sub.notes = {}
+                tick = time.perf_counter()
+                sub = self._call(index, stage, sub)
+                seconds[index - first] += time.perf_counter() - tick
+                notes[index - first].append(sub.notes)
+            if sub.labels is None:
+                raise StageError(
+                    f"stages[{stop - 1}] ({self.stages[stop - 1].name}) ended a per-component run "
+                    "without labels"
+                )
+            labels[faces] = renumber(sub.labels) + offset
+            offset += int(sub.labels.max()) + 1 if len(sub.labels) else 0
+            last = sub
+            hooks.on_component(c + 1, count)
+        for index in range(first, stop):
+            stage = self.stages[index]
+            hooks.after_stage(index, stage, faces_total, float(seconds[index - first]))
+            stage_notes = notes[index - first]
+            records.append(
+                {
+                    "index": index,
+                    "stage": stage.name,
+                    "faces_in": faces_total,
+                    "seconds": round(float(seconds[index - first]), 4),
+                    "components": count,
+                    "notes": stage_notes[0] if count == 1 else {"components": stage_notes},
+                }
+            )
+        state.labels = labels
+        state.k = offset
+        state.component = None
+        state.embedding = last.embedding if count == 1 else None
+        state.eigenvalues = last.eigenvalues if count == 1 else None
+        state.seeds = last.seeds if count == 1 else None
+        return state
