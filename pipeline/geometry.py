@@ -153,6 +153,9 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     faces = np.asarray(mesh.faces, dtype=np.int64)
     normals = np.asarray(mesh.face_normals, dtype=np.float64)
     cos_angle = np.clip(np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]), -1, 1)
+    # a zero-area face has no normal: let it join its neighbours at no angular cost
+    has_normal = np.linalg.norm(normals, axis=1) > 0.5
+    cos_angle[~(has_normal[pairs[:, 0]] & has_normal[pairs[:, 1]])] = 1.0
     convex = np.asarray(mesh.face_adjacency_convex, dtype=bool).reshape(-1)
     geodesic = unfolded_centroid_distance(vertices, faces, pairs, edges)
     edge_length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)

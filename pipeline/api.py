@@ -1,0 +1,104 @@
+"""The Python entry point: ``meshseg.segment(mesh_or_path, config=...)``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .config import PipelineSpec, config_from_data, load_config
+from .errors import ConfigError, ConfigProblem
+from .mesh_io import as_mesh
+from .runner import Pipeline, Result, RunHooks
+
+#: Folder of the configs that ship with meshseg (``configs/`` in the repository).
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+#: The small mesh that ships with meshseg, for ``meshseg segment --example``.
+EXAMPLE_MESH = Path(__file__).resolve().parent / "data" / "example.ply"
+
+
+def shipped_configs() -> list[str]:
+    """Names of the configs that ship with meshseg (without ``.yaml``)."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def config_path(name_or_path: str | Path) -> Path:
+    """A config file by path, or by the name of a shipped config (``default``, ``fixed-k``)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = CONFIG_DIR / f"{name_or_path}.yaml"
+    if shipped.is_file():
+        return shipped
+    names = ", ".join(shipped_configs())
+    raise ConfigError(
+        [
+            ConfigProblem(
+                str(name_or_path),
+                None,
+                "",
+                f"no such config file, nor a shipped config of that name (shipped: {names})",
+            )
+        ]
+    )
+
+
+def resolve_config(
+    config: str | Path | Mapping[str, Any] | PipelineSpec | None,
+    overrides: Sequence[str] = (),
+) -> PipelineSpec:
+    """Turn a config file, shipped config name, dict or spec into a checked spec."""
+    if config is None:
+        config = "default"
+    if isinstance(config, PipelineSpec):
+        if overrides:
+            return config_from_data(config.data, None, config.source, overrides)
+        return config
+    if isinstance(config, Mapping):
+        return config_from_data(dict(config), None, "<python>", overrides)
+    return load_config(config_path(config), overrides)
+
+
+def k_override(k: int | None) -> list[str]:
+    """The ``--set`` override that a ``k`` argument stands for."""
+    return [] if k is None else [f"embed.k={int(k)}"]
+
+
+def segment(
+    mesh_or_path: Any,
+    config: str | Path | Mapping[str, Any] | PipelineSpec | None = None,
+    *,
+    k: int | None = None,
+    seed: int | None = None,
+    overrides: Sequence[str] = (),
+    hooks: RunHooks | None = None,
+) -> Result:
+    """Segment a mesh.
+
+    Parameters
+    ----------
+    mesh_or_path : path, trimesh.Trimesh or (vertices, faces)
+        The mesh; a path is read with :func:`meshseg.mesh_io.load_mesh`.
+    config : path, str, dict or PipelineSpec, optional
+        A YAML file, the name of a shipped config (``"default"``,
+        ``"fixed-k"``), a config as a dict, or an already checked spec.
+        Default: the shipped ``default`` config.
+    k : int, optional
+        Number of segments (sets ``embed.k``); default from the config.
+    seed : int, optional
+        Overrides the config's ``seed``.
+    overrides : sequence of str
+        ``stage.param=value`` strings, checked like the config itself.
+    hooks : RunHooks, optional
+        Progress callbacks.
+
+    Returns
+    -------
+    Result
+        ``result.labels`` (n_faces,) int64 and ``result.report``.
+    """
+    extra = list(overrides) + k_override(k) + ([] if seed is None else [f"seed={int(seed)}"])
+    spec = resolve_config(config, extra)
+    mesh = as_mesh(mesh_or_path)
+    return Pipeline.from_spec(spec).run(mesh, hooks=hooks)

@@ -1,0 +1,186 @@
+"""Reading meshes and writing a run's outputs.
+
+Meshes are read with trimesh (OFF, OBJ, PLY, STL, GLB/GLTF) without
+reordering faces, so labels line up with the file's faces, then checked and
+their duplicate vertices merged so the dual graph sees every shared edge.
+Outputs are written atomically: all files are written to temporary names
+first and renamed only when every one of them is complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata as metadata
+import io
+import json
+import os
+import platform
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from .errors import MeshError
+
+MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
+
+
+def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trimesh:
+    """Check a mesh's arrays and merge duplicate vertices (faces keep their order).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    source : str
+        Name used in error messages (usually the file).
+
+    Raises
+    ------
+    MeshError
+        No faces, non-triangular faces, non-finite vertices or face indices
+        out of range, naming the first offending face or vertex.
+    """
+    faces = np.asarray(mesh.faces)
+    vertices = np.asarray(mesh.vertices)
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise MeshError(f"{source}: faces must be triangles, got shape {faces.shape}")
+    if len(faces) == 0:
+        raise MeshError(f"{source}: the mesh has no faces; give a triangle mesh")
+    bad_vertex = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
+    if len(bad_vertex):
+        raise MeshError(
+            f"{source}: vertex {bad_vertex[0]} has a non-finite coordinate "
+            f"({len(bad_vertex)} such vertices); repair the mesh"
+        )
+    out_of_range = np.flatnonzero((faces < 0).any(axis=1) | (faces >= len(vertices)).any(axis=1))
+    if len(out_of_range):
+        f = int(out_of_range[0])
+        raise MeshError(
+            f"{source}: face {f} refers to vertex {faces[f].tolist()} but the mesh has "
+            f"{len(vertices)} vertices ({len(out_of_range)} such faces); repair the mesh"
+        )
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    return mesh
+
+
+def as_mesh(mesh_or_path: Any, source: str | None = None) -> trimesh.Trimesh:
+    """Accept a path, a :class:`trimesh.Trimesh` or a ``(vertices, faces)`` pair."""
+    if isinstance(mesh_or_path, str | os.PathLike):
+        return load_mesh(mesh_or_path)
+    if isinstance(mesh_or_path, trimesh.Trimesh):
+        return validate_mesh(mesh_or_path.copy(), source or "<mesh>")
+    if isinstance(mesh_or_path, tuple) and len(mesh_or_path) == 2:
+        vertices, faces = mesh_or_path
+        mesh = trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False)
+        return validate_mesh(mesh, source or "<arrays>")
+    raise MeshError(
+        f"cannot use {type(mesh_or_path).__name__} as a mesh; give a file path, a "
+        "trimesh.Trimesh or a (vertices, faces) pair"
+    )
+
+
+def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
+    """Read a triangle mesh file, keeping the file's face order.
+
+    Raises
+    ------
+    MeshError
+        Missing or unreadable file, unsupported format, or a bad mesh.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"mesh file {str(path)!r} not found")
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise MeshError(
+            f"{path}: unsupported mesh format {path.suffix!r}; "
+            f"meshseg reads {', '.join(MESH_SUFFIXES)}"
+        )
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # any reader failure means a bad file
+        raise MeshError(f"cannot read {path} as a mesh: {type(exc).__name__}: {exc}") from None
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise MeshError(f"{path}: the file holds no triangle mesh")
+    return validate_mesh(mesh, str(path))
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of meshseg and the libraries a run depends on."""
+    versions = {"python": platform.python_version()}
+    for name in ("meshseg", "numpy", "scipy", "trimesh", "fast-simplification", "pymeshlab"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def seg_text(labels: np.ndarray) -> str:
+    """Labels in the Princeton benchmark's ``.seg`` format: one integer per line."""
+    return "".join(f"{int(v)}\n" for v in np.asarray(labels))
+
+
+def colored_ply(mesh: trimesh.Trimesh, labels: np.ndarray) -> bytes:
+    """Binary PLY of ``mesh`` with one distinct color per segment."""
+    from .render import segment_colors
+
+    colored = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    rgb = segment_colors(labels)
+    colored.visual.face_colors = np.column_stack([rgb, np.full(len(rgb), 255, np.uint8)])
+    return colored.export(file_type="ply")
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def json_text(data: Mapping[str, Any]) -> str:
+    """Indented JSON with numpy values converted."""
+    return json.dumps(data, indent=2, default=_json_default) + "\n"
+
+
+def write_files_atomic(files: Mapping[Path, bytes | str]) -> list[Path]:
+    """Write several files so that either all appear complete or none changes.
+
+    Every file is first written to a temporary name in its directory; the
+    renames happen only after all writes succeeded.
+    """
+    staged: list[tuple[str, Path]] = []
+    try:
+        for target, content in files.items():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            data = content.encode() if isinstance(content, str) else content
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+            staged.append((tmp, target))
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+        for tmp, target in staged:
+            os.replace(tmp, target)
+    except BaseException:
+        for tmp, _ in staged:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    return [target for _, target in staged]
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """Encode an (h, w, 3) uint8 image as PNG."""
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buffer, format="PNG")
+    return buffer.getvalue()
