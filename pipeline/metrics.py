@@ -32,8 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import trimesh
-from meshseg.errors import MeshError, MeshsegError, SegFileError
 from scipy.sparse import csgraph
+
+from meshseg.errors import MeshError, MeshsegError, SegFileError
 
 logger = logging.getLogger(__name__)
 
@@ -77,8 +78,10 @@ class Contingency:
         return Contingency(self.cols, self.rows, self.values, self.col_sums, self.row_sums)
 
 
-def _as_labels(labels: np.ndarray, name: str, n: int | None = None) -> np.ndarray:
-    """Check a label array and return it as (n,) int64."""
+def _as_labels(
+    labels: np.ndarray, name: str, n: int | None = None, other: str = "the mesh has {n} faces"
+) -> np.ndarray:
+    """Check a label array (against length ``n`` when given); return it as (n,) int64."""
     values = np.asarray(labels)
     if values.ndim != 1:
         raise SegFileError(f"{name}: labels must be a 1-D array (one per face), got {values.shape}")
@@ -89,8 +92,8 @@ def _as_labels(labels: np.ndarray, name: str, n: int | None = None) -> np.ndarra
         raise SegFileError(f"{name}: labels must be integers, got dtype {values.dtype}")
     if n is not None and len(values) != n:
         raise SegFileError(
-            f"{name} has {len(values)} labels but the mesh has {n} faces; "
-            "use labels made for this mesh, in its face order"
+            f"{name} has {len(values)} labels but {other.format(n=n)}; "
+            "use labels made for the same mesh, in its face order"
         )
     return values.astype(np.int64, copy=False)
 
@@ -134,7 +137,7 @@ def _prepare_pair(
 ) -> tuple[np.ndarray, int, np.ndarray, int, np.ndarray | None]:
     """Check two labelings (and optional weights) of the same faces; compact them."""
     a = _as_labels(a, "first labeling")
-    b = _as_labels(b, "second labeling", len(a))
+    b = _as_labels(b, "second labeling", len(a), "the first labeling has {n}")
     if weights is not None:
         weights = np.asarray(weights, dtype=np.float64)
         if weights.shape != a.shape:

@@ -13,10 +13,54 @@ import re
 from pathlib import Path
 
 import numpy as np
+
 from meshseg.atomic import atomic_open
 from meshseg.errors import SegFileError
 
 _INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
+_LONG_NUMBER = re.compile(rb"[0-9]{19}")
+_INT64_MAX = np.iinfo(np.int64).max
+
+
+def _parse_plain(data: bytes) -> np.ndarray | None:
+    """Fast path: labels of a file of plain digit lines, or None for anything else."""
+    body = data.rstrip(b" \t\r\n")
+    if not body or body.translate(None, b"0123456789\n") or b"\n\n" in body:
+        return None
+    if body.startswith(b"\n") or _LONG_NUMBER.search(body):
+        return None
+    labels = np.fromstring(body, dtype=np.int64, sep="\n")
+    return labels if len(labels) == body.count(b"\n") + 1 else None
+
+
+def _parse_lines(path: Path, data: bytes) -> np.ndarray:
+    """Slow path: parse line by line, raising an error that names the bad line."""
+    try:
+        text = data.decode("ascii")
+    except UnicodeDecodeError as exc:
+        raise SegFileError(
+            f"{path}: not a .seg text file (byte {exc.start} is not ASCII); "
+            "a .seg file holds one integer label per line"
+        ) from None
+    lines = text.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        raise SegFileError(f"{path}: segmentation file has no labels; expected one per face")
+    values = []
+    for number, line in enumerate(lines, start=1):
+        token = line.strip()
+        if not _INTEGER.fullmatch(token):
+            shown = token[:40] or "<blank line>"
+            raise SegFileError(
+                f"{path}:{number}: {shown!r} is not an integer label; "
+                "a .seg file holds one integer label per line (face i on line i)"
+            )
+        value = int(token)
+        if abs(value) > _INT64_MAX:
+            raise SegFileError(f"{path}:{number}: label {token[:40]} is too large")
+        values.append(value)
+    return np.array(values, dtype=np.int64)
 
 
 def read_seg(
@@ -53,30 +97,14 @@ def read_seg(
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="ascii")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise SegFileError(f"{path}: segmentation file not found; check the path") from None
-    except UnicodeDecodeError as exc:
-        raise SegFileError(
-            f"{path}: not a .seg text file (byte {exc.start} is not ASCII); "
-            "a .seg file holds one integer label per line"
-        ) from None
     except OSError as exc:
         raise SegFileError(f"{path}: cannot read segmentation file: {exc.strerror}") from None
-
-    lines = text.splitlines()
-    while lines and not lines[-1].strip():
-        lines.pop()
-    if not lines:
-        raise SegFileError(f"{path}: segmentation file has no labels; expected one per face")
-    for number, line in enumerate(lines, start=1):
-        if not _INTEGER.fullmatch(line.strip()):
-            shown = line.strip()[:40] or "<blank line>"
-            raise SegFileError(
-                f"{path}:{number}: {shown!r} is not an integer label; "
-                "a .seg file holds one integer label per line (face i on line i)"
-            )
-    labels = np.array([int(line) for line in lines], dtype=np.int64)
+    labels = _parse_plain(data)
+    if labels is None:
+        labels = _parse_lines(path, data)
     negative = np.flatnonzero(labels < 0)
     if len(negative):
         first = int(negative[0])
