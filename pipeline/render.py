@@ -1,0 +1,805 @@
+"""Headless pictures of a mesh colored by segment: a software z-buffer rasterizer.
+
+No display, OpenGL or VTK: triangles are rasterized in numpy. Every triangle's
+screen bounding box is expanded into candidate pixels (in chunks, to bound
+memory), a barycentric test keeps the pixels whose centers lie inside, and the
+nearest triangle per pixel wins through ``np.maximum.at`` on a packed
+``depth << 32 | face`` key. Depth order is exact per pixel, unlike a painter's
+algorithm, and the result does not depend on the order of the faces.
+
+Shading is flat Lambert with a headlight (a light that moves with the camera,
+slightly above and left of the view direction) plus ambient, lit from both
+sides so open meshes read too. Thin dark lines mark segment boundaries and the
+silhouette.
+
+Projection is orthographic with +Y up; the "front" view looks down -Z. Each
+view fits the mesh's projection into the square image with a margin.
+
+Pillow encodes the PNG and draws captions; files are written atomically.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import io
+import itertools
+import logging
+import numbers
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from PIL import Image, ImageDraw, ImageFont
+
+from meshseg.atomic import write_bytes_atomic
+from meshseg.errors import MeshsegError
+
+logger = logging.getLogger(__name__)
+
+#: Named views as (azimuth, elevation) in degrees. Azimuth turns the camera about +Y
+#: from +Z (front) towards +X; elevation raises it towards +Y.
+VIEWS: dict[str, tuple[float, float]] = {
+    "front": (0.0, 0.0),
+    "back": (180.0, 0.0),
+    "left": (-90.0, 0.0),
+    "right": (90.0, 0.0),
+    "top": (0.0, 90.0),
+    "bottom": (0.0, -90.0),
+    "iso": (45.0, 30.0),
+}
+
+#: Rotations taking each supported "up" axis of a mesh to +Y (rows: new x, y, z).
+UP_AXES: dict[str, np.ndarray] = {
+    "+y": np.eye(3),
+    "-y": np.diag([-1.0, -1.0, 1.0]),
+    "+z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+    "-z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+    "+x": np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+    "-x": np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+}
+
+#: Views used when none are given: front, a 3/4 view, and the back.
+DEFAULT_VIEWS: tuple[str, ...] = ("front", "iso", "back")
+
+#: Well-separated qualitative colors for labels 0..len-1 (Tableau 10 without its gray,
+#: then colors from Kelly's list of maximum contrast). Labels beyond use golden-ratio hues.
+PALETTE: np.ndarray = np.array(
+    [
+        (0x1F, 0x77, 0xB4),  # blue
+        (0xFF, 0x7F, 0x0E),  # orange
+        (0x2C, 0xA0, 0x2C),  # green
+        (0xD6, 0x27, 0x28),  # red
+        (0x94, 0x67, 0xBD),  # purple
+        (0x8C, 0x56, 0x4B),  # brown
+        (0xE3, 0x77, 0xC2),  # pink
+        (0x17, 0xBE, 0xCF),  # cyan
+        (0xF3, 0xC3, 0x00),  # yellow
+        (0x0B, 0x3D, 0x91),  # navy
+        (0xA1, 0xCA, 0xF1),  # light blue
+        (0xF9, 0x93, 0x79),  # salmon
+        (0x00, 0x88, 0x56),  # dark green
+        (0xB3, 0x44, 0x6C),  # raspberry
+        (0xC2, 0xB2, 0x80),  # tan
+        (0x60, 0x4E, 0x97),  # violet
+        (0x8D, 0xB6, 0x00),  # yellow green
+        (0x65, 0x45, 0x22),  # dark brown
+        (0xFF, 0x00, 0xFF),  # magenta
+        (0xBC, 0xBD, 0x22),  # olive
+    ],
+    dtype=np.uint8,
+)
+
+#: Color of negative labels (unlabeled faces).
+UNLABELED_COLOR: tuple[int, int, int] = (170, 170, 170)
+
+_GOLDEN = 0.6180339887498949
+_AMBIENT = 0.28
+_LIGHT = np.array([-0.25, 0.35, 1.0]) / np.linalg.norm([-0.25, 0.35, 1.0])
+_LINE_FACTOR = 0.45
+_INSIDE_EPS = 1e-7
+_DEPTH_LEVELS = 2**31 - 1
+_DEFAULT_CHUNK = 1 << 21
+
+
+# --------------------------------------------------------------------------- colors
+
+
+def _label_color(label: int) -> tuple[int, int, int]:
+    """RGB of one label: palette entry, golden-ratio hue, or gray when negative."""
+    if label < 0:
+        return UNLABELED_COLOR
+    if label < len(PALETTE):
+        r, g, b = PALETTE[label]
+        return int(r), int(g), int(b)
+    step = label - len(PALETTE)
+    hue = (0.11 + step * _GOLDEN) % 1.0
+    sat = (0.85, 0.55, 0.7)[step % 3]
+    val = (0.85, 0.95, 0.65)[(step // 3) % 3]
+    r, g, b = colorsys.hsv_to_rgb(hue, sat, val)
+    return round(r * 255), round(g * 255), round(b * 255)
+
+
+def _as_labels(labels: np.ndarray | Sequence[int], name: str = "labels") -> np.ndarray:
+    """Labels as a 1-D int64 array; MeshsegError when not integral."""
+    arr = np.asarray(labels)
+    if arr.ndim != 1:
+        raise MeshsegError(f"{name} must be a 1-D array of integers, got shape {arr.shape}")
+    if arr.dtype.kind in "iub":
+        return arr.astype(np.int64, copy=False)
+    if arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
+        return arr.astype(np.int64)
+    raise MeshsegError(
+        f"{name} must hold integers (one segment id per face), got dtype {arr.dtype}"
+    )
+
+
+def segment_colors(labels: np.ndarray | Sequence[int]) -> np.ndarray:
+    """Deterministic color of each label.
+
+    The color depends only on the label value: label ``i`` is ``PALETTE[i]`` for
+    the first 20 labels, then golden-ratio hue steps; negative labels are gray.
+
+    Parameters
+    ----------
+    labels : (n,) int
+        Segment id per face (or any integer ids).
+
+    Returns
+    -------
+    colors : (n, 3) uint8
+        RGB per entry of ``labels``.
+    """
+    arr = _as_labels(labels)
+    unique, inverse = np.unique(arr, return_inverse=True)
+    table = np.array([_label_color(int(u)) for u in unique], dtype=np.uint8).reshape(-1, 3)
+    return table[inverse.reshape(-1)]
+
+
+def match_labels(labels: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Renumber ``labels`` so segments overlapping a reference segment take its id.
+
+    Useful before rendering two segmentations of one mesh side by side: matched
+    parts then share a color. The matching maximises the total number of faces
+    shared by matched pairs (Hungarian assignment); unmatched segments get ids
+    above the largest reference id.
+
+    Parameters
+    ----------
+    labels : (n,) int
+        Segmentation to renumber.
+    reference : (n,) int
+        Segmentation whose ids to adopt.
+
+    Returns
+    -------
+    relabeled : (n,) int64
+        Same partition as ``labels`` with new ids.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    ours = _as_labels(labels)
+    ref = _as_labels(reference, "reference")
+    if ours.shape != ref.shape:
+        raise MeshsegError(
+            f"labels has {ours.size} entries but reference has {ref.size}; "
+            "both must label the same faces"
+        )
+    ours_u, ours_i = np.unique(ours, return_inverse=True)
+    ref_u, ref_i = np.unique(ref, return_inverse=True)
+    overlap = np.zeros((ours_u.size, ref_u.size), dtype=np.int64)
+    np.add.at(overlap, (ours_i, ref_i), 1)
+    rows, cols = linear_sum_assignment(overlap, maximize=True)
+    mapping = np.full(ours_u.size, -1, dtype=np.int64)
+    keep = overlap[rows, cols] > 0
+    mapping[rows[keep]] = ref_u[cols[keep]]
+    free = np.flatnonzero(mapping < 0)
+    start = int(max(ref_u.max(initial=-1), -1)) + 1
+    mapping[free] = start + np.arange(free.size)
+    return mapping[ours_i]
+
+
+# --------------------------------------------------------------------------- views
+
+
+def resolve_views(views: str | Sequence[str | tuple[float, float]] | None = None) -> list:
+    """Normalise a view choice into a list of views.
+
+    Parameters
+    ----------
+    views : str, sequence or None
+        ``None`` or ``"default"``: :data:`DEFAULT_VIEWS`; ``"all"``: every named
+        view; a name or comma-separated names (``"front,iso"``); one
+        ``(azimuth, elevation)`` pair in degrees; or a sequence of names and pairs.
+
+    Returns
+    -------
+    views : list of str or (float, float)
+        Validated views, in order.
+    """
+    if views is None or (isinstance(views, str) and views.strip() == "default"):
+        return list(DEFAULT_VIEWS)
+    if isinstance(views, str):
+        if views.strip() == "all":
+            return list(VIEWS)
+        items: list = [v.strip() for v in views.split(",") if v.strip()]
+    elif len(views) == 2 and all(isinstance(x, numbers.Real) for x in views):
+        items = [tuple(views)]  # one (azimuth, elevation) pair
+    else:
+        items = list(views)
+    if not items:
+        raise MeshsegError(f"no views given; choose from {', '.join(VIEWS)}")
+    for item in items:
+        view_rotation(item)
+    return items
+
+
+def view_rotation(view: str | tuple[float, float], up: str = "+y") -> np.ndarray:
+    """World-to-camera rotation of a view.
+
+    Parameters
+    ----------
+    view : str or (float, float)
+        A name in :data:`VIEWS` or ``(azimuth, elevation)`` in degrees.
+    up : str
+        The mesh's up axis, one of :data:`UP_AXES` (``"+y"``, ``"+z"``, ...); it is
+        turned to +Y first, so ``"front"`` looks along -Z after that turn.
+
+    Returns
+    -------
+    rotation : (3, 3) float64
+        Rows are the camera's right, up and towards-viewer axes in world
+        coordinates (camera z points at the viewer).
+    """
+    if isinstance(view, str):
+        if view not in VIEWS:
+            raise MeshsegError(f"unknown view {view!r}; valid views: {', '.join(VIEWS)}")
+        azimuth, elevation = VIEWS[view]
+    else:
+        try:
+            azimuth, elevation = (float(x) for x in view)
+        except (TypeError, ValueError):
+            raise MeshsegError(
+                f"a view is a name ({', '.join(VIEWS)}) or an (azimuth, elevation) pair "
+                f"in degrees, got {view!r}"
+            ) from None
+        if not (np.isfinite(azimuth) and np.isfinite(elevation)):
+            raise MeshsegError(f"view angles must be finite, got {view!r}")
+    if up not in UP_AXES:
+        raise MeshsegError(f"unknown up axis {up!r}; valid: {', '.join(UP_AXES)}")
+    az, el = np.radians(azimuth), np.radians(elevation)
+    toward = np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
+    right = np.array([np.cos(az), 0.0, -np.sin(az)])
+    camera_up = np.cross(toward, right)
+    return np.stack([right, camera_up, toward]) @ UP_AXES[up]
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices as (n, 3) float64 and faces as (m, 3) int64, or MeshsegError."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshsegError(f"vertices must have shape (n, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise MeshsegError(f"faces must have shape (m, 3) (triangles only), got {f.shape}")
+    if f.shape[0] == 0:
+        raise MeshsegError("the mesh has no faces; nothing to render")
+    if f.dtype.kind not in "iu":
+        raise MeshsegError(f"faces must hold integer vertex indices, got dtype {f.dtype}")
+    f = f.astype(np.int64, copy=False)
+    lo, hi = int(f.min()), int(f.max())
+    if lo < 0 or hi >= v.shape[0]:
+        raise MeshsegError(
+            f"faces reference vertex {lo if lo < 0 else hi} but the mesh has {v.shape[0]} vertices"
+        )
+    if not np.all(np.isfinite(v[f])):
+        raise MeshsegError("vertices used by faces contain NaN or infinite coordinates")
+    return v, f
+
+
+def _check_labels(labels: np.ndarray | Sequence[int], n_faces: int) -> np.ndarray:
+    arr = _as_labels(labels)
+    if arr.size != n_faces:
+        raise MeshsegError(
+            f"labels has {arr.size} entries but the mesh has {n_faces} faces; "
+            "pass exactly one label per face"
+        )
+    return arr
+
+
+def _check_size(size: int) -> int:
+    if isinstance(size, bool) or not isinstance(size, int | np.integer) or not 8 <= size <= 8192:
+        raise MeshsegError(f"size must be an integer number of pixels in 8..8192, got {size!r}")
+    return int(size)
+
+
+def _check_margin(margin: float) -> float:
+    if not 0.0 <= margin < 0.5:
+        raise MeshsegError(f"margin must be in [0, 0.5), got {margin!r}")
+    return float(margin)
+
+
+def _check_background(background: Sequence[int]) -> np.ndarray:
+    bg = np.asarray(background)
+    if bg.shape != (3,) or bg.dtype.kind not in "iu" or bg.min() < 0 or bg.max() > 255:
+        raise MeshsegError(f"background must be an (r, g, b) triple of 0..255, got {background!r}")
+    return bg.astype(np.uint8)
+
+
+# --------------------------------------------------------------------------- rasterizer
+
+
+def face_id_image(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    view: str | tuple[float, float] = "front",
+    size: int = 600,
+    up: str = "+y",
+    margin: float = 0.05,
+    chunk_pixels: int = _DEFAULT_CHUNK,
+) -> np.ndarray:
+    """Index of the visible face at every pixel (exact per-pixel z-buffer).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertex positions.
+    faces : (m, 3) int
+        Triangles as vertex indices.
+    view : str or (float, float)
+        View name (see :data:`VIEWS`) or ``(azimuth, elevation)`` in degrees.
+    size : int
+        Width and height of the image in pixels.
+    up : str
+        The mesh's up axis (see :data:`UP_AXES`).
+    margin : float
+        Fraction of the image left empty on each side.
+    chunk_pixels : int
+        Candidate pixels tested per batch; bounds memory (about 100 bytes each).
+
+    Returns
+    -------
+    ids : (size, size) int64
+        Face index seen at each pixel (row 0 at the top), -1 for background.
+    """
+    v, f = _check_mesh(vertices, faces)
+    size = _check_size(size)
+    rotation = view_rotation(view, up)
+    ids, _ = _rasterize(v, f, rotation, size, _check_margin(margin), max(1024, int(chunk_pixels)))
+    return ids
+
+
+def _rasterize(
+    v: np.ndarray, f: np.ndarray, rotation: np.ndarray, size: int, margin: float, chunk: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Face id per pixel and the flat-shading intensity of every face.
+
+    Scanline rasterization, vectorized: each triangle's bounding-box rows become
+    row items, each row item's exact span of covered pixel centers comes from
+    the triangle's three edge functions, and the spans are expanded into pixels
+    in batches of about ``chunk``. Depth is a plane per triangle, quantised to
+    31 bits and packed above the face index so ``np.maximum.at`` keeps the
+    nearest face per pixel (ties go to the higher face index).
+    """
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    cam = v @ rotation.T
+    pts = cam[used]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    extent = float(np.max(hi[:2] - lo[:2]))
+    scale = size * (1.0 - 2.0 * margin) / extent if extent > 0 else 1.0
+    center = (lo[:2] + hi[:2]) / 2.0
+    zscale = _DEPTH_LEVELS / (hi[2] - lo[2]) if hi[2] > lo[2] else 0.0
+    # Screen: x right, y down, in pixels; pixel (row r, column c) has its center at (c+.5, r+.5).
+    sx = (cam[:, 0] - center[0]) * scale + size / 2.0
+    sy = size / 2.0 - (cam[:, 1] - center[1]) * scale
+    sz = (cam[:, 2] - lo[2]) * zscale
+    ax, bx, cx = sx[f[:, 0]], sx[f[:, 1]], sx[f[:, 2]]
+    ay, by, cy = sy[f[:, 0]], sy[f[:, 1]], sy[f[:, 2]]
+    za, zb, zc = sz[f[:, 0]], sz[f[:, 1]], sz[f[:, 2]]
+
+    det = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    valid = np.abs(det) > 1e-12
+    inv = np.where(valid, 1.0 / np.where(valid, det, 1.0), 0.0)
+    # Barycentric weights of b (u) and c (w) as planes over the screen: u = Au x + Bu y + Cu.
+    au, bu = (cy - ay) * inv, -(cx - ax) * inv
+    aw, bw = -(by - ay) * inv, (bx - ax) * inv
+    cu, cw = -(ax * au + ay * bu), -(ax * aw + ay * bw)
+    # The three edge functions (weights of b, c, a) as x-slope, y-slope and constant.
+    edge_x = (au, aw, -(au + aw))
+    edge_y = (bu, bw, -(bu + bw))
+    edge_c = (cu + _INSIDE_EPS, cw + _INSIDE_EPS, 1.0 + _INSIDE_EPS - (cu + cw))
+    dzb, dzc = zb - za, zc - za
+    depth_x = au * dzb + aw * dzc
+    depth_y = bu * dzb + bw * dzc
+    depth_c = za + cu * dzb + cw * dzc
+
+    xmin = np.ceil(np.minimum(np.minimum(ax, bx), cx) - 0.5).astype(np.int64)
+    xmax = np.floor(np.maximum(np.maximum(ax, bx), cx) - 0.5).astype(np.int64)
+    ymin = np.ceil(np.minimum(np.minimum(ay, by), cy) - 0.5).astype(np.int64)
+    ymax = np.floor(np.maximum(np.maximum(ay, by), cy) - 0.5).astype(np.int64)
+    xmin, ymin = np.maximum(xmin, 0), np.maximum(ymin, 0)
+    xmax, ymax = np.minimum(xmax, size - 1), np.minimum(ymax, size - 1)
+    live = valid & (xmax >= xmin) & (ymax >= ymin)
+    face = np.flatnonzero(live)
+    rows = ymax[face] - ymin[face] + 1
+
+    zbuf = np.full(size * size, -1, dtype=np.int64)
+    cum = np.cumsum(rows)
+    total_rows = int(cum[-1]) if cum.size else 0
+    row_budget = max(1, chunk // 2)
+    cuts = np.searchsorted(cum, np.arange(row_budget, total_rows, row_budget), side="right")
+    bounds = np.unique(np.concatenate([[0], cuts, [face.size]]))
+    candidates = 0
+    for s, e in itertools.pairwise(bounds):
+        rf, ry, start, count = _row_spans(
+            face[s:e], rows[s:e], ymin, xmin, xmax, edge_x, edge_y, edge_c
+        )
+        row_depth = depth_y[rf] * (ry + 0.5) + depth_c[rf] + depth_x[rf] * (start + 0.5)
+        candidates += _fill_spans(rf, ry * size + start, count, row_depth, depth_x[rf], chunk, zbuf)
+    logger.debug("rasterized %d faces: %d rows, %d pixels", len(f), total_rows, candidates)
+
+    ids = np.where(zbuf >= 0, zbuf & 0xFFFFFFFF, -1).reshape(size, size)
+    # Flat two-sided Lambert shading with a headlight, from camera-space normals.
+    normal = np.cross(cam[f[:, 1]] - cam[f[:, 0]], cam[f[:, 2]] - cam[f[:, 0]])
+    length = np.linalg.norm(normal, axis=1)
+    lambert = np.abs(normal @ _LIGHT) / np.where(length > 0, length, 1.0)
+    intensity = _AMBIENT + (1.0 - _AMBIENT) * np.clip(lambert, 0.0, 1.0)
+    return ids, intensity
+
+
+def _row_spans(
+    face: np.ndarray,
+    rows: np.ndarray,
+    ymin: np.ndarray,
+    xmin: np.ndarray,
+    xmax: np.ndarray,
+    edge_x: tuple[np.ndarray, np.ndarray, np.ndarray],
+    edge_y: tuple[np.ndarray, np.ndarray, np.ndarray],
+    edge_c: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Covered pixel span of every bounding-box row of some triangles.
+
+    Returns the face, row, first column and pixel count of each non-empty span.
+    """
+    rf = np.repeat(face, rows)
+    first = np.cumsum(rows) - rows
+    ry = np.repeat(ymin[face] - first, rows) + np.arange(rf.size)
+    yc = ry + 0.5
+    left = np.full(rf.size, -np.inf)
+    right = np.full(rf.size, np.inf)
+    blocked = np.zeros(rf.size, dtype=bool)
+    # Edge i at this row: slope * x + offset >= 0 (offset includes the tolerance).
+    for i in range(3):
+        slope = edge_x[i][rf]
+        offset = edge_y[i][rf] * yc + edge_c[i][rf]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross_at = -offset / slope
+        np.maximum(left, cross_at, out=left, where=slope > 0)
+        np.minimum(right, cross_at, out=right, where=slope < 0)
+        blocked |= (slope == 0) & (offset < 0)
+    start = np.maximum(np.ceil(left - 0.5), xmin[rf]).astype(np.int64)
+    stop = np.minimum(np.floor(right - 0.5), xmax[rf]).astype(np.int64)
+    count = np.where(blocked, 0, stop - start + 1)
+    keep = count > 0
+    return rf[keep], ry[keep], start[keep], count[keep]
+
+
+def _fill_spans(
+    face: np.ndarray,
+    pixel0: np.ndarray,
+    count: np.ndarray,
+    depth0: np.ndarray,
+    depth_step: np.ndarray,
+    chunk: int,
+    zbuf: np.ndarray,
+) -> int:
+    """Expand spans into pixels (batches of about ``chunk``) and merge them into ``zbuf``.
+
+    Returns the number of pixels written.
+    """
+    cum = np.cumsum(count)
+    total = int(cum[-1]) if cum.size else 0
+    cuts = np.searchsorted(cum, np.arange(chunk, total, chunk), side="right")
+    bounds = np.unique(np.concatenate([[0], cuts, [count.size]]))
+    for s, e in itertools.pairwise(bounds):
+        n = count[s:e]
+        first = np.cumsum(n) - n
+        step = np.arange(int(n.sum()), dtype=np.int64) - np.repeat(first, n)
+        depth = np.repeat(depth0[s:e], n) + np.repeat(depth_step[s:e], n) * step
+        key = (np.clip(depth, 0, _DEPTH_LEVELS).astype(np.int64) << 32) | np.repeat(face[s:e], n)
+        np.maximum.at(zbuf, np.repeat(pixel0[s:e], n) + step, key)
+    return total
+
+
+def _compose(
+    ids: np.ndarray,
+    face_rgb: np.ndarray,
+    intensity: np.ndarray,
+    key: np.ndarray,
+    background: np.ndarray,
+    lines: bool,
+) -> np.ndarray:
+    """Shade visible faces, draw boundary and silhouette lines, fill the background."""
+    n = len(face_rgb)
+    # Color table: row 0 background, rows 1..n lit faces, rows n+1.. the same faces darkened.
+    lit = face_rgb.astype(np.float64) * intensity[:, None]
+    table = np.empty((2 * n + 1, 3), dtype=np.uint8)
+    table[0] = background
+    table[1 : n + 1] = np.clip(np.rint(lit), 0, 255)
+    table[n + 1 :] = np.clip(np.rint(lit * _LINE_FACTOR), 0, 255)
+    index = ids + 1
+    if lines:
+        fg = ids >= 0
+        seg = np.where(fg, key[np.maximum(ids, 0)], -1)
+        line = np.zeros_like(fg)
+        # One-pixel segment boundaries: mark the pixel whose right/lower neighbour differs.
+        line[:, :-1] = (seg[:, :-1] != seg[:, 1:]) & fg[:, 1:]
+        line[:-1, :] |= (seg[:-1, :] != seg[1:, :]) & fg[1:, :]
+        # Silhouette: foreground pixels touching the background (or the image border).
+        pad = np.pad(fg, 1, constant_values=False)
+        line |= ~(pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:])
+        line &= fg
+        index = index + line * n
+    return table[index]
+
+
+# --------------------------------------------------------------------------- public renderers
+
+
+def render_face_colors(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    face_colors: np.ndarray,
+    view: str | tuple[float, float] = "front",
+    size: int = 600,
+    background: Sequence[int] = (255, 255, 255),
+    lines: bool = True,
+    up: str = "+y",
+    margin: float = 0.05,
+) -> np.ndarray:
+    """Render one view of a mesh with a given color per face.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertex positions (+Y up).
+    faces : (m, 3) int
+        Triangles.
+    face_colors : (m, 3) uint8
+        Unshaded RGB per face; faces of different colors get a dark line between them.
+    view : str or (float, float)
+        View name (see :data:`VIEWS`) or ``(azimuth, elevation)`` in degrees.
+    size : int
+        Image width and height in pixels.
+    background : (3,) int
+        Background RGB.
+    lines : bool
+        Darken color boundaries and the silhouette.
+    up : str
+        The mesh's up axis (see :data:`UP_AXES`).
+    margin : float
+        Fraction of the image left empty on each side.
+
+    Returns
+    -------
+    image : (size, size, 3) uint8
+        The picture, row 0 at the top.
+    """
+    v, f = _check_mesh(vertices, faces)
+    size = _check_size(size)
+    bg = _check_background(background)
+    colors = np.asarray(face_colors)
+    if colors.shape != (len(f), 3):
+        raise MeshsegError(
+            f"face_colors must have shape ({len(f)}, 3), one RGB per face, got {colors.shape}"
+        )
+    colors = np.clip(colors, 0, 255).astype(np.uint8)
+    key = (
+        (colors[:, 0].astype(np.int64) << 16) | (colors[:, 1].astype(np.int64) << 8) | colors[:, 2]
+    )
+    rotation = view_rotation(view, up)
+    ids, intensity = _rasterize(v, f, rotation, size, _check_margin(margin), _DEFAULT_CHUNK)
+    return _compose(ids, colors, intensity, key, bg, lines)
+
+
+def render_labels(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray | Sequence[int],
+    views: str | Sequence[str | tuple[float, float]] | None = DEFAULT_VIEWS,
+    size: int = 600,
+    background: Sequence[int] = (255, 255, 255),
+    lines: bool = True,
+    up: str = "+y",
+    margin: float = 0.05,
+) -> np.ndarray:
+    """Render a segmentation: views side by side, each face in its segment's color.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertex positions (+Y up).
+    faces : (m, 3) int
+        Triangles.
+    labels : (m,) int
+        Segment id per face; colors come from :func:`segment_colors`.
+    views : str, sequence or None
+        Views to draw, left to right (see :func:`resolve_views`).
+    size : int
+        Width and height of each view in pixels.
+    background : (3,) int
+        Background RGB.
+    lines : bool
+        Darken segment boundaries and the silhouette.
+    up : str
+        The mesh's up axis (see :data:`UP_AXES`); ``"+z"`` for Z-up meshes.
+    margin : float
+        Fraction of each view left empty on each side.
+
+    Returns
+    -------
+    image : (size, size * len(views), 3) uint8
+        The views side by side.
+    """
+    v, f = _check_mesh(vertices, faces)
+    lab = _check_labels(labels, len(f))
+    size = _check_size(size)
+    bg = _check_background(background)
+    margin = _check_margin(margin)
+    rotations = [view_rotation(view, up) for view in resolve_views(views)]
+    colors = segment_colors(lab)
+    images = []
+    for rotation in rotations:
+        ids, intensity = _rasterize(v, f, rotation, size, margin, _DEFAULT_CHUNK)
+        images.append(_compose(ids, colors, intensity, lab, bg, lines))
+    return np.concatenate(images, axis=1)
+
+
+def render_mesh_labels(
+    mesh: trimesh.Trimesh,
+    labels: np.ndarray | Sequence[int],
+    views: str | Sequence[str | tuple[float, float]] | None = DEFAULT_VIEWS,
+    size: int = 600,
+    **kwargs: object,
+) -> np.ndarray:
+    """:func:`render_labels` for a :class:`trimesh.Trimesh`.
+
+    Returns
+    -------
+    image : (size, size * len(views), 3) uint8
+    """
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise MeshsegError(f"expected a trimesh.Trimesh, got {type(mesh).__name__}")
+    return render_labels(mesh.vertices, mesh.faces, labels, views=views, size=size, **kwargs)
+
+
+# --------------------------------------------------------------------------- sheets and files
+
+
+_ASCII_PUNCTUATION = str.maketrans({"—": "-", "–": "-", "‘": "'", "’": "'", "“": '"', "”": '"'})
+
+
+def _font(size: int) -> tuple[ImageFont.FreeTypeFont | ImageFont.ImageFont, bool]:
+    """Caption font and whether it needs ASCII punctuation.
+
+    DejaVu Sans when the system has it (it has the em dash); else Pillow's
+    built-in font, scalable when Pillow has FreeType, whose glyphs stop at Latin-1.
+    """
+    try:
+        return ImageFont.truetype("DejaVuSans.ttf", size), False
+    except OSError:
+        pass
+    try:
+        return ImageFont.load_default(size=size), True
+    except (TypeError, ImportError, OSError):  # Pillow without FreeType: fixed bitmap font
+        return ImageFont.load_default(), True
+
+
+def _check_image(image: np.ndarray, what: str) -> np.ndarray:
+    arr = np.asarray(image)
+    if arr.dtype != np.uint8 or not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] in (3, 4))):
+        raise MeshsegError(
+            f"{what} must be a uint8 array of shape (H, W), (H, W, 3) or (H, W, 4), "
+            f"got {arr.dtype} {arr.shape}"
+        )
+    return arr
+
+
+def contact_sheet(
+    rows: Sequence[Sequence[np.ndarray]],
+    captions: Sequence[str],
+    background: Sequence[int] = (255, 255, 255),
+    gap: int = 8,
+    font_size: int | None = None,
+) -> np.ndarray:
+    """Stack rows of images, each row with a caption line above it.
+
+    Parameters
+    ----------
+    rows : list of list of (H, W, 3) uint8
+        Images of each row, placed side by side with ``gap`` pixels between.
+    captions : list of str
+        One caption per row, e.g. ``"mesh 1 — ours 1-RI 0.12 | human"``.
+    background : (3,) int
+        Color of the gaps, padding and caption strips.
+    gap : int
+        Pixels between images and around rows.
+    font_size : int or None
+        Caption font size; default scales with the tallest image.
+
+    Returns
+    -------
+    sheet : (H, W, 3) uint8
+        All rows stacked, left-aligned, padded to the widest row.
+    """
+    bg = _check_background(background)
+    if len(rows) != len(captions):
+        raise MeshsegError(f"contact_sheet got {len(rows)} rows but {len(captions)} captions")
+    if not rows:
+        raise MeshsegError("contact_sheet needs at least one row")
+    checked: list[list[np.ndarray]] = []
+    for r, row in enumerate(rows):
+        if len(row) == 0:
+            raise MeshsegError(f"row {r} of the contact sheet has no images")
+        imgs = []
+        for i, img in enumerate(row):
+            arr = _check_image(img, f"image {i} of row {r}")
+            if arr.ndim == 2:
+                arr = np.repeat(arr[..., None], 3, axis=2)
+            imgs.append(arr[..., :3])
+        checked.append(imgs)
+    tallest = max(img.shape[0] for row in checked for img in row)
+    fsize = font_size or max(12, min(40, tallest // 22))
+    font, ascii_only = _font(fsize)
+    strip = fsize + gap + gap // 2
+    widths = [sum(img.shape[1] for img in row) + gap * (len(row) + 1) for row in checked]
+    heights = [max(img.shape[0] for img in row) + strip for row in checked]
+    sheet = np.empty((sum(heights) + gap, max(widths), 3), dtype=np.uint8)
+    sheet[...] = bg
+    top = 0
+    offsets = []
+    for row, height in zip(checked, heights, strict=True):
+        x = gap
+        for img in row:
+            h, w = img.shape[:2]
+            sheet[top + strip : top + strip + h, x : x + w] = img
+            x += w + gap
+        offsets.append(top)
+        top += height
+    pil = Image.fromarray(sheet)
+    draw = ImageDraw.Draw(pil)
+    ink = (0, 0, 0) if int(bg.astype(int).sum()) > 384 else (255, 255, 255)
+    for caption, y in zip(captions, offsets, strict=True):
+        text = str(caption).translate(_ASCII_PUNCTUATION) if ascii_only else str(caption)
+        draw.text((gap, y + gap), text, fill=ink, font=font)
+    return np.asarray(pil)
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W), (H, W, 3) or (H, W, 4) uint8 image."""
+    arr = _check_image(image, "image")
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(arr)).save(buffer, format="PNG", optimize=False)
+    return buffer.getvalue()
+
+
+def save_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
+    """Write an image as PNG, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Destination; its folder must exist.
+    image : (H, W, 3) uint8
+        Picture from :func:`render_labels` or :func:`contact_sheet`.
+    """
+    target = Path(path)
+    if not target.parent.is_dir():
+        raise MeshsegError(f"cannot write {target}: folder {target.parent} does not exist")
+    write_bytes_atomic(target, encode_png(image))
+    logger.info("wrote %s", target)
