@@ -1,0 +1,290 @@
+"""The ``meshseg`` command line.
+
+Every user error (bad file, bad config, bad parameter) ends the program with
+a one-line message per problem and a non-zero exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
+from .errors import MeshsegError, PluginError
+from .mesh_io import (
+    colored_ply,
+    json_text,
+    load_mesh,
+    package_versions,
+    png_bytes,
+    seg_text,
+    write_files_atomic,
+)
+from .registry import default_registry
+from .runner import Pipeline, RunHooks
+
+log = logging.getLogger("meshseg")
+
+
+class TerminalProgress(RunHooks):
+    """One line per stage on stderr, and a live component counter on a terminal."""
+
+    def __init__(self, stream=None, total: int = 0) -> None:
+        self.stream = stream or sys.stderr
+        self.total = total
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def after_stage(self, index: int, stage, faces: int, seconds: float) -> None:
+        width = len(str(self.total))
+        self.stream.write(
+            f"[{index + 1:>{width}}/{self.total}] {stage.name:<10} {faces:>9} faces "
+            f"{seconds:8.3f} s\n"
+        )
+        self.stream.flush()
+
+    def on_component(self, done: int, total: int) -> None:
+        if self.tty and total > 1:
+            filled = int(30 * done / total)
+            bar = "#" * filled + "-" * (30 - filled)
+            end = "\n" if done == total else ""
+            self.stream.write(f"\r  components [{bar}] {done}/{total}{end}")
+            self.stream.flush()
+
+
+def _add_config_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "-c",
+        "--config",
+        default="default",
+        help=f"YAML config file or shipped config name ({', '.join(shipped_configs())}); "
+        "default: default",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="STAGE.PARAM=VALUE",
+        help="override a config value, e.g. --set embed.k=6 (repeatable)",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    extra = list(args.overrides)
+    if getattr(args, "k", None) is not None:
+        extra += k_override(args.k)
+    if args.seed is not None:
+        extra.append(f"seed={args.seed}")
+    return extra
+
+
+def cmd_segment(args: argparse.Namespace) -> int:
+    """Segment one mesh and write <stem>.seg, <stem>.ply, <stem>.json (and .png)."""
+    if args.example and args.mesh:
+        raise MeshsegError("give a MESH or --example, not both")
+    if not args.example and not args.mesh:
+        raise MeshsegError("give a MESH file to segment, or --example for the shipped mesh")
+    mesh_path = EXAMPLE_MESH if args.example else Path(args.mesh)
+    spec = resolve_config(args.config, _overrides(args))
+    start = time.perf_counter()
+    mesh = load_mesh(mesh_path)
+    read_seconds = time.perf_counter() - start
+    outdir = Path(args.outdir) if args.outdir else mesh_path.parent
+    if outdir.exists() and not outdir.is_dir():
+        raise MeshsegError(f"output folder {str(outdir)!r} is a file; give a folder with -o")
+    if not args.quiet:
+        sys.stderr.write(f"meshseg: {mesh_path.name}: {len(mesh.faces)} faces\n")
+    pipeline = Pipeline.from_spec(spec)
+    hooks = RunHooks() if args.quiet else TerminalProgress(total=len(pipeline.stages))
+    result = pipeline.run(mesh, hooks=hooks)
+    tick = time.perf_counter()
+    stem = mesh_path.stem
+    report = dict(result.report)
+    report["mesh"] = str(mesh_path)
+    report["read_seconds"] = round(read_seconds, 4)
+    report["versions"] = package_versions()
+    files: dict[Path, bytes | str] = {
+        outdir / f"{stem}.seg": seg_text(result.labels),
+        outdir / f"{stem}.ply": colored_ply(mesh, result.labels),
+    }
+    if args.render:
+        from .render import render_mesh_labels
+
+        files[outdir / f"{stem}.png"] = png_bytes(render_mesh_labels(mesh, result.labels))
+    report["write_seconds"] = round(time.perf_counter() - tick, 4)
+    report["total_seconds"] = round(time.perf_counter() - start, 4)
+    files[outdir / f"{stem}.json"] = json_text(report)
+    written = write_files_atomic(files)
+    if not args.quiet:
+        names = ", ".join(p.name for p in written)
+        sys.stderr.write(
+            f"meshseg: {result.k} segments in {report['total_seconds']:.2f} s; "
+            f"wrote {names} to {outdir}\n"
+        )
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Check a config without running it."""
+    spec = resolve_config(args.config, _overrides(args))
+    names = " -> ".join(s.name for s in spec.stages)
+    print(f"{config_path(args.config) if not Path(args.config).is_file() else args.config}: ok")
+    print(f"  seed {spec.seed}; stages: {names}")
+    return 0
+
+
+def cmd_stages(args: argparse.Namespace) -> int:
+    """List registered stages with their parameters."""
+    for name in default_registry.names():
+        source = default_registry.source(name)
+        try:
+            cls = default_registry.get(name)
+        except PluginError as exc:
+            print(f"{name}  [{source.package}]  (failed to load: {exc})")
+            continue
+        print(f"{name}  [{source.package}]  {cls.summary()}")
+        scope = "per component" if cls.scope == "component" else "whole mesh"
+        needs = ", ".join(cls.requires) or "-"
+        gives = ", ".join(cls.provides) or "-"
+        print(f"    runs on: {scope}; requires: {needs}; provides: {gives}")
+        for pname, param in cls.params.items():
+            default = param.default
+            shown = json.dumps(default) if not isinstance(default, str) else default
+            print(f"    {pname} = {shown}  ({param.describe()})")
+            print(f"        {param.doc}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Score a segmentation against one or more ground truths."""
+    from .metrics import score_many
+    from .segfile import read_seg
+
+    mesh = load_mesh(args.mesh) if not args.raw_mesh else _load_raw(args.mesh)
+    n = len(mesh.faces)
+    pred = read_seg(args.pred, n)
+    gts = [read_seg(path, n) for path in args.gt]
+    scores = score_many(mesh, pred, gts)
+    keys = ("RI", "HD", "Rm", "Rf", "GCE", "LCE", "CD")
+    if args.json:
+        print(json.dumps({k: _json_number(scores[k]) for k in keys}))
+    else:
+        print(f"{Path(args.pred).name} vs {len(gts)} ground truth(s) on {n} faces")
+        for key in keys:
+            label = "1-RI" if key == "RI" else key
+            value = scores[key]
+            print(f"  {label:<5} {'undefined' if math.isnan(value) else f'{value:.4f}'}")
+    return 0
+
+
+def _json_number(value: float) -> float | None:
+    return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
+
+
+def _load_raw(path: str):
+    import trimesh
+
+    from .mesh_io import validate_mesh
+
+    mesh = trimesh.load(path, force="mesh", process=False)
+    return validate_mesh(mesh, path)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """Draw a mesh colored by the labels in a .seg file."""
+    from .render import render_mesh_labels
+    from .segfile import read_seg
+
+    mesh = load_mesh(args.mesh)
+    labels = read_seg(args.labels, len(mesh.faces))
+    views = tuple(args.view) if args.view else ("front", "iso", "back")
+    image = render_mesh_labels(mesh, labels, views=views, size=args.size)
+    write_files_atomic({Path(args.output): png_bytes(image)})
+    print(f"wrote {args.output}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``meshseg`` command."""
+    parser = argparse.ArgumentParser(
+        prog="meshseg",
+        description="Spectral segmentation of triangle meshes (Liu & Zhang 2004).",
+    )
+    parser.add_argument("--version", action="version", version=f"meshseg {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    seg = sub.add_parser("segment", help="segment a mesh", description=cmd_segment.__doc__)
+    seg.add_argument("mesh", nargs="?", help="mesh file (OFF, OBJ, PLY, STL, GLB)")
+    seg.add_argument("--example", action="store_true", help="segment the mesh shipped with meshseg")
+    seg.add_argument("-o", "--outdir", help="output folder (default: beside the mesh)")
+    seg.add_argument("--k", type=int, default=None, help="number of segments (sets embed.k)")
+    seg.add_argument("--render", action="store_true", help="also write <stem>.png")
+    seg.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    _add_config_args(seg)
+    seg.set_defaults(func=cmd_segment)
+
+    val = sub.add_parser("validate", help="check a config", description=cmd_validate.__doc__)
+    val.add_argument("config", help="YAML config file or shipped config name")
+    val.add_argument("--set", dest="overrides", action="append", default=[])
+    val.add_argument("--seed", type=int, default=None)
+    val.set_defaults(func=cmd_validate)
+
+    stg = sub.add_parser("stages", help="list registered stages", description=cmd_stages.__doc__)
+    stg.set_defaults(func=cmd_stages)
+
+    ev = sub.add_parser("eval", help="score a segmentation", description=cmd_eval.__doc__)
+    ev.add_argument("pred", help="our .seg file")
+    ev.add_argument("gt", nargs="+", help="ground-truth .seg file(s)")
+    ev.add_argument("--mesh", required=True, help="the mesh the labels refer to")
+    ev.add_argument("--json", action="store_true", help="print the scores as one JSON object")
+    ev.add_argument(
+        "--raw-mesh", action="store_true", help="do not merge duplicate vertices of the mesh"
+    )
+    ev.set_defaults(func=cmd_eval)
+
+    ren = sub.add_parser("render", help="draw a segmentation", description=cmd_render.__doc__)
+    ren.add_argument("mesh")
+    ren.add_argument("labels", help=".seg file with one label per face")
+    ren.add_argument("-o", "--output", required=True, help="PNG file to write")
+    ren.add_argument("--view", action="append", help="view name (repeatable), e.g. front, iso")
+    ren.add_argument("--size", type=int, default=600, help="pixels per view")
+    ren.set_defaults(func=cmd_render)
+
+    try:
+        from .benchmark import add_benchmark_parser
+    except ImportError:  # the benchmark module is optional while it is being written
+        pass
+    else:
+        add_benchmark_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except MeshsegError as exc:
+        sys.stderr.write(f"meshseg: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("meshseg: interrupted; no output was written\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
