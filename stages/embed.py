@@ -102,38 +102,45 @@ def normalize_rows(vectors: np.ndarray) -> np.ndarray:
     return vectors / np.where(norms > 0, norms, 1.0)
 
 
-def choose_k(curve: np.ndarray, jump: float, k_min: int = 2) -> int:
+def choose_k(curve: np.ndarray, jump: float, k_min: int = 2) -> tuple[int, np.ndarray]:
     """The paper's stopping rule on a min-max affinity curve.
+
+    Representatives are added in min-max order; the count stops where the
+    next one would sharply raise the maximum affinity to those already
+    chosen. The rise is measured as the fall of ``-log W`` (a distance for
+    every kernel offered), so it does not depend on the kernel's scale.
 
     Parameters
     ----------
     curve : (m,) float
         ``curve[j]`` is the maximum affinity of representative ``j`` to the
-        ones before it (``curve[0]`` unused).
+        ones before it (``curve[0]`` unused, ``curve[1]`` the first pair's).
     jump : float
-        A rise of the curve, relative to its range ``[curve[1], 1]``, larger
-        than this stops the count.
+        Smallest ratio ``-log W_j / -log W_{j+1}`` that counts as a sharp rise.
     k_min : int
-        Smallest number of segments returned.
+        Returned when no rise reaches ``jump``, and the smallest count considered.
 
     Returns
     -------
-    int
-        Number of representatives kept: the count just before the first
-        jump above ``jump``, or before the largest rise when none is.
+    k : int
+        Number of representatives before the sharpest rise.
+    ratios : (m - 2,) float
+        ``ratios[i]`` is the fall ratio going from ``i + 2`` to ``i + 3``
+        representatives.
     """
-    values = np.asarray(curve, dtype=np.float64)[1:]
-    if len(values) < 2:
-        return max(1, len(values) + 1 if len(values) else 1)
-    low = values[0]
-    span = max(1.0 - low, 1e-12)
-    scaled = (values - low) / span
-    rises = np.diff(scaled)  # rises[j]: going from j+2 to j+3 representatives
+    values = np.clip(np.asarray(curve, dtype=np.float64)[1:], 1e-300, 1.0 - 1e-12)
+    dist = -np.log(values)
+    if len(dist) < 2:
+        return max(1, min(k_min, len(dist) + 1)), np.zeros(0)
+    ratios = dist[:-1] / np.maximum(dist[1:], 1e-300)
     first = max(0, k_min - 2)
-    candidates = np.flatnonzero(rises[first:] > jump)
-    if len(candidates):
-        return int(candidates[0] + first + 2)
-    return int(np.argmax(rises[first:]) + first + 2)
+    considered = ratios[first:]
+    if len(considered) == 0:
+        return k_min, ratios
+    best = int(np.argmax(considered))
+    if considered[best] < jump:
+        return k_min, ratios
+    return best + first + 2, ratios
 
 
 def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
@@ -189,12 +196,10 @@ class EmbedStage(Stage):
         "k_min": Param(int, 2, "smallest k the automatic heuristic returns", low=1, high=64),
         "jump": Param(
             float,
-            0.15,
-            "automatic k: a rise of the min-max affinity curve (relative to its range) above "
-            "this stops adding segments",
-            low=0.0,
-            high=1.0,
-            low_open=True,
+            3.0,
+            "automatic k: smallest fall ratio of -log(max affinity) between consecutive "
+            "representatives that counts as the sharp rise where counting stops",
+            low=1.0,
         ),
     }
 
@@ -205,9 +210,11 @@ class EmbedStage(Stage):
         n = affinity.shape[0]
         if self.k == "auto":
             curve = auto_k_curve(affinity, self.k_max)
-            k = min(choose_k(curve, self.jump, self.k_min), n)
+            k, ratios = choose_k(curve, self.jump, self.k_min)
+            k = min(k, n)
             state.notes["k_auto"] = k
             state.notes["affinity_curve"] = [round(float(v), 6) for v in curve[1:]]
+            state.notes["jump_ratios"] = [round(float(v), 4) for v in ratios]
         else:
             k = int(self.k)
             if state.component is not None and state.component.count > 1:
