@@ -146,7 +146,9 @@ def choose_k(curve: np.ndarray, jump: float, k_min: int = 2) -> tuple[int, np.nd
 def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
     """Split ``k`` segments among components in proportion to their area.
 
-    Every component gets at least one; the largest remainders get the rest.
+    Each component gets its share ``k * fraction`` rounded by largest
+    remainder, and at least one segment (so the total exceeds ``k`` only
+    when there are more components than ``k``).
 
     Parameters
     ----------
@@ -161,13 +163,18 @@ def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
     count = len(fractions)
     if k <= count:
         return np.ones(count, dtype=np.int64)
-    extra = k - count
-    raw = np.asarray(fractions, dtype=np.float64) * extra
-    alloc = np.floor(raw).astype(np.int64)
-    remainder = raw - alloc
+    raw = np.asarray(fractions, dtype=np.float64) * k
+    alloc = np.maximum(np.floor(raw).astype(np.int64), 1)
+    remainder = raw - np.floor(raw)
     order = np.lexsort((np.arange(count), -remainder))
-    alloc[order[: extra - int(alloc.sum())]] += 1
-    return alloc + 1
+    i = 0
+    while alloc.sum() < k:
+        alloc[order[i % count]] += 1
+        i += 1
+    for j in order[::-1]:
+        while alloc.sum() > k and alloc[j] > 1:
+            alloc[j] -= 1
+    return alloc
 
 
 def auto_k_curve(affinity: np.ndarray, k_max: int) -> np.ndarray:

@@ -1,0 +1,165 @@
+"""Stage registry: entry-point discovery, lazy import, clear failures."""
+
+from __future__ import annotations
+
+import importlib.metadata as metadata
+import sys
+import types
+
+import pytest
+
+import meshseg.registry as registry_module
+from meshseg import Param, Stage
+from meshseg.config import config_from_data
+from meshseg.errors import ConfigError, PluginError
+from meshseg.registry import Registry, default_registry
+
+
+class Dummy(Stage):
+    """A stage for registry tests."""
+
+    requires = ("labels",)
+    provides = ("labels",)
+    params = {"rounds": Param(int, 1, "rounds", low=1)}
+
+    def run(self, state):
+        return state
+
+
+class FakeDist:
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+
+def fake_entry_point(name: str, value: str, dist: str) -> metadata.EntryPoint:
+    ep = metadata.EntryPoint(name, value, registry_module.ENTRY_POINT_GROUP)
+    object.__setattr__(ep, "dist", FakeDist(dist))
+    return ep
+
+
+@pytest.fixture
+def plugin_module(monkeypatch: pytest.MonkeyPatch) -> str:
+    module = types.ModuleType("fake_meshseg_plugin")
+    module.Dummy = Dummy
+    monkeypatch.setitem(sys.modules, "fake_meshseg_plugin", module)
+    return "fake_meshseg_plugin"
+
+
+def test_builtin_stages_come_through_entry_points() -> None:
+    names = default_registry.names()
+    for name in ("simplify", "distance", "affinity", "embed", "seed", "kmeans", "project"):
+        assert name in names
+        assert default_registry.source(name).package == "meshseg"
+        assert issubclass(default_registry.get(name), Stage)
+
+
+def test_plugin_found_through_entry_points(
+    monkeypatch: pytest.MonkeyPatch, plugin_module: str
+) -> None:
+    eps = [
+        fake_entry_point("dummy", f"{plugin_module}:Dummy", "dummy-plugin"),
+        fake_entry_point("broken", "missing_module_for_test:Stage", "broken-plugin"),
+    ]
+    monkeypatch.setattr(registry_module.metadata, "entry_points", lambda group: eps)
+    reg = Registry()
+    assert reg.names() == ["broken", "dummy"]  # listing imports nothing
+    assert reg.get("dummy") is Dummy
+    assert reg.source("dummy").package == "dummy-plugin"
+    with pytest.raises(PluginError) as info:
+        reg.get("broken")
+    assert str(info.value) == (
+        "stage 'broken' from package broken-plugin failed: cannot import module "
+        "'missing_module_for_test' for stage 'missing_module_for_test:Stage': "
+        "ModuleNotFoundError: No module named 'missing_module_for_test'"
+    )
+
+
+def test_broken_plugin_only_fails_the_config_that_uses_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    reg = Registry(entry_points=False)
+    for name in ("distance", "affinity", "embed", "seed", "kmeans"):
+        reg.register(name, default_registry.get(name))
+    reg._sources["broken"] = registry_module.StageSource(
+        "broken", "missing_module_for_test:Stage", "broken-plugin"
+    )
+    good = {"stages": ["distance", "affinity", "embed", "seed", "kmeans"]}
+    assert len(config_from_data(good, registry=reg).stages) == 5
+    with pytest.raises(ConfigError) as info:
+        config_from_data({"stages": [*good["stages"], "broken"]}, registry=reg)
+    (problem,) = info.value.problems
+    assert problem.path == "stages[5]"
+    assert problem.message.startswith("stage 'broken' from package broken-plugin failed")
+
+
+def test_two_packages_claiming_one_name(monkeypatch: pytest.MonkeyPatch, plugin_module) -> None:
+    eps = [
+        fake_entry_point("dummy", f"{plugin_module}:Dummy", "first-plugin"),
+        fake_entry_point("dummy", "other_module:Other", "second-plugin"),
+    ]
+    monkeypatch.setattr(registry_module.metadata, "entry_points", lambda group: eps)
+    with pytest.raises(PluginError) as info:
+        Registry().get("dummy")
+    assert str(info.value) == (
+        "stage 'dummy' is registered by more than one package: first-plugin "
+        f"({plugin_module}:Dummy), second-plugin (other_module:Other)"
+    )
+
+
+def test_second_registration_names_both_places() -> None:
+    reg = Registry(entry_points=False)
+    reg.register("dummy", Dummy)
+    reg.register("dummy", Dummy)  # the same class again is harmless
+
+    class Other(Dummy):
+        pass
+
+    with pytest.raises(PluginError) as info:
+        reg.register("dummy", Other)
+    assert "already registered" in str(info.value)
+    assert f"{__name__}:Dummy" in str(info.value)
+    assert "Other" in str(info.value)
+
+
+def test_unknown_stage_lists_registered_names() -> None:
+    reg = Registry(entry_points=False)
+    reg.register("dummy", Dummy)
+    with pytest.raises(PluginError) as info:
+        reg.get("dumy")
+    assert str(info.value) == "unknown stage 'dumy'; did you mean 'dummy'? (registered: dummy)"
+
+
+@pytest.mark.parametrize(
+    ("reference", "message"),
+    [
+        ("nocolon", "'nocolon' is not a valid stage reference"),
+        ("a:b:c", "'a:b:c' is not a valid stage reference"),
+        ("meshseg.stages.kmeans:Missing", "module 'meshseg.stages.kmeans' has no attribute"),
+    ],
+)
+def test_bad_module_references(reference: str, message: str) -> None:
+    with pytest.raises(PluginError) as info:
+        registry_module._import_target(reference)
+    assert message in str(info.value)
+
+
+def test_stage_declarations_are_checked_when_the_class_is_made() -> None:
+    with pytest.raises(TypeError, match="unknown state field 'labelz'"):
+
+        class Bad(Stage):
+            requires = ("labelz",)
+
+    with pytest.raises(TypeError, match="scope must be"):
+
+        class Bad2(Stage):
+            scope = "everywhere"
+
+
+def test_python_keyword_arguments_are_checked_like_yaml() -> None:
+    with pytest.raises(ConfigError) as info:
+        Dummy(rounds=0, colour="red")
+    assert [str(p) for p in info.value.problems] == [
+        "<python>: Dummy.rounds: must be an int in [1, inf); got 0",
+        "<python>: Dummy.colour: unknown parameter (valid: rounds)",
+    ]
+    assert Dummy(rounds=3).rounds == 3
