@@ -1,11 +1,12 @@
 """Headless pictures of a mesh colored by segment: a software z-buffer rasterizer.
 
-No display, OpenGL or VTK: triangles are rasterized in numpy. Every triangle's
-screen bounding box is expanded into candidate pixels (in chunks, to bound
-memory), a barycentric test keeps the pixels whose centers lie inside, and the
+No display, OpenGL or VTK: triangles are rasterized in numpy, scanline style
+but vectorized. Every row of a triangle's screen bounding box gets the exact
+span of pixel centers inside the triangle (from its three edge functions);
+the spans are expanded into pixels in batches, to bound memory; and the
 nearest triangle per pixel wins through ``np.maximum.at`` on a packed
 ``depth << 32 | face`` key. Depth order is exact per pixel, unlike a painter's
-algorithm, and the result does not depend on the order of the faces.
+algorithm; only exact depth ties depend on the face order (the higher index wins).
 
 Shading is flat Lambert with a headlight (a light that moves with the camera,
 slightly above and left of the view direction) plus ambient, lit from both
@@ -27,6 +28,7 @@ import logging
 import numbers
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -278,8 +280,25 @@ def view_rotation(view: str | tuple[float, float], up: str = "+y") -> np.ndarray
 # --------------------------------------------------------------------------- validation
 
 
-def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices as (n, 3) float64 and faces as (m, 3) int64, or MeshsegError."""
+@dataclass(frozen=True)
+class _Mesh:
+    """A validated mesh laid out for rasterizing: one contiguous array per coordinate.
+
+    ``xyz`` (3, n) holds only vertices used by faces; ``corners`` (3, m) indexes it;
+    ``normal`` (3, m) holds unit face normals (zero for degenerate faces).
+    """
+
+    xyz: np.ndarray
+    corners: np.ndarray
+    normal: np.ndarray
+
+    @property
+    def n_faces(self) -> int:
+        return self.corners.shape[1]
+
+
+def _prepare(vertices: np.ndarray, faces: np.ndarray) -> _Mesh:
+    """Validate a vertex and face array; MeshsegError on bad input."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
     if v.ndim != 2 or v.shape[1] != 3:
@@ -290,15 +309,30 @@ def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
         raise MeshsegError("the mesh has no faces; nothing to render")
     if f.dtype.kind not in "iu":
         raise MeshsegError(f"faces must hold integer vertex indices, got dtype {f.dtype}")
-    f = f.astype(np.int64, copy=False)
-    lo, hi = int(f.min()), int(f.max())
+    corners = f.T.astype(np.int64)
+    lo, hi = int(corners.min()), int(corners.max())
     if lo < 0 or hi >= v.shape[0]:
         raise MeshsegError(
             f"faces reference vertex {lo if lo < 0 else hi} but the mesh has {v.shape[0]} vertices"
         )
-    if not np.all(np.isfinite(v[f])):
+    used = np.zeros(len(v), dtype=bool)
+    used[corners.ravel()] = True
+    xyz = np.ascontiguousarray(v[used].T)
+    if not np.all(np.isfinite(xyz)):
         raise MeshsegError("vertices used by faces contain NaN or infinite coordinates")
-    return v, f
+    corners = (np.cumsum(used) - 1)[corners]
+    p0, p1, p2 = xyz[:, corners[0]], xyz[:, corners[1]], xyz[:, corners[2]]
+    e1, e2 = p1 - p0, p2 - p0
+    normal = np.stack(
+        [
+            e1[1] * e2[2] - e1[2] * e2[1],
+            e1[2] * e2[0] - e1[0] * e2[2],
+            e1[0] * e2[1] - e1[1] * e2[0],
+        ]
+    )
+    length = np.sqrt((normal * normal).sum(axis=0))
+    normal /= np.where(length > 0, length, 1.0)
+    return _Mesh(xyz=xyz, corners=corners, normal=normal)
 
 
 def _check_labels(labels: np.ndarray | Sequence[int], n_faces: int) -> np.ndarray:
@@ -359,22 +393,23 @@ def face_id_image(
     margin : float
         Fraction of the image left empty on each side.
     chunk_pixels : int
-        Candidate pixels tested per batch; bounds memory (about 100 bytes each).
+        Pixels expanded per batch (and half as many bounding-box rows); bounds
+        the working memory to roughly 100 bytes times this.
 
     Returns
     -------
     ids : (size, size) int64
         Face index seen at each pixel (row 0 at the top), -1 for background.
     """
-    v, f = _check_mesh(vertices, faces)
+    mesh = _prepare(vertices, faces)
     size = _check_size(size)
     rotation = view_rotation(view, up)
-    ids, _ = _rasterize(v, f, rotation, size, _check_margin(margin), max(1024, int(chunk_pixels)))
+    ids, _ = _rasterize(mesh, rotation, size, _check_margin(margin), max(1024, int(chunk_pixels)))
     return ids
 
 
 def _rasterize(
-    v: np.ndarray, f: np.ndarray, rotation: np.ndarray, size: int, margin: float, chunk: int
+    mesh: _Mesh, rotation: np.ndarray, size: int, margin: float, chunk: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Face id per pixel and the flat-shading intensity of every face.
 
@@ -385,22 +420,22 @@ def _rasterize(
     31 bits and packed above the face index so ``np.maximum.at`` keeps the
     nearest face per pixel (ties go to the higher face index).
     """
-    used = np.zeros(len(v), dtype=bool)
-    used[f.ravel()] = True
-    cam = v @ rotation.T
-    pts = cam[used]
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    x, y, z = mesh.xyz
+    cam = [rotation[i, 0] * x + rotation[i, 1] * y + rotation[i, 2] * z for i in range(3)]
+    lo = np.array([c.min() for c in cam])
+    hi = np.array([c.max() for c in cam])
     extent = float(np.max(hi[:2] - lo[:2]))
     scale = size * (1.0 - 2.0 * margin) / extent if extent > 0 else 1.0
     center = (lo[:2] + hi[:2]) / 2.0
     zscale = _DEPTH_LEVELS / (hi[2] - lo[2]) if hi[2] > lo[2] else 0.0
     # Screen: x right, y down, in pixels; pixel (row r, column c) has its center at (c+.5, r+.5).
-    sx = (cam[:, 0] - center[0]) * scale + size / 2.0
-    sy = size / 2.0 - (cam[:, 1] - center[1]) * scale
-    sz = (cam[:, 2] - lo[2]) * zscale
-    ax, bx, cx = sx[f[:, 0]], sx[f[:, 1]], sx[f[:, 2]]
-    ay, by, cy = sy[f[:, 0]], sy[f[:, 1]], sy[f[:, 2]]
-    za, zb, zc = sz[f[:, 0]], sz[f[:, 1]], sz[f[:, 2]]
+    sx = (cam[0] - center[0]) * scale + size / 2.0
+    sy = size / 2.0 - (cam[1] - center[1]) * scale
+    sz = (cam[2] - lo[2]) * zscale
+    i0, i1, i2 = mesh.corners
+    ax, bx, cx = sx[i0], sx[i1], sx[i2]
+    ay, by, cy = sy[i0], sy[i1], sy[i2]
+    za, zb, zc = sz[i0], sz[i1], sz[i2]
 
     det = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
     valid = np.abs(det) > 1e-12
@@ -441,14 +476,14 @@ def _rasterize(
         )
         row_depth = depth_y[rf] * (ry + 0.5) + depth_c[rf] + depth_x[rf] * (start + 0.5)
         candidates += _fill_spans(rf, ry * size + start, count, row_depth, depth_x[rf], chunk, zbuf)
-    logger.debug("rasterized %d faces: %d rows, %d pixels", len(f), total_rows, candidates)
+    logger.debug("rasterized %d faces: %d rows, %d pixels", mesh.n_faces, total_rows, candidates)
 
     ids = np.where(zbuf >= 0, zbuf & 0xFFFFFFFF, -1).reshape(size, size)
-    # Flat two-sided Lambert shading with a headlight, from camera-space normals.
-    normal = np.cross(cam[f[:, 1]] - cam[f[:, 0]], cam[f[:, 2]] - cam[f[:, 0]])
-    length = np.linalg.norm(normal, axis=1)
-    lambert = np.abs(normal @ _LIGHT) / np.where(length > 0, length, 1.0)
-    intensity = _AMBIENT + (1.0 - _AMBIENT) * np.clip(lambert, 0.0, 1.0)
+    # Flat two-sided Lambert shading with a headlight (the light turns with the camera).
+    light = rotation.T @ _LIGHT
+    nx, ny, nz = mesh.normal
+    lambert = np.abs(light[0] * nx + light[1] * ny + light[2] * nz)
+    intensity = _AMBIENT + (1.0 - _AMBIENT) * np.minimum(lambert, 1.0)
     return ids, intensity
 
 
@@ -590,20 +625,20 @@ def render_face_colors(
     image : (size, size, 3) uint8
         The picture, row 0 at the top.
     """
-    v, f = _check_mesh(vertices, faces)
+    mesh = _prepare(vertices, faces)
     size = _check_size(size)
     bg = _check_background(background)
     colors = np.asarray(face_colors)
-    if colors.shape != (len(f), 3):
+    if colors.shape != (mesh.n_faces, 3):
         raise MeshsegError(
-            f"face_colors must have shape ({len(f)}, 3), one RGB per face, got {colors.shape}"
+            f"face_colors must have shape ({mesh.n_faces}, 3), one RGB per face, got {colors.shape}"
         )
     colors = np.clip(colors, 0, 255).astype(np.uint8)
     key = (
         (colors[:, 0].astype(np.int64) << 16) | (colors[:, 1].astype(np.int64) << 8) | colors[:, 2]
     )
     rotation = view_rotation(view, up)
-    ids, intensity = _rasterize(v, f, rotation, size, _check_margin(margin), _DEFAULT_CHUNK)
+    ids, intensity = _rasterize(mesh, rotation, size, _check_margin(margin), _DEFAULT_CHUNK)
     return _compose(ids, colors, intensity, key, bg, lines)
 
 
@@ -646,8 +681,8 @@ def render_labels(
     image : (size, size * len(views), 3) uint8
         The views side by side.
     """
-    v, f = _check_mesh(vertices, faces)
-    lab = _check_labels(labels, len(f))
+    mesh = _prepare(vertices, faces)
+    lab = _check_labels(labels, mesh.n_faces)
     size = _check_size(size)
     bg = _check_background(background)
     margin = _check_margin(margin)
@@ -655,7 +690,7 @@ def render_labels(
     colors = segment_colors(lab)
     images = []
     for rotation in rotations:
-        ids, intensity = _rasterize(v, f, rotation, size, margin, _DEFAULT_CHUNK)
+        ids, intensity = _rasterize(mesh, rotation, size, margin, _DEFAULT_CHUNK)
         images.append(_compose(ids, colors, intensity, lab, bg, lines))
     return np.concatenate(images, axis=1)
 
