@@ -1,0 +1,295 @@
+"""Tests for the distance stage's all-pairs shortest paths (meshseg.stages.distance)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import trimesh
+from scipy.sparse import csgraph
+
+from meshseg.errors import StageError
+from meshseg.geometry import dual_graph
+from meshseg.stages import distance
+
+
+def heightfield(nx: int, ny: int, amplitude: float = 0.4) -> trimesh.Trimesh:
+    """Open grid mesh z = a sin(x) cos(y): convex and concave creases, 2 nx ny faces."""
+    xs, ys = np.meshgrid(np.linspace(0, 6, nx + 1), np.linspace(0, 6, ny + 1), indexing="ij")
+    zs = amplitude * np.sin(xs) * np.cos(ys)
+    vertices = np.column_stack([xs.ravel(), ys.ravel(), zs.ravel()])
+    idx = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    return trimesh.Trimesh(vertices, faces, process=True)
+
+
+def reference(graph: sp.spmatrix) -> np.ndarray:
+    """Plain scipy Dijkstra from every node, float64."""
+    return csgraph.dijkstra(graph, directed=False)
+
+
+def mesh_graph(mesh: trimesh.Trimesh, delta: float = 0.03, eta: float = 0.15) -> sp.csr_matrix:
+    dual = dual_graph(mesh)
+    return dual.adjacency(dual.katz_tal_weights(delta, eta))
+
+
+def random_planar_graph(n: int, rng: np.random.Generator, zero_fraction: float = 0.0):
+    """Delaunay graph of random points with random weights (some exactly zero)."""
+    from scipy.spatial import Delaunay
+
+    points = rng.random((n, 2))
+    tri = Delaunay(points).simplices
+    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [0, 2]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    weights = rng.random(len(edges)) + 0.05
+    weights[rng.random(len(edges)) < zero_fraction] = 0.0
+    return sp.csr_matrix((weights, (edges[:, 0], edges[:, 1])), shape=(n, n))
+
+
+def test_matches_scipy_on_meshes_both_paths() -> None:
+    # icosphere(2) (320 faces) takes the plain path, the others the separator path
+    for mesh in [
+        trimesh.creation.icosphere(subdivisions=2),
+        trimesh.creation.icosphere(subdivisions=3),
+        heightfield(24, 20),
+    ]:
+        graph = mesh_graph(mesh)
+        got = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+        want = reference(graph)
+        assert got.dtype == np.float32
+        assert got.shape == (len(mesh.faces), len(mesh.faces))
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_separator_path_exact_on_random_graphs_any_patch_radius(monkeypatch) -> None:
+    monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
+    rng = np.random.default_rng(7)
+    for n, radius in [(60, 1), (200, 2), (300, 3), (500, 5), (40, 20)]:
+        graph = random_planar_graph(n, rng)
+        monkeypatch.setattr(distance, "PATCH_RADIUS", radius)
+        plan = distance.plan_separator(distance.undirected_graph(graph), radius)
+        assert plan.n_sep + int(np.diff(plan.patch_start).sum()) == n
+        got = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+        np.testing.assert_allclose(got, reference(graph), rtol=1e-6, atol=1e-7)
+
+
+def test_plan_is_a_valid_separator() -> None:
+    g = distance.undirected_graph(mesh_graph(heightfield(30, 30)))
+    plan = distance.plan_separator(g)
+    n = g.shape[0]
+    assert sorted(plan.perm.tolist()) == list(range(n))
+    assert plan.n_patches > 1 and 0 < plan.n_sep < n // 2
+    group = np.zeros(n, dtype=np.int64)  # 0 = separator, p + 1 = patch p
+    for p in range(plan.n_patches):
+        group[plan.perm[plan.patch_start[p] : plan.patch_start[p + 1]]] = p + 1
+    coo = g.tocoo()
+    a, b = group[coo.row], group[coo.col]
+    # no dual edge joins two different patches
+    assert not np.any((a > 0) & (b > 0) & (a != b))
+    for p, border in enumerate(plan.boundary):
+        assert np.all(border < plan.n_sep)
+        touching = np.unique(coo.col[(a == p + 1) & (b == 0)])
+        assert set(plan.perm[border].tolist()) == set(touching.tolist())
+
+
+def test_symmetric_zero_diagonal_and_out_argument() -> None:
+    graph = mesh_graph(heightfield(20, 20))
+    n = graph.shape[0]
+    out = np.full((n, n), -1.0, dtype=np.float32)
+    got = distance.all_pairs_shortest_paths(graph, n_jobs=1, out=out)
+    assert got is out
+    assert np.array_equal(got, got.T)
+    assert not got.diagonal().any()
+    assert np.all(got[~np.eye(n, dtype=bool)] > 0)
+
+
+def test_directed_input_is_made_undirected_with_smaller_weight() -> None:
+    # edges given once, one of them in both directions with different weights
+    rows = np.array([0, 1, 2, 1])
+    cols = np.array([1, 2, 3, 0])
+    weights = np.array([5.0, 1.0, 2.0, 3.0])
+    graph = sp.csr_matrix((weights, (rows, cols)), shape=(4, 4))
+    got = distance.all_pairs_shortest_paths(graph)
+    assert got[0, 1] == got[1, 0] == 3.0
+    assert got[0, 3] == got[3, 0] == 6.0
+
+
+def test_flat_grid_is_geodesic_term_only() -> None:
+    # two unit squares side by side, four triangles: dual path B - A - D - C
+    vertices = [(0, 0, 0), (1, 0, 0), (2, 0, 0), (0, 1, 0), (1, 1, 0), (2, 1, 0)]
+    faces = [(0, 1, 4), (0, 4, 3), (1, 2, 5), (1, 5, 4)]  # A, B, C, D
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    got = distance.face_distance_matrix(mesh, delta=0.5, eta=0.15)
+    # centroid steps across the shared edges: B-A and D-C sqrt(2)/3, A-D sqrt(5)/3
+    steps = np.array([np.sqrt(2), np.sqrt(5), np.sqrt(2)]) / 3
+    w = 0.5 * steps / steps.mean()  # flat: the angular term is left out
+    a, b, c, d = 0, 1, 2, 3
+    assert got[b, a] == pytest.approx(w[0], rel=1e-6)
+    assert got[a, d] == pytest.approx(w[1], rel=1e-6)
+    assert got[b, d] == pytest.approx(w[0] + w[1], rel=1e-6)
+    assert got[b, c] == pytest.approx(1.5, rel=1e-6)  # 0.5 * (sum of steps) / mean = 3 * 0.5
+
+
+def test_flat_grid_distances_are_scaled_centroid_geodesics() -> None:
+    mesh = heightfield(16, 12, amplitude=0.0)
+    dual = dual_graph(mesh)
+    geodesic_only = reference(dual.adjacency(dual.geodesic))
+    for delta in [0.03, 1.0]:
+        got = distance.face_distance_matrix(mesh, delta=delta, eta=0.15)
+        want = delta * geodesic_only / dual.geodesic.mean()
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_zero_weight_edges_are_kept() -> None:
+    # coplanar faces with delta = 0: every weight is zero, the mesh stays connected
+    mesh = heightfield(24, 24, amplitude=0.0)
+    got = distance.face_distance_matrix(mesh, delta=0.0)
+    assert len(mesh.faces) > distance.SEPARATOR_MIN_FACES
+    assert got.shape == (len(mesh.faces),) * 2
+    assert not got.any()
+    # an explicit stored zero in a sparse path graph 0 -(0)- 1 -(2)- 2
+    graph = sp.csr_matrix((np.array([0.0, 2.0]), (np.array([0, 1]), np.array([1, 2]))), (3, 3))
+    assert graph.nnz == 2
+    got = distance.all_pairs_shortest_paths(graph)
+    assert got[0, 1] == 0.0 and got[0, 2] == 2.0 and got[1, 2] == 2.0
+
+
+def test_zero_weight_edges_through_separator_path(monkeypatch) -> None:
+    monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
+    rng = np.random.default_rng(3)
+    graph = random_planar_graph(400, rng, zero_fraction=0.3)
+    assert (graph.data == 0).sum() > 50
+    # reference: scipy with the zeros replaced by a weight too small to matter
+    nonzero = graph.copy()
+    nonzero.data[nonzero.data == 0] = 1e-300
+    want = reference(nonzero)
+    for jobs in [1, 2]:
+        got = distance.all_pairs_shortest_paths(graph, n_jobs=jobs)
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+        assert (got[~np.eye(400, dtype=bool)] == 0).any()
+
+
+def test_disconnected_graph_raises_before_the_expensive_part(monkeypatch) -> None:
+    a = trimesh.creation.icosphere(subdivisions=3)
+    b = trimesh.creation.icosphere(subdivisions=3)
+    b.apply_translation([5, 0, 0])
+    mesh = trimesh.util.concatenate([a, b])
+
+    def fail(*args, **kwargs):
+        raise AssertionError("partitioned a disconnected graph")
+
+    monkeypatch.setattr(distance, "plan_separator", fail)
+    with pytest.raises(StageError, match="2 components; segment components separately"):
+        distance.face_distance_matrix(mesh)
+
+
+def test_concave_crease_costs_more_than_convex_one() -> None:
+    # W-shaped strip: a ridge (convex) at x = 1 and a valley (concave) at x = 2, both 90 deg
+    xs, zs = [0, 1, 2, 3], [0, 1, 0, 1]
+    vertices = [(x, y, z) for x, z in zip(xs, zs, strict=True) for y in (0, 1)]
+    faces = []
+    for i in range(3):
+        a, b, c, d = 2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3
+        faces += [(a, c, d), (a, d, b)]
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    dual = dual_graph(mesh)
+    crease = dual.cos_angle < 0.5
+    (ridge,) = np.flatnonzero(crease & dual.convex)
+    (valley,) = np.flatnonzero(crease & ~dual.convex)
+    assert dual.geodesic[ridge] == pytest.approx(dual.geodesic[valley])
+    got = distance.face_distance_matrix(mesh, delta=0.03, eta=0.15)
+    across_ridge = got[tuple(dual.pairs[ridge])]
+    across_valley = got[tuple(dual.pairs[valley])]
+    assert across_valley > 2 * across_ridge
+    same = distance.face_distance_matrix(mesh, delta=0.03, eta=1.0)
+    assert same[tuple(dual.pairs[ridge])] == pytest.approx(same[tuple(dual.pairs[valley])])
+
+
+def test_multiprocess_identical_to_single_process() -> None:
+    graph = mesh_graph(heightfield(30, 28))
+    one = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    for jobs in [2, 3]:
+        many = distance.all_pairs_shortest_paths(graph, n_jobs=jobs)
+        assert np.array_equal(one, many)
+
+
+def test_rejects_bad_input() -> None:
+    good = mesh_graph(trimesh.creation.icosphere(subdivisions=1))
+    n = good.shape[0]
+    negative = good.copy()
+    negative.data[0] = -1.0
+    with pytest.raises(StageError, match="nonnegative"):
+        distance.all_pairs_shortest_paths(negative)
+    not_finite = good.copy()
+    not_finite.data[3] = np.nan
+    with pytest.raises(StageError, match="finite"):
+        distance.all_pairs_shortest_paths(not_finite)
+    with pytest.raises(StageError, match="square"):
+        distance.all_pairs_shortest_paths(sp.csr_matrix((3, 4)))
+    with pytest.raises(StageError, match="out must be"):
+        distance.all_pairs_shortest_paths(good, out=np.zeros((n, n)))
+    for bad in [0, -2, 1.5, "2", True]:
+        with pytest.raises(StageError, match="n_jobs"):
+            distance.all_pairs_shortest_paths(good, n_jobs=bad)
+    mesh = trimesh.creation.icosphere(subdivisions=1)
+    with pytest.raises(StageError, match="delta"):
+        distance.face_distance_matrix(mesh, delta=1.5)
+    with pytest.raises(StageError, match="eta"):
+        distance.face_distance_matrix(mesh, eta=0.0)
+
+
+def test_dense_input_and_trivial_graphs() -> None:
+    dense = np.array([[0, 1, 0], [1, 0, 4], [0, 4, 0]], dtype=float)  # zeros: no edge
+    got = distance.all_pairs_shortest_paths(dense)
+    np.testing.assert_array_equal(got, [[0, 1, 5], [1, 0, 4], [5, 4, 0]])
+    assert distance.all_pairs_shortest_paths(sp.csr_matrix((1, 1))).tolist() == [[0.0]]
+    assert distance.all_pairs_shortest_paths(sp.csr_matrix((0, 0))).shape == (0, 0)
+
+
+def test_n_jobs_resolution() -> None:
+    cpus = distance.available_cpus()
+    assert cpus >= 1
+    assert distance.resolve_n_jobs(None, 100) == 1  # small: in-process
+    assert distance.resolve_n_jobs(-1, 10_000) == cpus
+    assert distance.resolve_n_jobs(8, 3) == 3
+    assert distance.default_n_jobs(10_000) == cpus
+
+
+def _in_pool_worker(graph: sp.csr_matrix) -> tuple[int, bool, np.ndarray]:
+    return (
+        distance.default_n_jobs(10_000),
+        multiprocessing.current_process().daemon,
+        distance.all_pairs_shortest_paths(graph, n_jobs=2),
+    )
+
+
+def test_runs_inside_daemonic_pool_worker_without_nesting() -> None:
+    graph = mesh_graph(heightfield(20, 20))
+    want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        jobs, daemon, got = pool.apply_async(_in_pool_worker, (graph,)).get(timeout=120)
+    assert daemon
+    assert jobs == 1
+    assert np.array_equal(got, want)
+
+
+def test_failing_or_dying_worker_raises_instead_of_hanging() -> None:
+    def boom(w: int) -> None:
+        if w == 1:
+            raise ValueError("kaboom in worker")
+
+    with pytest.raises(RuntimeError, match="kaboom in worker"):
+        distance._run_forked([lambda w: None, boom, lambda w: None], 2)
+
+    def die(w: int) -> None:
+        if w == 1:
+            os._exit(3)
+
+    with pytest.raises(RuntimeError, match="exit code 3"):
+        distance._run_forked([die, lambda w: None], 2)
+    assert not multiprocessing.active_children()
