@@ -1,0 +1,458 @@
+"""Mesh simplification: quadric edge-collapse decimation to a working face count.
+
+The spectral pipeline runs on a working mesh of a few thousand faces;
+:func:`simplify_mesh` produces it with one of two decimators:
+
+``"fast-simplification"`` (default)
+    Fast Quadric Mesh Simplification; about 0.1-0.4 s for 0.1-0.3 M input
+    faces, 2-4 s for 0.8 M. Its collapse threshold is an absolute quadric
+    error, so the mesh is scaled to a unit bounding-box diagonal first
+    (without that, a large-coordinate mesh stops far above the target).
+``"pymeshlab"``
+    MeshLab's quadric edge collapse with normal, topology and planar
+    preservation; 10-20x slower, topologically the safest.
+
+Decimation can leave small defects that break the dual graph into pieces:
+fast-simplification in particular leaves "fins", two opposite copies of one
+triangle hanging off an edge, each fin its own dual-graph component. Every
+result is therefore cleaned (near-coincident vertices merged, repeated-vertex
+faces removed, opposite duplicate faces cancelled, unreferenced vertices
+dropped; see :func:`clean_faces`) and its connected components are compared with the
+input's. A result that split a component is retried (lower ``agg``, then the
+other backend) before a :class:`~meshseg.errors.StageError` is raised.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import trimesh
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from meshseg.errors import StageError
+from meshseg.geometry import face_components
+from meshseg.params import Param
+from meshseg.stage import Stage
+from meshseg.state import State
+
+logger = logging.getLogger(__name__)
+
+BACKENDS = ("fast-simplification", "pymeshlab")
+
+#: an input component may vanish only if its share of the face budget is below this
+TINY_COMPONENT_BUDGET = 10.0
+#: a result within this factor of the target counts as having reached it
+TARGET_SLACK = 1.05
+
+# Every parameter of MeshLab's filter is passed explicitly: pymeshlab keeps the
+# values of a previous call as the defaults of the next one in the same process.
+PYMESHLAB_OPTIONS = {
+    "targetperc": 0.0,
+    "qualitythr": 0.3,
+    "preserveboundary": False,
+    "boundaryweight": 1.0,
+    "preservenormal": True,
+    "preservetopology": True,
+    "optimalplacement": True,
+    "planarquadric": True,
+    "planarweight": 0.001,
+    "qualityweight": False,
+    "autoclean": True,
+    "selected": False,
+}
+
+
+def merge_close_vertices(
+    vertices: np.ndarray, faces: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Merge vertices closer than ``tolerance`` (transitively) into their first member.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (f, 3) int
+    tolerance : float
+        Distance below which two vertices are one; 0 merges identical positions only.
+
+    Returns
+    -------
+    vertices : (v', 3) float64
+        Unused merged-away vertices are still present; :func:`clean_faces` drops them.
+    faces : (f, 3) int64
+        Faces with merged indices (some may now repeat a vertex).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if tolerance > 0:
+        pairs = cKDTree(vertices).query_pairs(tolerance, output_type="ndarray")
+    else:
+        _, inverse = np.unique(vertices, axis=0, return_inverse=True)
+        order = np.argsort(inverse.reshape(-1), kind="stable")
+        grouped = inverse.reshape(-1)[order]
+        same = grouped[1:] == grouped[:-1]
+        pairs = np.column_stack([order[:-1][same], order[1:][same]])
+    if len(pairs) == 0:
+        return vertices, faces
+    n = len(vertices)
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, group = csgraph.connected_components(graph, directed=False)
+    # representative of each group: its smallest vertex index
+    first = np.full(group.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, group, np.arange(n))
+    return vertices, first[group][faces]
+
+
+def clean_faces(
+    vertices: np.ndarray, faces: np.ndarray, merge_tolerance: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Remove the defects decimation leaves behind.
+
+    In order: vertices closer than ``merge_tolerance`` are merged (this turns
+    the micro-triangles decimators sometimes leave, edges ~1e-7 of the mean,
+    into repeated-vertex faces); faces with a repeated vertex are dropped;
+    duplicate faces (same vertex set) are resolved by orientation, an
+    opposite pair cancelling (a zero-volume fin) and same-orientation copies
+    kept once; unreferenced vertices are dropped. Faces of zero area with
+    three distinct vertices (collinear "caps") are counted and logged but
+    kept, since removing them would open a crack in the surface.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (f, 3) int
+    merge_tolerance : float, optional
+        Default ``1e-4`` times the mean edge length.
+
+    Returns
+    -------
+    vertices : (v', 3) float64
+    faces : (f', 3) int64
+        Faces keep their input order (minus the removed ones).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        return vertices[:0], faces
+    if merge_tolerance is None:
+        corners = vertices[faces]
+        edge = np.linalg.norm(corners - corners[:, [1, 2, 0]], axis=2)
+        merge_tolerance = 1e-4 * float(edge.mean())
+    vertices, faces = merge_close_vertices(vertices, faces, merge_tolerance)
+    repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2])
+    repeated |= faces[:, 0] == faces[:, 2]
+    faces = faces[~repeated]
+    faces = faces[_resolve_duplicates(faces)]
+    corners = vertices[faces]
+    doubled_area = np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    caps = int((doubled_area <= 1e-12 * float(doubled_area.mean() if len(faces) else 0)).sum())
+    if caps:
+        logger.warning("clean_faces: %d zero-area faces with distinct vertices kept", caps)
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.reshape(-1)] = True
+    remap = np.cumsum(used) - 1
+    if repeated.any():
+        logger.debug("clean_faces: dropped %d repeated-vertex faces", int(repeated.sum()))
+    return vertices[used], remap[faces]
+
+
+def _resolve_duplicates(faces: np.ndarray) -> np.ndarray:
+    """Boolean mask (f,) of faces to keep after resolving copies of one vertex set.
+
+    In a group of faces over the same three vertices, each pair of opposite
+    orientation cancels; if faces of one orientation remain, the first of
+    them is kept.
+    """
+    keep = np.ones(len(faces), dtype=bool)
+    if len(faces) < 2:
+        return keep
+    order = np.argsort(faces, axis=1)
+    key = np.take_along_axis(faces, order, axis=1)
+    _, group, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    group = group.reshape(-1)
+    dup = counts[group] > 1
+    if not dup.any():
+        return keep
+    # orientation = parity of the permutation that sorts the face
+    perm = order[dup]
+    even = (
+        ((perm[:, 0] == 0) & (perm[:, 1] == 1))
+        | ((perm[:, 0] == 1) & (perm[:, 1] == 2))
+        | ((perm[:, 0] == 2) & (perm[:, 1] == 0))
+    )
+    idx = np.nonzero(dup)[0]
+    net = np.zeros(len(counts), dtype=np.int64)
+    np.add.at(net, group[idx], np.where(even, 1, -1))
+    keep[idx] = False
+    # keep the first face of each group whose orientation matches the net sign
+    for sign, mask in ((1, even), (-1, ~even)):
+        cand = idx[mask]
+        cand = cand[net[group[cand]] * sign > 0]
+        _, first = np.unique(group[cand], return_index=True)
+        keep[cand[first]] = True
+    removed = int(dup.sum() - keep[idx].sum())
+    logger.debug("clean_faces: removed %d duplicate faces", removed)
+    return keep
+
+
+def _decimate(
+    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Raw decimation of a unit-scaled mesh by one backend."""
+    if backend == "fast-simplification":
+        import fast_simplification
+
+        if target >= len(faces):
+            return vertices, faces
+        out_v, out_f = fast_simplification.simplify(
+            np.ascontiguousarray(vertices),
+            np.ascontiguousarray(faces),
+            target_count=target,
+            agg=agg,
+        )
+        return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64)
+    import pymeshlab
+
+    meshset = pymeshlab.MeshSet()
+    meshset.add_mesh(pymeshlab.Mesh(vertex_matrix=vertices, face_matrix=faces.astype(np.int32)))
+    meshset.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), **PYMESHLAB_OPTIONS)
+    out = meshset.current_mesh()
+    return (
+        np.asarray(out.vertex_matrix(), dtype=np.float64),
+        np.asarray(out.face_matrix(), dtype=np.int64),
+    )
+
+
+def _decimate_clean(
+    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Decimate and clean, with one correction pass when the count is off by over 5 %.
+
+    A decimator that stopped short is run again on its own output; a result
+    that cleaning shrank well below the target is redone from the input with
+    the target raised by the shortfall (the better of the two is kept).
+    """
+    out_v, out_f = clean_faces(*_decimate(vertices, faces, target, backend, agg))
+    if len(out_f) > TARGET_SLACK * target:
+        out_v, out_f = clean_faces(*_decimate(out_v, out_f, target, backend, agg))
+    elif len(out_f) < (2.0 - TARGET_SLACK) * target:
+        ask = min(len(faces) - 1, 2 * target - len(out_f))
+        again_v, again_f = clean_faces(*_decimate(vertices, faces, ask, backend, agg))
+        if abs(len(again_f) - target) < abs(len(out_f) - target):
+            logger.debug("simplify: cleaning removed many faces, redid with target %d", ask)
+            out_v, out_f = again_v, again_f
+    return out_v, out_f
+
+
+def component_problems(
+    mesh: trimesh.Trimesh,
+    result: trimesh.Trimesh,
+    target_faces: int,
+    mesh_components: np.ndarray | None = None,
+) -> list[str]:
+    """How the components of ``result`` fail to match those of ``mesh``.
+
+    Each result component is matched to the input component nearest to its
+    faces (majority over face centroids vs. input vertices). An input
+    component matched by two or more result components fell apart; one
+    matched by none vanished, which is accepted when its share of the face
+    budget is below :data:`TINY_COMPONENT_BUDGET` faces.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The input mesh.
+    result : trimesh.Trimesh
+        Its simplification.
+    target_faces : int
+        The face budget the result was made for.
+    mesh_components : (n,) int, optional
+        ``face_components(mesh)``, when already known.
+
+    Returns
+    -------
+    list of str
+        One sentence per problem; empty when the components are intact.
+    """
+    comp_in = face_components(mesh) if mesh_components is None else mesh_components
+    comp_out = face_components(result)
+    n_in = int(comp_in.max()) + 1 if len(comp_in) else 0
+    n_out = int(comp_out.max()) + 1 if len(comp_out) else 0
+    sizes_in = np.bincount(comp_in, minlength=n_in)
+    budget = sizes_in * (target_faces / max(len(comp_in), 1))
+    if n_in == 1:
+        matched = np.zeros(n_out, dtype=np.int64)
+    else:
+        # component of each input vertex (any face using it)
+        vert_comp = np.zeros(len(mesh.vertices), dtype=np.int64)
+        vert_comp[np.asarray(mesh.faces).reshape(-1)] = np.repeat(comp_in, 3)
+        _, nearest = cKDTree(mesh.vertices).query(result.triangles_center, workers=-1)
+        votes = np.zeros((n_out, n_in), dtype=np.int64)
+        np.add.at(votes, (comp_out, vert_comp[nearest]), 1)
+        matched = np.argmax(votes, axis=1)
+    hits = np.bincount(matched, minlength=n_in)
+    problems = []
+    for c in np.nonzero(hits > 1)[0]:
+        pieces = np.bincount(comp_out)[matched == c]
+        problems.append(
+            f"input component {c} ({sizes_in[c]} faces) fell apart into {hits[c]} pieces "
+            f"of {sorted(pieces.tolist(), reverse=True)} faces"
+        )
+    for c in np.nonzero((hits == 0) & (budget >= TINY_COMPONENT_BUDGET))[0]:
+        problems.append(f"input component {c} ({sizes_in[c]} faces) vanished")
+    tiny_gone = int(((hits == 0) & (budget < TINY_COMPONENT_BUDGET)).sum())
+    if tiny_gone:
+        logger.warning("simplify: %d tiny component(s) vanished in decimation", tiny_gone)
+    return problems
+
+
+def _attempts(backend: str, agg: float) -> list[tuple[str, float]]:
+    if backend == "fast-simplification":
+        tries = [("fast-simplification", agg)]
+        if agg > 3:
+            tries.append(("fast-simplification", max(3.0, agg - 2)))
+        return [*tries, ("pymeshlab", agg)]
+    return [("pymeshlab", agg), ("fast-simplification", min(agg, 5))]
+
+
+def simplify_mesh(
+    mesh: trimesh.Trimesh,
+    target_faces: int,
+    backend: str = "fast-simplification",
+    agg: float = 5,
+    rng: np.random.Generator | None = None,
+) -> trimesh.Trimesh:
+    """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Input triangle mesh (not modified).
+    target_faces : int
+        Face count to reach; at least 4. The result has at most about 5 %
+        more faces, usually exactly this many or slightly fewer.
+    backend : {"fast-simplification", "pymeshlab"}
+        Decimator tried first; the other one is the last fallback.
+    agg : float
+        fast-simplification's aggressiveness. 5 is clean where the library's
+        default 7 leaves fins; lower values preserve shape better but may
+        stop short of the target on large meshes.
+    rng : numpy.random.Generator, optional
+        Unused: both decimators are deterministic. Accepted so every stage
+        function takes one.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        ``mesh`` itself when it already has ``target_faces`` faces or fewer,
+        otherwise a new mesh (vertices (v, 3) float64, faces (f, 3) int64).
+
+    Raises
+    ------
+    StageError
+        ``target_faces`` below 4, an unknown backend, or every attempt split
+        a connected component of the input (the message lists what happened).
+    """
+    del rng
+    if backend not in BACKENDS:
+        raise StageError(f"simplify: unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    if isinstance(target_faces, bool) or int(target_faces) != target_faces or target_faces < 4:
+        raise StageError(
+            f"simplify: target_faces={target_faces!r} is too small; a closed mesh needs at "
+            "least 4 faces (use a few thousand for segmentation)"
+        )
+    target = int(target_faces)
+    n_in = len(mesh.faces)
+    if n_in <= target:
+        logger.info("simplify: %d faces already within target %d, unchanged", n_in, target)
+        return mesh
+    start = time.perf_counter()
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    center = 0.5 * (lo + hi)
+    scale = float(np.linalg.norm(hi - lo)) or 1.0
+    unit = (vertices - center) / scale
+    comp_in = face_components(mesh)
+    report: list[str] = []
+    fallback: tuple[trimesh.Trimesh, str] | None = None
+    for name, level in _attempts(backend, agg):
+        t0 = time.perf_counter()
+        out_v, out_f = _decimate_clean(unit, faces, target, name, level)
+        result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
+        label = name if name == "pymeshlab" else f"{name} agg={level:g}"
+        problems = component_problems(mesh, result, target, comp_in)
+        seconds = time.perf_counter() - t0
+        if problems:
+            report.append(f"{label}: " + "; ".join(problems))
+            logger.warning("simplify: %s broke components (%s), retrying", label, report[-1])
+            continue
+        if len(out_f) > TARGET_SLACK * target:
+            report.append(f"{label}: stopped at {len(out_f)} faces")
+            logger.warning("simplify: %s stopped at %d faces, retrying", label, len(out_f))
+            if fallback is None or len(out_f) < len(fallback[0].faces):
+                fallback = (result, label)
+            continue
+        logger.info("simplify: %d -> %d faces with %s in %.2f s", n_in, len(out_f), label, seconds)
+        return result
+    if fallback is not None:
+        result, label = fallback
+        logger.warning(
+            "simplify: no backend reached %d faces; using %s with %d faces",
+            target,
+            label,
+            len(result.faces),
+        )
+        logger.info(
+            "simplify: %d -> %d faces in %.2f s",
+            n_in,
+            len(result.faces),
+            time.perf_counter() - start,
+        )
+        return result
+    raise StageError(
+        f"simplify: decimating {n_in} faces to {target} breaks the mesh's connected "
+        f"components with every backend ({' | '.join(report)}). Use a larger target_faces, "
+        "or repair the input mesh (remove duplicate faces and non-manifold edges, e.g. in "
+        "MeshLab) and try again"
+    )
+
+
+# ---------------------------------------------------------------------------
+# Stage
+
+
+class SimplifyStage(Stage):
+    """Quadric edge-collapse decimation of the working mesh to a target face count."""
+
+    replaces_mesh = True
+    params = {
+        "target_faces": Param(
+            int, 4000, "face count to reach; a mesh already under it passes untouched", low=4
+        ),
+        "backend": Param(
+            str,
+            "fast-simplification",
+            "decimator: fast-simplification (fast) or pymeshlab (best triangles, ~15x slower)",
+            choices=BACKENDS,
+        ),
+        "agg": Param(
+            float,
+            5.0,
+            "fast-simplification aggressiveness (its default 7 leaves duplicate faces)",
+            low=0.0,
+            high=10.0,
+        ),
+    }
+
+    def run(self, state: State) -> State:
+        faces_in = len(state.mesh.faces)
+        state.mesh = simplify_mesh(state.mesh, self.target_faces, self.backend, self.agg)
+        state.notes["faces_out"] = len(state.mesh.faces)
+        state.notes["simplified"] = len(state.mesh.faces) < faces_in
+        return state

@@ -1,0 +1,184 @@
+"""Decimation reaches its target, keeps components whole, and cleans decimation defects."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from shapes import body_with_limbs, dumbbell
+
+import meshseg.stages.simplify as simplify_module
+from meshseg.errors import StageError
+from meshseg.geometry import face_components
+from meshseg.stages.simplify import clean_faces, component_problems, simplify_mesh
+
+
+@pytest.fixture(scope="module")
+def mesh20k() -> trimesh.Trimesh:
+    return body_with_limbs(4, target_faces=20000)[0]
+
+
+def _n_components(mesh: trimesh.Trimesh) -> int:
+    return int(face_components(mesh).max()) + 1
+
+
+def _n_duplicates(faces: np.ndarray) -> int:
+    key = np.sort(faces, axis=1)
+    return len(key) - len(np.unique(key, axis=0))
+
+
+@pytest.mark.parametrize("backend", ["fast-simplification", "pymeshlab"])
+@pytest.mark.parametrize("target", [500, 2000])
+def test_reaches_target_as_one_closed_component(
+    mesh20k: trimesh.Trimesh, backend: str, target: int
+) -> None:
+    out = simplify_mesh(mesh20k, target, backend=backend)
+    assert out is not mesh20k
+    assert abs(len(out.faces) - target) <= 0.05 * target
+    assert _n_components(out) == 1
+    assert out.is_watertight
+    assert _n_duplicates(out.faces) == 0
+    assert out.faces.dtype == np.int64
+    # the shape is kept: the bounding box and volume barely move
+    assert np.allclose(out.bounds, mesh20k.bounds, atol=0.05)
+    assert out.volume == pytest.approx(mesh20k.volume, rel=0.05)
+
+
+def test_input_is_not_modified(mesh20k: trimesh.Trimesh) -> None:
+    vertices, faces = mesh20k.vertices.copy(), mesh20k.faces.copy()
+    simplify_mesh(mesh20k, 1000)
+    assert np.array_equal(mesh20k.vertices, vertices)
+    assert np.array_equal(mesh20k.faces, faces)
+
+
+def test_small_mesh_passes_through_untouched() -> None:
+    mesh = dumbbell(target_faces=800)[0]
+    assert simplify_mesh(mesh, 5000) is mesh
+    assert simplify_mesh(mesh, len(mesh.faces)) is mesh
+
+
+def test_large_coordinates_still_reach_target(mesh20k: trimesh.Trimesh) -> None:
+    # fast-simplification's threshold is absolute; without unit scaling this stalls
+    big = trimesh.Trimesh(mesh20k.vertices * 1000.0 + 5e4, mesh20k.faces, process=False)
+    out = simplify_mesh(big, 2000)
+    assert abs(len(out.faces) - 2000) <= 100
+    assert _n_components(out) == 1
+
+
+def test_components_of_a_multi_part_mesh_survive() -> None:
+    a = dumbbell(target_faces=6000)[0]
+    b = a.copy()
+    b.apply_translation([5.0, 0.0, 0.0])
+    both = trimesh.util.concatenate([a, b])
+    assert _n_components(both) == 2
+    out = simplify_mesh(both, 1000)
+    assert _n_components(out) == 2
+    assert abs(len(out.faces) - 1000) <= 50
+
+
+def test_injected_duplicate_faces_are_removed(mesh20k: trimesh.Trimesh) -> None:
+    rng = np.random.default_rng(0)
+    picked = rng.choice(len(mesh20k.faces), 40, replace=False)
+    copies = mesh20k.faces[picked[:20]]
+    flipped = mesh20k.faces[picked[20:]][:, ::-1]
+    faces = np.concatenate([mesh20k.faces, copies, flipped])
+    dirty = trimesh.Trimesh(mesh20k.vertices, faces, process=False)
+    assert _n_duplicates(dirty.faces) == 40
+    assert _n_components(dirty) > 1
+    out = simplify_mesh(dirty, 2000)
+    assert _n_duplicates(out.faces) == 0
+    assert _n_components(out) == 1
+
+
+def test_clean_faces_cancels_fins_and_keeps_single_copies() -> None:
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    faces = np.asarray(sphere.faces)
+    # a fin: an opposite pair over a new vertex, hanging off edge (f0[0], f0[1])
+    apex = len(sphere.vertices)
+    vertices = np.vstack([sphere.vertices, sphere.vertices[faces[0]].mean(axis=0) * 1.2])
+    fin = np.array([[faces[0, 0], faces[0, 1], apex], [faces[0, 1], faces[0, 0], apex]])
+    same = faces[[5, 7]]  # same-orientation copies
+    dirty = np.concatenate([faces, fin, same])
+    out_v, out_f = clean_faces(vertices, dirty)
+    assert len(out_f) == len(faces)
+    assert len(out_v) == len(sphere.vertices)
+    cleaned = trimesh.Trimesh(out_v, out_f, process=False)
+    assert cleaned.is_watertight
+    assert cleaned.is_winding_consistent
+
+
+def test_clean_faces_merges_micro_triangles() -> None:
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    faces = np.asarray(sphere.faces)
+    a, b, c = faces[0]
+    near = len(sphere.vertices)
+    vertices = np.vstack([sphere.vertices, sphere.vertices[a] + 1e-9])
+    # split face 0 around a vertex a hair away from a: two of the three are needles
+    split = np.array([[a, b, near], [b, c, near], [c, a, near]])
+    dirty = np.concatenate([faces[1:], split])
+    out_v, out_f = clean_faces(vertices, dirty)
+    assert len(out_f) == len(faces)
+    assert len(out_v) == len(sphere.vertices)
+    assert trimesh.Trimesh(out_v, out_f, process=False).is_watertight
+
+
+def test_component_problems_reports_splits_and_vanished_parts() -> None:
+    a = trimesh.creation.icosphere(subdivisions=2)
+    b = a.copy()
+    b.apply_translation([4.0, 0.0, 0.0])
+    both = trimesh.util.concatenate([a, b])
+    assert component_problems(both, both, 500) == []
+    shard = trimesh.creation.icosphere(subdivisions=1, radius=0.2)
+    shard.apply_translation([0.0, 0.0, 1.0])  # a second piece of sphere a
+    split = component_problems(both, trimesh.util.concatenate([a, b, shard]), 500)
+    assert len(split) == 1 and "fell apart" in split[0]
+    vanished = component_problems(both, a, 500)
+    assert len(vanished) == 1 and "vanished" in vanished[0]
+    assert component_problems(both, a, 4) == []  # a tiny share of a tiny budget may vanish
+
+
+def test_broken_decimation_is_retried_then_reported(
+    mesh20k: trimesh.Trimesh, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real = simplify_module._decimate
+    calls: list[tuple[str, float]] = []
+
+    def broken(vertices, faces, target, backend, agg):
+        calls.append((backend, agg))
+        out_v, out_f = real(vertices, faces, target, backend, agg)
+        # cut the result in two: drop every face touching a band around z = 0
+        z = out_v[out_f].mean(axis=1)[:, 2]
+        return out_v, out_f[np.abs(z) > 0.05]
+
+    monkeypatch.setattr(simplify_module, "_decimate", broken)
+    with pytest.raises(StageError, match="fell apart") as info:
+        simplify_mesh(mesh20k, 1000)
+    assert "target_faces" in str(info.value)
+    assert [name for name, _ in calls].count("pymeshlab") >= 1
+    assert len({agg for name, agg in calls if name == "fast-simplification"}) == 2
+
+    # broken only on the first try: the retry with a lower agg is used
+    calls.clear()
+
+    def first_broken(vertices, faces, target, backend, agg):
+        if not calls:
+            return broken(vertices, faces, target, backend, agg)
+        calls.append((backend, agg))
+        return real(vertices, faces, target, backend, agg)
+
+    monkeypatch.setattr(simplify_module, "_decimate", first_broken)
+    out = simplify_mesh(mesh20k, 1000, agg=5)
+    assert _n_components(out) == 1
+    assert calls[0] == ("fast-simplification", 5)
+    assert calls[-1] == ("fast-simplification", 3)
+
+
+@pytest.mark.parametrize("target", [0, 3, -10, 2.5])
+def test_too_small_target_is_an_error(mesh20k: trimesh.Trimesh, target: float) -> None:
+    with pytest.raises(StageError, match="target_faces"):
+        simplify_mesh(mesh20k, target)
+
+
+def test_unknown_backend_is_an_error(mesh20k: trimesh.Trimesh) -> None:
+    with pytest.raises(StageError, match="backend"):
+        simplify_mesh(mesh20k, 1000, backend="open3d")
