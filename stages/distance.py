@@ -138,8 +138,9 @@ def all_pairs_shortest_paths(
         matrix are zero-weight edges; zeros in a dense array are missing edges.
         The diagonal is ignored.
     n_jobs : int or None
-        Worker processes. ``None`` picks :func:`default_n_jobs`; ``-1`` means every
-        available CPU; ``1`` runs in this process only.
+        Most worker processes to use (see :func:`resolve_n_jobs`). ``None`` picks
+        :func:`default_n_jobs`; ``-1`` means every available CPU; ``1`` runs in this
+        process only. The result does not depend on it, bit for bit.
     out : (n, n) float32, optional
         C-contiguous array to write the result into.
 
@@ -216,10 +217,11 @@ def default_n_jobs(n: int) -> int:
 def resolve_n_jobs(n_jobs: int | None, n: int) -> int:
     """The number of processes to use for a request of ``n_jobs`` on ``n`` nodes.
 
-    ``None`` gives :func:`default_n_jobs`, ``-1`` every available CPU. Requests
-    above 1 fall back to 1 (logged) where worker processes cannot be started:
-    no ``fork`` start method, or this process is a daemonic multiprocessing worker.
-    Never more processes than there are nodes.
+    ``None`` gives :func:`default_n_jobs`, ``-1`` every available CPU. A number
+    is an upper bound: graphs below ``PARALLEL_MIN_FACES`` nodes always run in
+    one process (starting workers would cost more than it saves), and so does
+    every request where workers cannot be started: no ``fork`` start method, or
+    this process is a daemonic multiprocessing worker (logged).
 
     Raises
     ------
@@ -235,13 +237,15 @@ def resolve_n_jobs(n_jobs: int | None, n: int) -> int:
         jobs = available_cpus()
     if jobs < 1:
         raise StageError(f"distance: n_jobs={n_jobs!r} must be a positive integer, -1 or None")
-    if jobs > 1 and not _can_fork():
+    if jobs == 1 or n < PARALLEL_MIN_FACES:
+        return 1
+    if not _can_fork():
         logger.info("distance: no 'fork' start method here; running in one process")
         return 1
-    if jobs > 1 and multiprocessing.current_process().daemon:
-        logger.info("distance: daemonic worker process cannot start workers; running in one")
+    if multiprocessing.current_process().daemon:
+        logger.info("distance: daemonic processes cannot start workers; running in one process")
         return 1
-    return max(1, min(jobs, n))
+    return jobs
 
 
 def undirected_graph(graph: sp.spmatrix | sp.sparray | np.ndarray) -> sp.csr_matrix:

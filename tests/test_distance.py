@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import multiprocessing
 import os
 
@@ -161,6 +162,7 @@ def test_zero_weight_edges_are_kept() -> None:
 
 def test_zero_weight_edges_through_separator_path(monkeypatch) -> None:
     monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
+    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
     rng = np.random.default_rng(3)
     graph = random_planar_graph(400, rng, zero_fraction=0.3)
     assert (graph.data == 0).sum() > 50
@@ -210,7 +212,8 @@ def test_concave_crease_costs_more_than_convex_one() -> None:
     assert same[tuple(dual.pairs[ridge])] == pytest.approx(same[tuple(dual.pairs[valley])])
 
 
-def test_multiprocess_identical_to_single_process() -> None:
+def test_multiprocess_identical_to_single_process(monkeypatch) -> None:
+    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
     graph = mesh_graph(heightfield(30, 28))
     one = distance.all_pairs_shortest_paths(graph, n_jobs=1)
     for jobs in [2, 3]:
@@ -254,28 +257,49 @@ def test_dense_input_and_trivial_graphs() -> None:
 def test_n_jobs_resolution() -> None:
     cpus = distance.available_cpus()
     assert cpus >= 1
-    assert distance.resolve_n_jobs(None, 100) == 1  # small: in-process
-    assert distance.resolve_n_jobs(-1, 10_000) == cpus
-    assert distance.resolve_n_jobs(8, 3) == 3
-    assert distance.default_n_jobs(10_000) == cpus
+    small, large = distance.PARALLEL_MIN_FACES - 1, distance.PARALLEL_MIN_FACES
+    assert distance.resolve_n_jobs(None, small) == 1
+    assert distance.resolve_n_jobs(4, small) == 1  # an upper bound, not a demand
+    assert distance.resolve_n_jobs(-1, large) == cpus
+    assert distance.resolve_n_jobs(3, large) == 3
+    assert distance.resolve_n_jobs(1, large) == 1
+    assert distance.default_n_jobs(large) == cpus
 
 
-def _in_pool_worker(graph: sp.csr_matrix) -> tuple[int, bool, np.ndarray]:
+def _in_pool_worker(graph: sp.csr_matrix) -> tuple[int, int, bool, np.ndarray]:
     return (
         distance.default_n_jobs(10_000),
+        distance.resolve_n_jobs(2, 10_000),
         multiprocessing.current_process().daemon,
         distance.all_pairs_shortest_paths(graph, n_jobs=2),
     )
 
 
-def test_runs_inside_daemonic_pool_worker_without_nesting() -> None:
+def test_runs_inside_daemonic_pool_worker_without_nesting(monkeypatch) -> None:
+    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)  # inherited by the forked pool
     graph = mesh_graph(heightfield(20, 20))
     want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
     with multiprocessing.get_context("fork").Pool(1) as pool:
-        jobs, daemon, got = pool.apply_async(_in_pool_worker, (graph,)).get(timeout=120)
+        default, asked_two, daemon, got = pool.apply(_in_pool_worker, (graph,))
     assert daemon
-    assert jobs == 1
+    assert default == 1 and asked_two == 1
     assert np.array_equal(got, want)
+
+
+def test_nested_workers_inside_process_pool_executor(monkeypatch) -> None:
+    # ProcessPoolExecutor workers are not daemonic: an explicit n_jobs=2 forks
+    # inside them, the default stays in one process (the pool keeps the CPUs busy)
+    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
+    graph = mesh_graph(heightfield(20, 20))
+    want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    context = multiprocessing.get_context("fork")
+    with concurrent.futures.ProcessPoolExecutor(2, mp_context=context) as pool:
+        futures = [pool.submit(_in_pool_worker, graph) for _ in range(2)]
+        results = [f.result(timeout=120) for f in futures]
+    for default, asked_two, daemon, got in results:
+        assert not daemon
+        assert default == 1 and asked_two == 2
+        assert np.array_equal(got, want)
 
 
 def test_failing_or_dying_worker_raises_instead_of_hanging() -> None:
