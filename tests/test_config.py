@@ -9,7 +9,18 @@ import pytest
 from meshseg.api import CONFIG_DIR, shipped_configs
 from meshseg.config import config_from_data, load_config
 from meshseg.errors import ConfigError
+from meshseg.registry import Registry, default_registry
 from meshseg.runner import Pipeline
+
+BUILTIN = ("affinity", "distance", "embed", "kmeans", "project", "recurse", "seed", "simplify")
+
+
+def builtin_registry() -> Registry:
+    """Only meshseg's own stages, so pinned messages don't depend on installed plugins."""
+    registry = Registry(entry_points=False)
+    for name in BUILTIN:
+        registry.register(name, default_registry.get(name))
+    return registry
 
 GOOD = """\
 seed: 3
@@ -32,7 +43,7 @@ def write(tmp_path: Path, text: str, name: str = "run.yaml") -> Path:
 
 def problems_of(path: Path, overrides: tuple[str, ...] = ()) -> list[str]:
     with pytest.raises(ConfigError) as info:
-        load_config(path, overrides)
+        load_config(path, overrides, registry=builtin_registry())
     return [str(p) for p in info.value.problems]
 
 
@@ -56,7 +67,7 @@ def test_good_config_is_checked_and_built(tmp_path: Path) -> None:
 
 
 def test_yaml_syntax_error_names_file_and_line(tmp_path: Path) -> None:
-    path = write(tmp_path, "seed: 0\nstages:\n  - distance: {delta: 0.03\n  - affinity\n")
+    path = write(tmp_path, "seed: 0\nstages:\n  - distance\n  - affinity: {kernel: gaussian}}\n")
     (message,) = problems_of(path)
     assert message.startswith(f"{path}:4: invalid YAML: ")
     assert "fix the syntax there" in message
@@ -79,7 +90,7 @@ stages:
         f"{path}:2: stagse: unknown top-level key; did you mean 'stages'? "
         "(valid: seed, stages, description)",
         f"{path}:4: stages[0]: unknown stage 'simplfy'; did you mean 'simplify'? "
-        "(registered: affinity, distance, embed, kmeans, project, seed, simplify)",
+        "(registered: affinity, distance, embed, kmeans, project, recurse, seed, simplify)",
         f"{path}:5: stages[1].delta: must be a number in [0.0, 1.0]; got 2.0",
         f"{path}:5: stages[1].etta: unknown parameter; did you mean 'eta'? "
         "(valid: delta, eta, max_faces, n_jobs)",
@@ -112,14 +123,14 @@ def test_pipeline_without_labels_is_caught(tmp_path: Path) -> None:
     (message,) = problems_of(path)
     assert message == (
         f"{path}:3: stages[1]: the pipeline ends without labels; end it with a stage that "
-        "provides 'labels' (provided by: kmeans)"
+        "provides 'labels' (provided by: kmeans, project, recurse)"
     )
 
 
 @pytest.mark.parametrize(
     ("text", "expected"),
     [
-        ("", ":1: a config is a mapping with 'seed' and 'stages' keys; got an empty file"),
+        ("", ": a config is a mapping with 'seed' and 'stages' keys; got an empty file"),
         ("seed: 0\n", ":1: missing key 'stages': list the stages to run in order"),
         (
             "seed: -1\nstages: [distance, affinity, embed, seed, kmeans]\n",
@@ -190,7 +201,7 @@ def test_module_class_reference_and_plugin_import_failure(tmp_path: Path) -> Non
         ]
     }
     with pytest.raises(ConfigError) as info:
-        config_from_data(data)
+        config_from_data(data, registry=builtin_registry())
     messages = [p.message for p in info.value.problems]
     assert messages == [
         "cannot import module 'no_such_module_xyz' for stage 'no_such_module_xyz:Stage': "

@@ -1,0 +1,269 @@
+"""Recurse stage: hierarchical segmentation by running a sub-pipeline on every segment.
+
+The stage holds a sub-pipeline (a list of stages in the YAML, or the path of
+another config) that is checked when the config loads. Each segment of the
+current labels becomes a mesh of its own (its faces of the full mesh; the
+sub-pipeline re-simplifies it when it is large) and is segmented again, down
+to ``max_depth`` or until a stopping rule says it is not worth splitting.
+Every node gets its own random generator derived from the run's seed and the
+node's path in the tree, so the result does not depend on processing order.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from meshseg.config import PipelineSpec
+from meshseg.errors import StageError
+from meshseg.geometry import dual_graph
+from meshseg.params import Param
+from meshseg.runner import Pipeline, RunHooks, renumber
+from meshseg.stage import Stage
+from meshseg.state import State
+
+log = logging.getLogger("meshseg")
+
+STOP_REASONS = ("max_depth", "min_faces", "min_area", "one_part", "low_contrast")
+
+
+@dataclass
+class Node:
+    """One segment in the tree.
+
+    Attributes
+    ----------
+    id : int
+        Node number; 0 is the whole mesh.
+    parent : int or None
+    depth : int
+        0 for the root, 1 for the first segmentation's segments, ...
+    faces : int
+        Face count (faces of the full mesh).
+    area : float
+        Surface area.
+    path : list of int
+        Child indices from the root; the node's random generator comes from it.
+    k : int or None
+        Number of parts the sub-pipeline found when this node was split.
+    contrast : float or None
+        Cut contrast of that split (see :func:`cut_contrast`).
+    stop : str or None
+        Why the node was not split further (None for inner nodes).
+    seconds : float
+        Time spent splitting this node.
+    children : list of int
+    """
+
+    id: int
+    parent: int | None
+    depth: int
+    faces: int
+    area: float
+    path: list[int]
+    k: int | None = None
+    contrast: float | None = None
+    stop: str | None = None
+    seconds: float = 0.0
+    children: list[int] = field(default_factory=list)
+
+
+def cut_contrast(angular: np.ndarray, cut: np.ndarray) -> float:
+    """How much sharper the creases along a cut are than the creases overall.
+
+    The mean Katz & Tal angular distance over the dual edges the cut crosses,
+    divided by the mean over all dual edges of the segment. A cut along deep
+    concave creases scores well above 1; a cut through a featureless region
+    about 1 or less.
+
+    Parameters
+    ----------
+    angular : (m,) float
+        Angular distance of every dual edge inside the segment.
+    cut : (m,) bool
+        True for the edges whose two faces the split separates.
+
+    Returns
+    -------
+    float
+        ``inf`` when the segment has no creases at all, ``nan`` when there is no cut.
+    """
+    if not cut.any():
+        return float("nan")
+    overall = float(angular.mean())
+    if overall <= 0:
+        return float("inf")
+    return float(angular[cut].mean()) / overall
+
+
+def level_labels(leaf_of_face: np.ndarray, nodes: list[Node], depth: int) -> np.ndarray:
+    """Label of every face at tree level ``depth`` (a leaf above it keeps its own label).
+
+    Parameters
+    ----------
+    leaf_of_face : (n,) int
+        Leaf node id of every face.
+    nodes : list of Node
+    depth : int
+
+    Returns
+    -------
+    (n,) int64, renumbered 0..k-1.
+    """
+    ancestor = np.arange(len(nodes))
+    for node in nodes:
+        current = node
+        while current.depth > depth and current.parent is not None:
+            current = nodes[current.parent]
+        ancestor[node.id] = current.id
+    return renumber(ancestor[leaf_of_face])
+
+
+class RecurseStage(Stage):
+    """Split every segment again with a sub-pipeline, building a segment tree."""
+
+    requires = ("labels",)
+    provides = ("labels",)
+    nested_pipelines = ("stages",)
+    params = {
+        "max_depth": Param(int, 2, "deepest level of the tree (1 = no recursion)", low=1, high=10),
+        "min_faces": Param(
+            int, 200, "segments with fewer faces (of the full mesh) are not split", low=2
+        ),
+        "min_area": Param(
+            float,
+            0.01,
+            "segments with less than this fraction of the total area are not split",
+            low=0.0,
+            high=1.0,
+        ),
+        "min_contrast": Param(
+            float,
+            1.5,
+            "a split whose cut crosses creases less than this many times sharper than the "
+            "segment's average is rejected (see cut_contrast)",
+            low=0.0,
+        ),
+        "eta": Param(
+            float, 0.15, "convex-edge factor used to measure cut contrast", low=0.0, high=1.0
+        ),
+    }
+
+    def __init__(self, stages: PipelineSpec | None = None, **values: Any) -> None:
+        super().__init__(**values)
+        if stages is None:
+            raise StageError("recurse needs a sub-pipeline in its 'stages' parameter")
+        self.sub_spec = stages
+        self.sub_pipeline = Pipeline.from_spec(stages)
+
+    def run(self, state: State) -> State:
+        mesh = state.mesh
+        if len(state.labels) != len(mesh.faces):
+            raise StageError("recurse needs labels on the full mesh; put it after 'project'")
+        base_seed = int(state.rng.integers(2**62))
+        total_area = float(mesh.area)
+        face_area = mesh.area_faces
+        root = Node(0, None, 0, len(mesh.faces), total_area, [])
+        nodes = [root]
+        leaf_of_face = np.zeros(len(mesh.faces), dtype=np.int64)
+        top = renumber(state.labels)
+        root.k = int(top.max()) + 1
+        graph = dual_graph(mesh)  # once: node contrasts are measured on the full mesh
+        self._pairs, self._angular = graph.pairs, graph.angular(self.eta)
+        cut = top[self._pairs[:, 0]] != top[self._pairs[:, 1]]
+        root.contrast = round(cut_contrast(self._angular, cut), 4) if root.k > 1 else None
+        frontier = self._add_children(nodes, root, np.arange(len(mesh.faces)), top, face_area)
+        for node_id, faces in frontier:
+            leaf_of_face[faces] = node_id
+        while frontier:
+            next_frontier = []
+            for node_id, faces in frontier:
+                node = nodes[node_id]
+                children = self._split(node, mesh, faces, face_area, total_area, base_seed)
+                if children is None:
+                    continue
+                for child_id, child_faces in self._add_children(
+                    nodes, node, faces, children, face_area
+                ):
+                    leaf_of_face[child_faces] = child_id
+                    next_frontier.append((child_id, child_faces))
+            frontier = next_frontier
+        depth = max(n.depth for n in nodes)
+        levels = [level_labels(leaf_of_face, nodes, d) for d in range(1, depth + 1)]
+        state.labels = renumber(leaf_of_face)
+        store = state.extras.ns("recurse")
+        store["tree"] = [asdict(n) for n in nodes]
+        store["levels"] = levels
+        state.notes["depth"] = depth
+        state.notes["leaves"] = int(state.labels.max()) + 1
+        state.notes["nodes"] = len(nodes)
+        state.notes["per_level_seconds"] = [
+            round(sum(n.seconds for n in nodes if n.depth == d), 4) for d in range(depth + 1)
+        ]
+        return state
+
+    @staticmethod
+    def _add_children(
+        nodes: list[Node], parent: Node, faces: np.ndarray, labels: np.ndarray, face_area
+    ) -> list[tuple[int, np.ndarray]]:
+        made = []
+        for part in range(int(labels.max()) + 1):
+            child_faces = faces[labels == part]
+            if len(child_faces) == 0:
+                continue
+            child = Node(
+                id=len(nodes),
+                parent=parent.id,
+                depth=parent.depth + 1,
+                faces=len(child_faces),
+                area=float(face_area[child_faces].sum()),
+                path=[*parent.path, len(parent.children)],
+            )
+            nodes.append(child)
+            parent.children.append(child.id)
+            made.append((child.id, child_faces))
+        return made
+
+    def _split(
+        self,
+        node: Node,
+        mesh: trimesh.Trimesh,
+        faces: np.ndarray,
+        face_area: np.ndarray,
+        total_area: float,
+        base_seed: int,
+    ) -> np.ndarray | None:
+        """Labels of ``faces`` for the node's children, or None (and ``node.stop`` set)."""
+        if node.depth >= self.max_depth:
+            node.stop = "max_depth"
+            return None
+        if node.faces < self.min_faces:
+            node.stop = "min_faces"
+            return None
+        if total_area > 0 and node.area / total_area < self.min_area:
+            node.stop = "min_area"
+            return None
+        tick = time.perf_counter()
+        sub_mesh = mesh.submesh([faces], append=True)
+        pipeline = Pipeline(self.sub_pipeline.stages, seed=base_seed, spec=self.sub_spec)
+        result = pipeline.run(sub_mesh, hooks=RunHooks(), seed_key=tuple(node.path))
+        node.seconds = round(time.perf_counter() - tick, 4)
+        node.k = result.k
+        if result.k <= 1:
+            node.stop = "one_part"
+            return None
+        inside = np.full(len(mesh.faces), -1, dtype=np.int64)
+        inside[faces] = result.labels
+        a, b = inside[self._pairs[:, 0]], inside[self._pairs[:, 1]]
+        within = (a >= 0) & (b >= 0)
+        node.contrast = round(cut_contrast(self._angular[within], a[within] != b[within]), 4)
+        if not node.contrast >= self.min_contrast:
+            node.stop = "low_contrast"
+            return None
+        log.debug("node %d: %d faces -> %d parts", node.id, node.faces, result.k)
+        return result.labels
