@@ -65,15 +65,17 @@ from meshseg.state import State
 logger = logging.getLogger(__name__)
 
 #: Below this many faces the graph is not partitioned: plain Dijkstra from every face.
-SEPARATOR_MIN_FACES = 400
+SEPARATOR_MIN_FACES = 300
 #: Below this many faces one process does all the work (fork and sync cost more than they save).
 PARALLEL_MIN_FACES = 1500
-#: Hop radius that keeps partition seeds apart; cells hold roughly 3 r^2 faces.
-PATCH_RADIUS = 6
+#: Hop radius that keeps partition seeds apart: patches of about r^2 / 2 faces (tuned at 4000-8000).
+PATCH_RADIUS = 10
 #: Columns per block in the min-plus kernels (keeps the working set in L2 cache).
 _COLUMN_BLOCK = 2048
 #: Sources per scipy Dijkstra call: bounds the float64 temporary to _SOURCE_BLOCK * n.
 _SOURCE_BLOCK = 128
+#: Elements per temporary when pruning a patch's boundary clique (b x b x chunk).
+_SHORTCUT_BLOCK = 1 << 21
 #: Tile edge for mirroring the upper triangle into the lower one.
 _TILE = 256
 #: Stand-in for zero edge weights: scipy's csgraph drops explicit zeros in several code
@@ -499,7 +501,13 @@ def _induced(g: sp.csr_matrix, nodes: np.ndarray) -> sp.csr_matrix:
 
 
 def _separator_mask(g: sp.csr_matrix, radius: int) -> np.ndarray:
-    """Separator nodes: one endpoint of every edge between two BFS cells."""
+    """Separator nodes: a vertex cover of the edges between BFS cells.
+
+    Seeds are taken greedily in BFS order, each more than ``radius`` hops from the
+    earlier ones; every node joins its nearest seed's cell (in hops). Of the two
+    ends of an edge between cells the one with more such edges goes into the
+    separator (ties: the higher cell number), which keeps the separator thin.
+    """
     n = g.shape[0]
     covered = np.zeros(n, dtype=bool)
     seeds = []
@@ -514,10 +522,12 @@ def _separator_mask(g: sp.csr_matrix, radius: int) -> np.ndarray:
         g, directed=True, indices=seeds, unweighted=True, min_only=True, return_predecessors=True
     )
     coo = g.tocoo()
-    cut = cell[coo.row] != cell[coo.col]
-    upper = np.where(cell[coo.row] > cell[coo.col], coo.row, coo.col)[cut]
+    cut = (cell[coo.row] != cell[coo.col]) & (coo.row < coo.col)
+    u, v = coo.row[cut].astype(np.int64), coo.col[cut].astype(np.int64)
+    cut_degree = np.bincount(u, minlength=n) + np.bincount(v, minlength=n)
+    key = cut_degree * (n + 1) + cell.astype(np.int64)
     mask = np.zeros(n, dtype=bool)
-    mask[upper] = True
+    mask[np.where(key[u] >= key[v], u, v)] = True
     return mask
 
 
@@ -530,10 +540,15 @@ def _essential_shortcuts(d: np.ndarray) -> np.ndarray:
     rounding). The strictness matters with zero-weight edges, where ``x-y`` and
     ``x-z`` could otherwise each be dropped for the other.
     """
-    via = d[:, :, None] + d[None, :, :]  # via[x, z, y] = d[x, z] + d[z, y]
+    b = len(d)
+    redundant = np.zeros((b, b), dtype=bool)
     direct = d[:, None, :]
-    shorter = (d[:, :, None] < direct) & (d[None, :, :] < direct)
-    redundant = ((via <= direct) & shorter).any(axis=1)
+    step = max(1, _SHORTCUT_BLOCK // max(1, b * b))  # bounds the (b, step, b) temporaries
+    for z0 in range(0, b, step):
+        to_z = d[:, z0 : z0 + step, None]  # d[x, z]
+        from_z = d[None, z0 : z0 + step, :]  # d[z, y]
+        found = (to_z + from_z <= direct) & (to_z < direct) & (from_z < direct)
+        redundant |= found.any(axis=1)
     keep = ~redundant
     np.fill_diagonal(keep, False)
     return keep
@@ -613,12 +628,13 @@ def _patch_rows(plan: SeparatorPlan, m: np.ndarray, p: int) -> None:
         for q in range(1, b):
             np.add(to_border[:, q : q + 1], m[border[q], c0:c1][None, :], out=t)
             np.minimum(block, t, out=block)
-    # paths that stay inside the patch
-    within = csgraph.dijkstra(
-        _induced(plan.graph, plan.local_nodes[p]), directed=True, indices=np.arange(b, b + r)
-    )
-    inside = m[lo:hi, lo:hi]
-    np.minimum(inside, within[:, b:], out=inside)
+    # paths that never leave the patch (those through its boundary are in already)
+    patch = _induced(plan.graph, plan.local_nodes[p][b:])
+    for s0 in range(0, r, _SOURCE_BLOCK):
+        s1 = min(r, s0 + _SOURCE_BLOCK)
+        inside = m[lo + s0 : lo + s1, lo:hi]
+        within = csgraph.dijkstra(patch, directed=True, indices=np.arange(s0, s1))
+        np.minimum(inside, within, out=inside, casting="same_kind")
 
 
 def _patch_costs(plan: SeparatorPlan) -> tuple[np.ndarray, np.ndarray]:

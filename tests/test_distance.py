@@ -79,6 +79,34 @@ def test_separator_path_exact_on_random_graphs_any_patch_radius(monkeypatch) -> 
         np.testing.assert_allclose(got, reference(graph), rtol=1e-6, atol=1e-7)
 
 
+def test_separator_path_exact_with_hubs(monkeypatch) -> None:
+    # not a mesh: hubs joined to many nodes give patches with large boundaries
+    monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
+    monkeypatch.setattr(distance, "PATCH_RADIUS", 2)
+    rng = np.random.default_rng(11)
+    base = random_planar_graph(500, rng).tolil()
+    for hub in (0, 1):
+        for node in rng.choice(np.arange(2, 500), 120, replace=False):
+            base[hub, node] = 3.0 + rng.random()
+    graph = base.tocsr()
+    got = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    np.testing.assert_allclose(got, reference(graph), rtol=1e-6, atol=1e-7)
+
+
+def test_pruned_boundary_clique_keeps_every_distance(monkeypatch) -> None:
+    rng = np.random.default_rng(5)
+    for zero_fraction, block in [(0.0, 1 << 21), (0.5, 1 << 21), (0.5, 50)]:
+        monkeypatch.setattr(distance, "_SHORTCUT_BLOCK", block)
+        graph = random_planar_graph(60, rng, zero_fraction=zero_fraction)
+        table = reference(distance.undirected_graph(graph))
+        keep = distance._essential_shortcuts(table)
+        assert keep.sum() < 60 * 59  # something was pruned
+        rows, cols = np.nonzero(keep)
+        assert (table[rows, cols] > 0).all()  # zero weights were made tiny, not dropped
+        kept = sp.csr_matrix((table[rows, cols], (rows, cols)), shape=table.shape)
+        np.testing.assert_allclose(reference(kept), table, rtol=1e-12, atol=1e-12)
+
+
 def test_plan_is_a_valid_separator() -> None:
     g = distance.undirected_graph(mesh_graph(heightfield(30, 30)))
     plan = distance.plan_separator(g)
