@@ -18,8 +18,12 @@ triangle hanging off an edge, each fin its own dual-graph component. Every
 result is therefore cleaned (near-coincident vertices merged, repeated-vertex
 faces removed, opposite duplicate faces cancelled, unreferenced vertices
 dropped; see :func:`clean_faces`) and its connected components are compared with the
-input's. A result that split a component is retried (lower ``agg``, then the
-other backend) before a :class:`~meshseg.errors.StageError` is raised.
+input's, exactly: every vertex carries the input component it came from
+through the decimation (fast-simplification's collapse record, MeshLab's
+vertex quality), since matching by position misjudges components that
+interpenetrate (ogre.obj: 44 components, 20 of them falsely "vanished"). A
+result that split a component is retried (lower ``agg``, then the other
+backend) before a :class:`~meshseg.errors.StageError` is raised.
 """
 
 from __future__ import annotations
@@ -107,8 +111,11 @@ def merge_close_vertices(
 
 
 def clean_faces(
-    vertices: np.ndarray, faces: np.ndarray, merge_tolerance: float | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    merge_tolerance: float | None = None,
+    return_index: bool = False,
+) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Remove the defects decimation leaves behind.
 
     In order: vertices closer than ``merge_tolerance`` are merged (this turns
@@ -126,17 +133,22 @@ def clean_faces(
     faces : (f, 3) int
     merge_tolerance : float, optional
         Default ``1e-4`` times the mean edge length.
+    return_index : bool
+        Also return which input vertex each output vertex is.
 
     Returns
     -------
     vertices : (v', 3) float64
     faces : (f', 3) int64
         Faces keep their input order (minus the removed ones).
+    index : (v',) int64
+        Only with ``return_index``: input vertex of each output vertex.
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0:
-        return vertices[:0], faces
+        empty = (vertices[:0], faces)
+        return (*empty, np.zeros(0, dtype=np.int64)) if return_index else empty
     if merge_tolerance is None:
         corners = vertices[faces]
         edge = np.linalg.norm(corners - corners[:, [1, 2, 0]], axis=2)
@@ -158,6 +170,8 @@ def clean_faces(
     remap = np.cumsum(used) - 1
     if repeated.any():
         logger.debug("clean_faces: dropped %d repeated-vertex faces", int(repeated.sum()))
+    if return_index:
+        return vertices[used], remap[faces], np.nonzero(used)[0]
     return vertices[used], remap[faces]
 
 
@@ -201,114 +215,158 @@ def _resolve_duplicates(faces: np.ndarray) -> np.ndarray:
 
 
 def _decimate(
-    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Raw decimation of a unit-scaled mesh by one backend."""
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    tags: np.ndarray,
+    target: int,
+    backend: str,
+    agg: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raw decimation of a unit-scaled mesh by one backend.
+
+    ``tags`` (v,) int is a per-vertex value carried to the surviving vertices
+    (the input component of each vertex: an edge collapse never joins two
+    components, so this tells exactly where each output vertex came from).
+    """
     if backend == "fast-simplification":
         import fast_simplification
 
         if target >= len(faces):
-            return vertices, faces
-        out_v, out_f = fast_simplification.simplify(
-            np.ascontiguousarray(vertices),
-            np.ascontiguousarray(faces),
-            target_count=target,
-            agg=agg,
+            return vertices, faces, tags
+        points = np.ascontiguousarray(vertices)
+        triangles = np.ascontiguousarray(faces)
+        out_v, out_f, collapses = fast_simplification.simplify(
+            points, triangles, target_count=target, agg=agg, return_collapses=True
         )
-        return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64)
+        # survivors keep their input order: referenced and never collapsed away
+        alive = np.zeros(len(vertices), dtype=bool)
+        alive[faces.reshape(-1)] = True
+        alive[np.asarray(collapses, dtype=np.int64).reshape(-1, 2)[:, 1]] = False
+        survivors = np.nonzero(alive)[0]
+        if len(survivors) == len(out_v):
+            out_tags = tags[survivors]
+        else:  # some survivor lost all its faces: ask the library for the exact mapping
+            _, _, mapping = fast_simplification.replay_simplification(points, triangles, collapses)
+            out_tags = np.zeros(len(out_v), dtype=np.int64)
+            kept = mapping >= 0
+            out_tags[mapping[kept]] = tags[kept]
+        return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64), out_tags
     import pymeshlab
 
     meshset = pymeshlab.MeshSet()
-    meshset.add_mesh(pymeshlab.Mesh(vertex_matrix=vertices, face_matrix=faces.astype(np.int32)))
+    meshset.add_mesh(
+        pymeshlab.Mesh(
+            vertex_matrix=vertices,
+            face_matrix=faces.astype(np.int32),
+            v_scalar_array=tags.astype(np.float64),  # vertex quality survives collapses
+        )
+    )
     meshset.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), **PYMESHLAB_OPTIONS)
     out = meshset.current_mesh()
     return (
         np.asarray(out.vertex_matrix(), dtype=np.float64),
         np.asarray(out.face_matrix(), dtype=np.int64),
+        np.rint(out.vertex_scalar_array()).astype(np.int64),
     )
 
 
 def _decimate_clean(
-    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
-) -> tuple[np.ndarray, np.ndarray]:
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    tags: np.ndarray,
+    target: int,
+    backend: str,
+    agg: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Decimate and clean, with one correction pass when the count is off by over 5 %.
 
     A decimator that stopped short is run again on its own output; a result
     that cleaning shrank well below the target is redone from the input with
     the target raised by the shortfall (the better of the two is kept).
     """
-    out_v, out_f = clean_faces(*_decimate(vertices, faces, target, backend, agg))
-    if len(out_f) > TARGET_SLACK * target:
-        out_v, out_f = clean_faces(*_decimate(out_v, out_f, target, backend, agg))
-    elif len(out_f) < (2.0 - TARGET_SLACK) * target:
-        ask = min(len(faces) - 1, 2 * target - len(out_f))
-        again_v, again_f = clean_faces(*_decimate(vertices, faces, ask, backend, agg))
-        if abs(len(again_f) - target) < abs(len(out_f) - target):
+
+    def once(v: np.ndarray, f: np.ndarray, t: np.ndarray, goal: int) -> tuple:
+        out_v, out_f, out_t = _decimate(v, f, t, goal, backend, agg)
+        out_v, out_f, index = clean_faces(out_v, out_f, return_index=True)
+        return out_v, out_f, out_t[index]
+
+    out = once(vertices, faces, tags, target)
+    if len(out[1]) > TARGET_SLACK * target:
+        out = once(*out, target)
+    elif len(out[1]) < (2.0 - TARGET_SLACK) * target:
+        ask = min(len(faces) - 1, 2 * target - len(out[1]))
+        again = once(vertices, faces, tags, ask)
+        if abs(len(again[1]) - target) < abs(len(out[1]) - target):
             logger.debug("simplify: cleaning removed many faces, redid with target %d", ask)
-            out_v, out_f = again_v, again_f
-    return out_v, out_f
+            out = again
+    return out
 
 
 def component_problems(
-    mesh: trimesh.Trimesh,
+    input_components: np.ndarray,
     result: trimesh.Trimesh,
+    origin: np.ndarray,
     target_faces: int,
-    mesh_components: np.ndarray | None = None,
 ) -> list[str]:
-    """How the components of ``result`` fail to match those of ``mesh``.
+    """How the components of ``result`` fail to match those of the input mesh.
 
-    Each result component is matched to the input component nearest to its
-    faces (majority over face centroids vs. input vertices). An input
-    component matched by two or more result components fell apart; one
-    matched by none vanished, which is accepted when its share of the face
+    Each result component is matched to the input component most of its
+    faces came from (``origin`` of their first vertex). An input component
+    matched by two or more result components fell apart; one matched by none
+    vanished, which is accepted (and logged) when its share of the face
     budget is below :data:`TINY_COMPONENT_BUDGET` faces.
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh
-        The input mesh.
+    input_components : (n,) int
+        ``face_components`` of the input mesh.
     result : trimesh.Trimesh
-        Its simplification.
+        The simplified mesh.
+    origin : (v,) int
+        Input component of each vertex of ``result``.
     target_faces : int
         The face budget the result was made for.
-    mesh_components : (n,) int, optional
-        ``face_components(mesh)``, when already known.
 
     Returns
     -------
     list of str
         One sentence per problem; empty when the components are intact.
     """
-    comp_in = face_components(mesh) if mesh_components is None else mesh_components
-    comp_out = face_components(result)
+    comp_in = np.asarray(input_components, dtype=np.int64)
     n_in = int(comp_in.max()) + 1 if len(comp_in) else 0
-    n_out = int(comp_out.max()) + 1 if len(comp_out) else 0
     sizes_in = np.bincount(comp_in, minlength=n_in)
     budget = sizes_in * (target_faces / max(len(comp_in), 1))
-    if n_in == 1:
-        matched = np.zeros(n_out, dtype=np.int64)
-    else:
-        # component of each input vertex (any face using it)
-        vert_comp = np.zeros(len(mesh.vertices), dtype=np.int64)
-        vert_comp[np.asarray(mesh.faces).reshape(-1)] = np.repeat(comp_in, 3)
-        _, nearest = cKDTree(mesh.vertices).query(result.triangles_center, workers=-1)
-        votes = np.zeros((n_out, n_in), dtype=np.int64)
-        np.add.at(votes, (comp_out, vert_comp[nearest]), 1)
-        matched = np.argmax(votes, axis=1)
+    comp_out = face_components(result)
+    n_out = int(comp_out.max()) + 1 if len(comp_out) else 0
+    sizes_out = np.bincount(comp_out, minlength=n_out)
+    face_origin = np.asarray(origin, dtype=np.int64)[np.asarray(result.faces)[:, 0]]
+    # majority input component of each result component
+    pair, votes = np.unique(comp_out * max(n_in, 1) + face_origin, return_counts=True)
+    rows, cols = pair // max(n_in, 1), pair % max(n_in, 1)
+    order = np.lexsort((-votes, rows))
+    first = np.unique(rows[order], return_index=True)[1]
+    matched = np.zeros(n_out, dtype=np.int64)
+    matched[rows[order][first]] = cols[order][first]
     hits = np.bincount(matched, minlength=n_in)
     problems = []
     for c in np.nonzero(hits > 1)[0]:
-        pieces = np.bincount(comp_out)[matched == c]
+        pieces = sorted(sizes_out[matched == c].tolist(), reverse=True)
+        shown = ", ".join(map(str, pieces[:5])) + (", ..." if len(pieces) > 5 else "")
         problems.append(
-            f"input component {c} ({sizes_in[c]} faces) fell apart into {hits[c]} pieces "
-            f"of {sorted(pieces.tolist(), reverse=True)} faces"
+            f"component {c} ({sizes_in[c]} faces) fell apart into {hits[c]} pieces ({shown} faces)"
         )
     for c in np.nonzero((hits == 0) & (budget >= TINY_COMPONENT_BUDGET))[0]:
-        problems.append(f"input component {c} ({sizes_in[c]} faces) vanished")
+        problems.append(f"component {c} ({sizes_in[c]} faces) vanished")
     tiny_gone = int(((hits == 0) & (budget < TINY_COMPONENT_BUDGET)).sum())
     if tiny_gone:
         logger.warning("simplify: %d tiny component(s) vanished in decimation", tiny_gone)
     return problems
+
+
+def _summary(problems: list[str], shown: int = 3) -> str:
+    """At most ``shown`` problems, then how many more."""
+    text = "; ".join(problems[:shown])
+    return text + (f"; and {len(problems) - shown} more" if len(problems) > shown else "")
 
 
 def _attempts(backend: str, agg: float) -> list[tuple[str, float]]:
@@ -379,18 +437,20 @@ def simplify_mesh(
     scale = float(np.linalg.norm(hi - lo)) or 1.0
     unit = (vertices - center) / scale
     comp_in = face_components(mesh)
+    tags = np.zeros(len(vertices), dtype=np.int64)
+    tags[faces.reshape(-1)] = np.repeat(comp_in, 3)
     report: list[str] = []
     fallback: tuple[trimesh.Trimesh, str] | None = None
     for name, level in _attempts(backend, agg):
         t0 = time.perf_counter()
-        out_v, out_f = _decimate_clean(unit, faces, target, name, level)
+        out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level)
         result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
         label = name if name == "pymeshlab" else f"{name} agg={level:g}"
-        problems = component_problems(mesh, result, target, comp_in)
+        problems = component_problems(comp_in, result, origin, target)
         seconds = time.perf_counter() - t0
         if problems:
-            report.append(f"{label}: " + "; ".join(problems))
-            logger.warning("simplify: %s broke components (%s), retrying", label, report[-1])
+            report.append(f"{label}: {len(problems)} problem(s): {_summary(problems)}")
+            logger.warning("simplify: %s, retrying", report[-1])
             continue
         if len(out_f) > TARGET_SLACK * target:
             report.append(f"{label}: stopped at {len(out_f)} faces")

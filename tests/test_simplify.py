@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -127,14 +129,31 @@ def test_component_problems_reports_splits_and_vanished_parts() -> None:
     b = a.copy()
     b.apply_translation([4.0, 0.0, 0.0])
     both = trimesh.util.concatenate([a, b])
-    assert component_problems(both, both, 500) == []
+    comps = face_components(both)
+    origin = np.repeat([0, 1], len(a.vertices))
+    assert component_problems(comps, both, origin, 500) == []
     shard = trimesh.creation.icosphere(subdivisions=1, radius=0.2)
-    shard.apply_translation([0.0, 0.0, 1.0])  # a second piece of sphere a
-    split = component_problems(both, trimesh.util.concatenate([a, b, shard]), 500)
-    assert len(split) == 1 and "fell apart" in split[0]
-    vanished = component_problems(both, a, 500)
-    assert len(vanished) == 1 and "vanished" in vanished[0]
-    assert component_problems(both, a, 4) == []  # a tiny share of a tiny budget may vanish
+    shard.apply_translation([4.0, 0.0, 0.0])  # inside b, but a piece of a
+    pieces = trimesh.util.concatenate([a, b, shard])
+    origin3 = np.concatenate([origin, np.zeros(len(shard.vertices), dtype=np.int64)])
+    split = component_problems(comps, pieces, origin3, 500)
+    assert len(split) == 1 and "component 0" in split[0] and "fell apart" in split[0]
+    vanished = component_problems(comps, a, np.zeros(len(a.vertices), dtype=np.int64), 500)
+    assert len(vanished) == 1 and "component 1" in vanished[0] and "vanished" in vanished[0]
+    # a tiny share of a tiny budget may vanish
+    assert component_problems(comps, a, np.zeros(len(a.vertices), dtype=np.int64), 4) == []
+
+
+def test_interpenetrating_components_are_matched_by_origin() -> None:
+    big = trimesh.creation.icosphere(subdivisions=5)  # 20480 faces
+    small = trimesh.creation.icosphere(subdivisions=3, radius=0.3)  # 1280 faces
+    small.apply_translation([1.0, 0.0, 0.0])  # half inside the big sphere
+    both = trimesh.util.concatenate([big, small])
+    for backend in ("fast-simplification", "pymeshlab"):
+        out = simplify_mesh(both, 1000, backend=backend)
+        comps = face_components(out)
+        assert comps.max() == 1, backend
+        assert np.bincount(comps).min() >= 20, backend
 
 
 def test_broken_decimation_is_retried_then_reported(
@@ -143,12 +162,12 @@ def test_broken_decimation_is_retried_then_reported(
     real = simplify_module._decimate
     calls: list[tuple[str, float]] = []
 
-    def broken(vertices, faces, target, backend, agg):
+    def broken(vertices, faces, tags, target, backend, agg):
         calls.append((backend, agg))
-        out_v, out_f = real(vertices, faces, target, backend, agg)
+        out_v, out_f, out_t = real(vertices, faces, tags, target, backend, agg)
         # cut the result in two: drop every face touching a band around z = 0
         z = out_v[out_f].mean(axis=1)[:, 2]
-        return out_v, out_f[np.abs(z) > 0.05]
+        return out_v, out_f[np.abs(z) > 0.05], out_t
 
     monkeypatch.setattr(simplify_module, "_decimate", broken)
     with pytest.raises(StageError, match="fell apart") as info:
@@ -160,11 +179,11 @@ def test_broken_decimation_is_retried_then_reported(
     # broken only on the first try: the retry with a lower agg is used
     calls.clear()
 
-    def first_broken(vertices, faces, target, backend, agg):
+    def first_broken(vertices, faces, tags, target, backend, agg):
         if not calls:
-            return broken(vertices, faces, target, backend, agg)
+            return broken(vertices, faces, tags, target, backend, agg)
         calls.append((backend, agg))
-        return real(vertices, faces, target, backend, agg)
+        return real(vertices, faces, tags, target, backend, agg)
 
     monkeypatch.setattr(simplify_module, "_decimate", first_broken)
     out = simplify_mesh(mesh20k, 1000, agg=5)
@@ -182,3 +201,17 @@ def test_too_small_target_is_an_error(mesh20k: trimesh.Trimesh, target: float) -
 def test_unknown_backend_is_an_error(mesh20k: trimesh.Trimesh) -> None:
     with pytest.raises(StageError, match="backend"):
         simplify_mesh(mesh20k, 1000, backend="open3d")
+
+
+def test_real_meshes_keep_their_components(shared_data: Path) -> None:
+    horse = trimesh.load(shared_data / "meshes" / "horse.ply")
+    # agg=7 leaves fins on the horse; cleaning must cancel them
+    out = simplify_mesh(horse, 4000, agg=7)
+    assert _n_components(out) == 1
+    assert out.is_watertight
+    assert abs(len(out.faces) - 4000) <= 200
+    # 44 components, several of them interpenetrating
+    ogre = trimesh.load(shared_data / "meshes" / "ogre.obj")
+    assert _n_components(ogre) == 44
+    out = simplify_mesh(ogre, 8000)
+    assert _n_components(out) == 44
