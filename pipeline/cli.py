@@ -119,6 +119,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
         from .render import render_mesh_labels
 
         files[outdir / f"{stem}.png"] = png_bytes(render_mesh_labels(mesh, result.labels))
+    files.update(_tree_files(outdir, stem, mesh, result, args.render))
     report["write_seconds"] = round(time.perf_counter() - tick, 4)
     report["total_seconds"] = round(time.perf_counter() - start, 4)
     files[outdir / f"{stem}.json"] = json_text(report)
@@ -129,6 +130,44 @@ def cmd_segment(args: argparse.Namespace) -> int:
             f"meshseg: {result.k} segments in {report['total_seconds']:.2f} s; "
             f"wrote {names} to {outdir}\n"
         )
+    return 0
+
+
+def _tree_files(outdir: Path, stem: str, mesh, result, render: bool) -> dict[Path, bytes | str]:
+    """Outputs of a hierarchical run: the tree and labels, mesh (and picture) per level."""
+    store = result.state.extras.get("recurse")
+    if not store:
+        return {}
+    files: dict[Path, bytes | str] = {
+        outdir / f"{stem}.tree.json": json_text({"nodes": store["tree"]})
+    }
+    for depth, labels in enumerate(store["levels"], start=1):
+        files[outdir / f"{stem}.level{depth}.seg"] = seg_text(labels)
+        files[outdir / f"{stem}.level{depth}.ply"] = colored_ply(mesh, labels)
+        if render:
+            from .render import render_mesh_labels
+
+            image = render_mesh_labels(mesh, labels)
+            files[outdir / f"{stem}.level{depth}.png"] = png_bytes(image)
+    return files
+
+
+def cmd_tree(args: argparse.Namespace) -> int:
+    """Print a segment tree written by a hierarchical run."""
+    from .stages.recurse import format_tree
+
+    path = Path(args.tree)
+    try:
+        data = json.loads(path.read_text())
+        nodes = data["nodes"]
+    except FileNotFoundError:
+        raise MeshsegError(f"tree file {str(path)!r} not found") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise MeshsegError(
+            f"{path}: not a meshseg tree file ({type(exc).__name__}: {exc}); give the "
+            "<stem>.tree.json written by a config with a recurse stage"
+        ) from None
+    print(format_tree(nodes))
     return 0
 
 
@@ -250,6 +289,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--raw-mesh", action="store_true", help="do not merge duplicate vertices of the mesh"
     )
     ev.set_defaults(func=cmd_eval)
+
+    tre = sub.add_parser("tree", help="print a segment tree", description=cmd_tree.__doc__)
+    tre.add_argument("tree", help="<stem>.tree.json from a hierarchical run")
+    tre.set_defaults(func=cmd_tree)
 
     ren = sub.add_parser("render", help="draw a segmentation", description=cmd_render.__doc__)
     ren.add_argument("mesh")

@@ -267,3 +267,38 @@ class RecurseStage(Stage):
             return None
         log.debug("node %d: %d faces -> %d parts", node.id, node.faces, result.k)
         return result.labels
+
+
+def format_tree(nodes: list[dict[str, Any]]) -> str:
+    """The segment tree as indented text, one node per line.
+
+    Parameters
+    ----------
+    nodes : list of dict
+        Nodes as stored in ``<stem>.tree.json`` (``id``, ``parent``, ``depth``,
+        ``faces``, ``area``, ``k``, ``stop``, ``seconds``, ``children``).
+    """
+    by_id = {n["id"]: n for n in nodes}
+    total_area = by_id[0]["area"] if 0 in by_id and by_id[0]["area"] > 0 else 1.0
+    lines: list[str] = []
+
+    def visit(node_id: int, indent: int) -> None:
+        node = by_id[node_id]
+        share = 100.0 * node["area"] / total_area
+        name = "mesh" if node["parent"] is None else f"segment {node['id']}"
+        parts = [f"{node['faces']} faces", f"{share:.1f}% area"]
+        if node["children"]:
+            parts.append(f"k={len(node['children'])}")
+        if node.get("contrast") is not None:
+            parts.append(f"contrast {node['contrast']:.2f}")
+        if node.get("stop"):
+            parts.append(f"stop: {node['stop']}")
+        if node.get("seconds"):
+            parts.append(f"{node['seconds']:.2f} s")
+        lines.append("  " * indent + f"{name}: " + ", ".join(parts))
+        for child in node["children"]:
+            visit(child, indent + 1)
+
+    if 0 in by_id:
+        visit(0, 0)
+    return "\n".join(lines)

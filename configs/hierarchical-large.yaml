@@ -1,0 +1,25 @@
+# Hierarchical segmentation of large meshes (hundreds of thousands of faces):
+# simplify at the top level and again within every big segment, with the
+# boundaries refined on the full mesh's creases at each level.
+seed: 0
+stages:
+  - simplify: {target_faces: 4000}
+  - distance: {delta: 0.03, eta: 0.15}
+  - affinity: {kernel: gaussian}
+  - embed: {k: auto}
+  - seed
+  - kmeans
+  - project: {refine: mincut}
+  - recurse:
+      max_depth: 3
+      min_faces: 2000       # large meshes: small segments are not worth splitting
+      min_area: 0.02
+      min_contrast: 1.5
+      stages:
+        - simplify: {target_faces: 3000}   # each segment re-simplified when large
+        - distance: {delta: 0.03, eta: 0.15}
+        - affinity: {kernel: gaussian}
+        - embed: {k: auto, k_min: 1}
+        - seed
+        - kmeans
+        - project: {refine: mincut}
