@@ -10,29 +10,31 @@ Running Dijkstra from every face costs about ``n`` times a full graph search
 cuts the graph into patches and computes the same distances exactly:
 
 1. *Partition.* Faces are grouped into compact cells (multi-source BFS from
-   seeds a few hops apart). One face of every dual edge that crosses two cells
-   goes into the separator ``S``; the connected pieces of the other faces are
-   the patches ``R``. Every neighbour of a patch outside it, ``B(R)``, is in ``S``.
-2. *Local distances.* Dijkstra within each patch plus its boundary,
-   ``G[R + B(R)]``, gives ``d_loc``.
+   seeds ``PATCH_RADIUS`` hops apart). One end of every dual edge between two
+   cells goes into the separator ``S``; the connected pieces of the other faces
+   are the patches ``R``, so every neighbour of a patch, ``B(R)``, is in ``S``.
+   With the default radius, ``S`` is ~15% of the faces and ``|B(R)|`` ~18.
+2. *Local distances.* Dijkstra from each boundary face over ``G[R + B(R)]``
+   gives ``d_loc[b, .]``.
 3. *Separator distances.* Exact distances between separator faces come from
    Dijkstra over a small graph on ``S`` alone: the dual edges inside ``S``
-   plus, per patch, an edge between every two boundary faces weighted by their
-   local distance. A shortest path splits at its separator faces into pieces
-   that are either one dual edge or run through one patch, so nothing is lost.
+   plus, per patch, an edge between two boundary faces weighted by their local
+   distance (left out where a third boundary face is on the way). A shortest
+   path splits at its separator faces into pieces that are either one dual
+   edge or run through one patch, so nothing is lost.
 4. *Separator to patch.* A path from ``s`` in ``S`` to ``t`` in ``R`` enters
    ``R`` for the last time through some ``b`` in ``B(R)``, so
    ``D[s, t] = min_b D[s, b] + d_loc[b, t]``: a min-plus product in numpy.
 5. *Patch to patch.* Likewise ``D[t, u] = min_b d_loc[t, b] + D[b, u]`` for
-   ``t`` in ``R``, with ``d_loc[t, u]`` as a further candidate when ``u`` is in
-   ``R`` too. Only the upper triangle (in patch order) is computed; the lower
-   one is its mirror.
+   ``t`` in ``R``; when ``u`` is in ``R`` too, Dijkstra inside ``G[R]`` adds the
+   paths that never leave the patch. Only the upper triangle (in patch order)
+   is computed; the lower one is its mirror.
 
-Both steps 4 and 5 are exact (a minimum over walks that includes a shortest
-path); the answer differs from plain Dijkstra only by float32 rounding.
-Work is done in a permuted order (separator first, then patch after patch) so
-every block is a contiguous slice, and the rows and columns are put back in
-face order at the end.
+Steps 4 and 5 are exact (a minimum over walks that includes a shortest path);
+the answer differs from plain Dijkstra only by float32 rounding (~1e-7
+relative). Work is done in a permuted order (separator first, then patch after
+patch) so every block is a contiguous slice, and rows and columns are put back
+in face order at the end. At 4000 faces this is ~6x less CPU than scipy.
 
 With ``n_jobs > 1`` the steps after the partition are split over forked worker
 processes that write into one shared buffer (scipy's Dijkstra holds the GIL,
@@ -684,17 +686,23 @@ def _permute_rows_in_place(m: np.ndarray, perm: np.ndarray) -> None:
             a = target
 
 
-def _phases(plan: SeparatorPlan, m: np.ndarray, jobs: int) -> list[Callable[[int], None]]:
+def _phases(
+    plan: SeparatorPlan, m: np.ndarray, jobs: int, result: np.ndarray | None = None
+) -> tuple[list[Callable[[int], None]], list[range]]:
     """Steps 3-5, mirroring and column order, each split over ``jobs`` workers.
 
-    Phase ``k`` of worker ``w`` may read only what phases ``< k`` wrote.
+    Phase ``k`` of worker ``w`` may read only what phases ``< k`` wrote. In the
+    last phase each worker puts the columns of its share of rows (the returned
+    ranges, permuted positions) back in face order, in place; with ``result``
+    given, worker 0 (this process) writes its rows straight into their final
+    place there instead, and the caller copies the other workers' rows after.
     """
     n = plan.n
     sep_parts = np.array_split(np.arange(plan.n_sep), jobs)
     cost_to_patch, cost_patch = _patch_costs(plan)
     to_patch_parts = _split_balanced(cost_to_patch, jobs)
     patch_parts = _split_balanced(cost_patch, jobs)
-    tile_parts = np.array_split(np.arange(_n_tiles(n)), jobs)
+    tile_parts = [range(w, _n_tiles(n), jobs) for w in range(jobs)]  # row ti costs ~ti
     row_parts = [
         range(int(c[0]), int(c[-1]) + 1) if len(c) else range(0)
         for c in np.array_split(np.arange(n), jobs)
@@ -714,16 +722,23 @@ def _phases(plan: SeparatorPlan, m: np.ndarray, jobs: int) -> list[Callable[[int
             _patch_rows(plan, m, int(p))
 
     def mirror(w: int) -> None:
-        _mirror_tiles(m, [int(t) for t in tile_parts[w]])
+        _mirror_tiles(m, tile_parts[w])
 
     def columns(w: int) -> None:
-        _permute_columns(m, row_parts[w], inverse)
+        if w == 0 and result is not None:
+            rows = row_parts[0]
+            for r0 in range(rows.start, rows.stop, 64):
+                r1 = min(rows.stop, r0 + 64)
+                result[plan.perm[r0:r1]] = np.take(m[r0:r1], inverse, axis=1)
+        else:
+            _permute_columns(m, row_parts[w], inverse)
 
-    return [separator, to_patch, patch, mirror, columns]
+    return [separator, to_patch, patch, mirror, columns], row_parts
 
 
 def _separator_in_process(plan: SeparatorPlan, result: np.ndarray) -> None:
-    for phase in _phases(plan, result, 1):
+    phases, _ = _phases(plan, result, 1)
+    for phase in phases:
         phase(0)
     _permute_rows_in_place(result, plan.perm)
     np.fill_diagonal(result, 0.0)
@@ -735,8 +750,10 @@ def _separator_parallel(plan: SeparatorPlan, result: np.ndarray, jobs: int) -> N
     # mapping is released with the last reference to ``shared``.
     buffer = mmap.mmap(-1, 4 * n * n)
     shared = np.frombuffer(buffer, dtype=np.float32, count=n * n).reshape(n, n)
-    _run_forked(_phases(plan, shared, jobs), jobs)
-    result[plan.perm] = shared
+    phases, row_parts = _phases(plan, shared, jobs, result)
+    _run_forked(phases, jobs)
+    for rows in row_parts[1:]:
+        result[plan.perm[rows.start : rows.stop]] = shared[rows.start : rows.stop]
     np.fill_diagonal(result, 0.0)
 
 
