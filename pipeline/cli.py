@@ -180,8 +180,42 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def stages_markdown(names: Sequence[str]) -> str:
+    """Markdown reference of stages and their parameters (the README's config reference)."""
+    out: list[str] = []
+    for name in names:
+        cls = default_registry.get(name)
+        scope = "per connected component" if cls.scope == "component" else "on the whole mesh"
+        out.append(
+            f"**`{name}`**: {cls.summary()} Requires: {', '.join(cls.requires) or '-'}; "
+            f"provides: {', '.join(cls.provides) or '-'}; runs {scope}.\n"
+        )
+        rows = [
+            f"| `{p}` | `{_shown(par.default)}` | {par.describe()} | {par.doc} |"
+            for p, par in cls.params.items()
+        ]
+        rows += [
+            f"| `{p}` | (required) | a list of stages, or the path of a config | sub-pipeline |"
+            for p in cls.nested_pipelines
+        ]
+        if rows:
+            out.append("| parameter | default | allowed | meaning |\n|---|---|---|---|")
+            out.append("\n".join(rows) + "\n")
+    return "\n".join(out)
+
+
+def _shown(value: object) -> str:
+    return value if isinstance(value, str) else json.dumps(value)
+
+
 def cmd_stages(args: argparse.Namespace) -> int:
     """List registered stages with their parameters."""
+    if args.markdown:
+        names = [
+            n for n in default_registry.names() if default_registry.source(n).package == "meshseg"
+        ]
+        print(stages_markdown(names), end="")
+        return 0
     for name in default_registry.names():
         source = default_registry.source(name)
         try:
@@ -195,9 +229,7 @@ def cmd_stages(args: argparse.Namespace) -> int:
         gives = ", ".join(cls.provides) or "-"
         print(f"    runs on: {scope}; requires: {needs}; provides: {gives}")
         for pname, param in cls.params.items():
-            default = param.default
-            shown = json.dumps(default) if not isinstance(default, str) else default
-            print(f"    {pname} = {shown}  ({param.describe()})")
+            print(f"    {pname} = {_shown(param.default)}  ({param.describe()})")
             print(f"        {param.doc}")
     return 0
 
@@ -278,6 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.set_defaults(func=cmd_validate)
 
     stg = sub.add_parser("stages", help="list registered stages", description=cmd_stages.__doc__)
+    stg.add_argument(
+        "--markdown", action="store_true", help="print meshseg's own stages as a Markdown reference"
+    )
     stg.set_defaults(func=cmd_stages)
 
     ev = sub.add_parser("eval", help="score a segmentation", description=cmd_eval.__doc__)
@@ -324,6 +359,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MeshsegError as exc:
         sys.stderr.write(f"meshseg: error: {exc}\n")
         return 2
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         sys.stderr.write("meshseg: interrupted; no output was written\n")
         return 130
