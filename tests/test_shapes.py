@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import trimesh
-from meshseg.geometry import dual_graph, face_components
 from scipy.sparse import csgraph
 from shapes import bead_chain, body_with_limbs, dumbbell, limbs_with_joints, t_shape
+
+from meshseg.geometry import dual_graph, face_components
 
 # (builder, number of parts of its labels)
 SHAPES = {
