@@ -744,14 +744,23 @@ def _separator_in_process(plan: SeparatorPlan, result: np.ndarray) -> None:
     np.fill_diagonal(result, 0.0)
 
 
+class _WorkersUnavailable(Exception):
+    """Worker processes or their shared buffer could not be created."""
+
+
 def _separator_parallel(plan: SeparatorPlan, result: np.ndarray, jobs: int) -> None:
     n = plan.n
-    # MAP_SHARED | MAP_ANONYMOUS: forked children write into the same pages. The
-    # mapping is released with the last reference to ``shared``.
-    buffer = mmap.mmap(-1, 4 * n * n)
-    shared = np.frombuffer(buffer, dtype=np.float32, count=n * n).reshape(n, n)
-    phases, row_parts = _phases(plan, shared, jobs, result)
-    _run_forked(phases, jobs)
+    try:
+        # MAP_SHARED | MAP_ANONYMOUS: forked children write into the same pages. The
+        # mapping is released with the last reference to ``shared``.
+        buffer = mmap.mmap(-1, 4 * n * n)
+        shared = np.frombuffer(buffer, dtype=np.float32, count=n * n).reshape(n, n)
+        phases, row_parts = _phases(plan, shared, jobs, result)
+        _run_forked(phases, jobs)
+    except (OSError, _WorkersUnavailable) as exc:
+        logger.warning("distance: cannot run %d worker processes (%s); using one", jobs, exc)
+        _separator_in_process(plan, result)
+        return
     for rows in row_parts[1:]:
         result[plan.perm[rows.start : rows.stop]] = shared[rows.start : rows.stop]
     np.fill_diagonal(result, 0.0)
@@ -776,8 +785,12 @@ def _run_forked(phases: list[Callable[[int], None]], jobs: int) -> None:
                 target=_worker_main, args=(phases, w, child_end), name=f"meshseg-apsp-{w}"
             )
             proc.daemon = True
-            proc.start()
-            child_end.close()
+            try:
+                proc.start()
+            except OSError as exc:  # fork refused (memory, process limit)
+                raise _WorkersUnavailable(str(exc)) from exc
+            finally:
+                child_end.close()
             links.append(parent_end)
             procs.append(proc)
         for k, phase in enumerate(phases):

@@ -345,3 +345,18 @@ def test_failing_or_dying_worker_raises_instead_of_hanging() -> None:
     with pytest.raises(RuntimeError, match="exit code 3"):
         distance._run_forked([die, lambda w: None], 2)
     assert not multiprocessing.active_children()
+
+
+def test_falls_back_to_one_process_when_fork_fails(monkeypatch, caplog) -> None:
+    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
+    graph = mesh_graph(heightfield(20, 20))
+    want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+
+    def refuse(self) -> None:
+        raise OSError(12, "Cannot allocate memory")
+
+    monkeypatch.setattr(multiprocessing.context.ForkProcess, "start", refuse)
+    with caplog.at_level("WARNING", logger="meshseg.stages.distance"):
+        got = distance.all_pairs_shortest_paths(graph, n_jobs=2)
+    assert "cannot run 2 worker processes" in caplog.text
+    assert np.array_equal(got, want)
