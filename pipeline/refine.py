@@ -1,0 +1,557 @@
+"""Boundary refinement on the full mesh by minimum cut, and island merging.
+
+A large mesh is segmented on a simplified copy and the labels are carried to
+the full mesh face by face; the boundaries then zig-zag and sit off the true
+creases. :func:`refine_boundaries` re-draws every boundary between two
+segments ``a`` and ``b`` as a minimum cut through a band of faces around it
+(Katz & Tal 2003, "Hierarchical mesh decomposition using fuzzy clustering and
+cuts"): the band faces are free, the faces of ``a`` and ``b`` just outside the
+band are tied to the source and the sink, and a dual edge costs
+
+    ``1 / (1 + ang(i, j) / mean(ang))  *  length(i, j) / mean(length)``
+    ``  *  (1 + (d / (prior_scale * radius))**2)``
+
+so the cut runs along concave creases and otherwise stays short (the length
+factor makes the cost a length, independent of the triangulation). The last
+factor, with ``d`` the edge's distance from the current boundary, is not in
+Katz & Tal: without it a wide band lets the cut jump to any cheaper crease
+in reach (a neck boundary to the chin line), which on the Princeton meshes
+made boundaries worse than the projected ones. :func:`merge_islands` then
+makes every segment one connected piece.
+
+Band width
+----------
+The band is metric, not a number of hops: a face is in the band of the
+``a``-``b`` boundary when its shortest dual-graph path (centroid to centroid)
+to a face on that boundary is at most ``band_width * sqrt(mesh.area)``. A
+band in hops would have to grow with the resolution (a face of a working mesh
+100 times coarser spans about 10 full-mesh hops); a length does not. The
+right radius follows the error of the labels, about one working-mesh edge:
+with working meshes of 2000-4000 faces (mean edge 0.04-0.028 sqrt(area))
+radii of 0.02-0.03 sqrt(area) worked best. Callers that know the working
+mesh can give ``band_radius`` directly (about 0.8 working-mesh edges).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import trimesh
+from scipy.sparse import csgraph
+
+from .errors import MeshsegError
+from .geometry import DualGraph
+
+logger = logging.getLogger(__name__)
+
+# Largest capacity of one dual edge after scaling to integers.
+_EDGE_CAP = 1_000_000
+# Bound on the total flow, so int32 arithmetic in the max-flow solver cannot overflow.
+_FLOW_CAP = 1_000_000_000
+# At most this many edges are used to estimate the mean angular distance.
+_MEAN_SAMPLE = 200_000
+# Tolerance of the convexity test, as trimesh's ``face_adjacency_convex``.
+_CONVEX_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class _Edges:
+    """Dual edges of a mesh, with a by-face layout and the arrays angles need.
+
+    ``indptr``, ``neighbour`` and ``edge_id`` are a CSR layout of the dual
+    edges by face: the edges of face ``f`` are ``edge_id[indptr[f]:indptr[f + 1]]``
+    leading to faces ``neighbour[...]`` (duplicate face pairs are kept apart).
+    ``vertices``, ``faces`` and ``normals`` are plain arrays (None when only
+    the adjacency is needed), read once from the mesh: trimesh re-hashes its
+    arrays on every cached-property access, which costs seconds at 800k faces.
+    """
+
+    n_faces: int
+    pairs: np.ndarray
+    edges: np.ndarray
+    length: np.ndarray
+    indptr: np.ndarray
+    neighbour: np.ndarray
+    edge_id: np.ndarray
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+    normals: np.ndarray | None = None
+    graph: DualGraph | None = None
+
+    def incident(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Edges at ``nodes``: (position in ``nodes``, neighbour face, edge index), each (r,)."""
+        start = self.indptr[nodes]
+        count = self.indptr[nodes + 1] - start
+        pos = np.repeat(np.arange(len(nodes)), count)
+        offset = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        flat = np.repeat(start, count) + offset
+        return pos, self.neighbour[flat], self.edge_id[flat]
+
+    def cos_convex(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cosine of the dihedral angle and convexity of the edges ``idx``.
+
+        Convexity as trimesh's ``face_adjacency_convex``: the vertex of the
+        second face off the shared edge lies on or below the first face's plane.
+        """
+        if self.graph is not None:
+            return self.graph.cos_angle[idx], self.graph.convex[idx]
+        f0 = self.pairs[idx, 0]
+        f1 = self.pairs[idx, 1]
+        e = self.edges[idx]
+        n0 = self.normals[f0]
+        cos = np.clip(np.einsum("ij,ij->i", n0, self.normals[f1]), -1.0, 1.0)
+        # the vertex of f1 not on the shared edge (faces are non-degenerate here)
+        other = self.faces[f1].sum(axis=1) - e[:, 0] - e[:, 1]
+        proj = np.einsum("ij,ij->i", n0, self.vertices[other] - self.vertices[e[:, 0]])
+        return cos, proj < _CONVEX_TOL
+
+    def angular(self, idx: np.ndarray, eta: float) -> np.ndarray:
+        """Katz & Tal's angular distance of the edges ``idx`` (as ``DualGraph.angular``)."""
+        cos, convex = self.cos_convex(idx)
+        base = np.clip(1.0 - cos, 0.0, 2.0)
+        return np.where(convex, eta * base, base)
+
+
+def _edge_data(
+    mesh: trimesh.Trimesh, graph: DualGraph | None = None, geometry: bool = False
+) -> _Edges:
+    """Collect the dual edges of ``mesh`` (from ``graph`` when given).
+
+    With ``geometry`` the vertex, face and normal arrays are read too.
+    """
+    n = len(mesh.faces)
+    vertices = faces = normals = None
+    if geometry or graph is None:
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+    if graph is not None:
+        if graph.n_faces != n:
+            raise MeshsegError(
+                f"refine: the dual graph has {graph.n_faces} faces but the mesh has {n}; "
+                "pass the dual graph of this mesh"
+            )
+        pairs, edges, length = graph.pairs, graph.edges, graph.edge_length
+    else:
+        pairs = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
+        edges = np.asarray(mesh.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
+        length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+        if geometry:
+            normals = np.asarray(mesh.face_normals, dtype=np.float64)
+    indptr, neighbour, edge_id = _by_face(n, pairs)
+    return _Edges(
+        n, pairs, edges, length, indptr, neighbour, edge_id, vertices, faces, normals, graph
+    )
+
+
+def _by_face(n: int, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR layout (indptr (n + 1,), neighbour (2m,), edge_id (2m,)) of the pairs by face."""
+    ids = np.arange(len(pairs), dtype=np.int64)
+    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    # the order within a face's row does not matter; int32 sorts faster
+    order = np.argsort(rows.astype(np.int32))
+    neighbour = np.concatenate([pairs[:, 1], pairs[:, 0]])[order]
+    edge_id = np.concatenate([ids, ids])[order]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return indptr, neighbour, edge_id
+
+
+def _check_labels(labels: np.ndarray, n: int) -> np.ndarray:
+    labels = np.asarray(labels)
+    if labels.shape != (n,):
+        raise MeshsegError(
+            f"refine: got {labels.shape[0] if labels.ndim else 0} labels for a mesh of {n} "
+            "faces; pass one label per face"
+        )
+    if not np.issubdtype(labels.dtype, np.integer):
+        raise MeshsegError("refine: labels must be integers (one segment id per face)")
+    return labels.astype(np.int64, copy=True)
+
+
+def min_cut_source_side(capacity: sp.csr_matrix, source: int, sink: int) -> tuple[np.ndarray, int]:
+    """Minimum s-t cut of a directed graph with integer capacities.
+
+    Parameters
+    ----------
+    capacity : (p, p) sparse, integer
+        ``capacity[u, v]`` is the capacity of the arc u -> v (an undirected
+        edge is two arcs). Values must fit in int32.
+    source, sink : int
+        Terminal nodes.
+
+    Returns
+    -------
+    side : (p,) bool
+        True for nodes on the source side of a minimum cut (those reachable
+        from the source in the residual graph of a maximum flow).
+    value : int
+        The maximum flow, equal to the capacity of the cut.
+    """
+    cap = sp.csr_matrix(capacity, dtype=np.int32)
+    cap.sum_duplicates()
+    cap.eliminate_zeros()
+    result = csgraph.maximum_flow(cap, source, sink, method="dinic")
+    # residual capacity cap - flow on every arc, both directions
+    flow = result.flow.tocsr().astype(np.int64)
+    residual = (cap.astype(np.int64) - flow).tocsr()
+    residual.data[residual.data < 0] = 0
+    residual.eliminate_zeros()
+    reached = csgraph.breadth_first_order(
+        residual, source, directed=True, return_predecessors=False
+    )
+    side = np.zeros(cap.shape[0], dtype=bool)
+    side[reached] = True
+    return side, int(result.flow_value)
+
+
+def _centroid_distance(data: _Edges) -> np.ndarray:
+    """Centroid-to-centroid distance of every dual edge, (m,), never exactly zero."""
+    v = data.vertices
+    centroids = (v[data.faces[:, 0]] + v[data.faces[:, 1]] + v[data.faces[:, 2]]) / 3.0
+    dist = np.linalg.norm(centroids[data.pairs[:, 0]] - centroids[data.pairs[:, 1]], axis=1)
+    # a zero weight would drop the edge from the sparse graph
+    return np.maximum(dist, 1e-12 * max(float(dist.max(initial=0.0)), 1e-300))
+
+
+def _mean_angular(data: _Edges, eta: float) -> float:
+    """Mean angular distance over the mesh (over a regular subsample on large meshes)."""
+    m = len(data.pairs)
+    step = max(1, m // _MEAN_SAMPLE)
+    mean = float(data.angular(np.arange(0, m, step), eta).mean()) if m else 0.0
+    return mean if mean > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class _Region:
+    """The faces near any boundary (``faces``, (s,)) and their distance graph.
+
+    ``graph`` is the (s, s) centroid-distance dual graph among these faces and
+    ``pairs`` (e, 2) the dual edges with both faces in the region, as
+    positions in ``faces``.
+    """
+
+    faces: np.ndarray
+    graph: sp.csr_matrix
+    pairs: np.ndarray
+
+
+def _region(data: _Edges, labels: np.ndarray, radius: float) -> _Region:
+    """Faces within ``radius`` of any boundary: every band of every later pair lies in it."""
+    n = data.n_faces
+    weight = _centroid_distance(data)
+    full = sp.csr_matrix((weight[data.edge_id], data.neighbour, data.indptr), shape=(n, n))
+    cross = labels[data.pairs[:, 0]] != labels[data.pairs[:, 1]]
+    seeds = np.unique(data.pairs[cross])
+    dist = csgraph.dijkstra(full, indices=seeds, min_only=True, limit=radius)
+    faces = np.flatnonzero(np.isfinite(dist))
+    local = np.full(n, -1, dtype=np.int64)
+    local[faces] = np.arange(len(faces))
+    pos, nbr, eid = data.incident(faces)
+    other = local[nbr]
+    inner = other >= 0
+    graph = sp.csr_matrix(
+        (weight[eid[inner]], (pos[inner], other[inner])), shape=(len(faces), len(faces))
+    )
+    once = inner & (pos < other)
+    return _Region(faces, graph, np.stack([pos[once], other[once]], axis=1))
+
+
+def _refine_pair(
+    labels: np.ndarray,
+    counts: np.ndarray,
+    a: int,
+    b: int,
+    region: _Region,
+    data: _Edges,
+    radius: float,
+    eta: float,
+    mean_ang: float,
+    mean_len: float,
+    weight_by_length: bool,
+    prior_scale: float | None,
+) -> int:
+    """Re-cut the boundary between segments ``a`` and ``b`` in place; return faces changed.
+
+    ``counts`` (number of faces per label) is updated too.
+    """
+    region_labels = labels[region.faces]
+    la, lb = region_labels[region.pairs[:, 0]], region_labels[region.pairs[:, 1]]
+    on_ab = ((la == a) & (lb == b)) | ((la == b) & (lb == a))
+    if not on_ab.any():
+        return 0
+    seeds = np.unique(region.pairs[on_ab])
+    dist = csgraph.dijkstra(region.graph, indices=seeds, min_only=True, limit=radius)
+    band = np.isfinite(dist) & ((region_labels == a) | (region_labels == b))
+    # keep a core of each side fixed when the band swallows the whole segment
+    for side in (a, b):
+        side_band = band & (region_labels == side)
+        if side_band.sum() == counts[side]:
+            band &= ~(side_band & (dist >= 0.5 * dist[side_band].max()))
+    nodes = region.faces[band]
+    p = len(nodes)
+    if p == 0:
+        return 0
+    local = np.full(data.n_faces, -1, dtype=np.int64)
+    local[nodes] = np.arange(p)
+
+    u, nbr, edge = data.incident(nodes)
+    cap = 1.0 / (1.0 + data.angular(edge, eta) / mean_ang)
+    if weight_by_length:
+        cap = cap * (data.length[edge] / mean_len)
+    v = local[nbr]
+    inner = v >= 0
+    if prior_scale is not None:
+        # cutting far from the current boundary costs more: twice at prior_scale * radius
+        near = dist[band]
+        mid = np.where(inner, 0.5 * (near[u] + near[np.maximum(v, 0)]), near[u])
+        cap = cap * (1.0 + (mid / (prior_scale * radius)) ** 2)
+    to_src = ~inner & (labels[nbr] == a)
+    to_snk = ~inner & (labels[nbr] == b)
+    src_total = cap[to_src].sum()
+    snk_total = cap[to_snk].sum()
+    if src_total <= 0 or snk_total <= 0:
+        return 0
+    scale = min(_EDGE_CAP / max(cap.max(), 1e-300), _FLOW_CAP / min(src_total, snk_total))
+    icap = np.maximum(1, np.rint(cap * scale)).astype(np.int64)
+
+    s, t = p, p + 1
+    arc_u = np.concatenate([u[inner], np.full(to_src.sum(), s), u[to_snk]])
+    arc_v = np.concatenate([v[inner], u[to_src], np.full(to_snk.sum(), t)])
+    arc_c = np.concatenate([icap[inner], icap[to_src], icap[to_snk]])
+    graph = sp.csr_matrix((arc_c, (arc_u, arc_v)), shape=(p + 2, p + 2))
+    side, _ = min_cut_source_side(graph, s, t)
+    new = np.where(side[:p], a, b)
+    old = labels[nodes]
+    changed = int((old != new).sum())
+    counts[a] += int((new == a).sum() - (old == a).sum())
+    counts[b] += int((new == b).sum() - (old == b).sum())
+    labels[nodes] = new
+    return changed
+
+
+def refine_boundaries(
+    mesh: trimesh.Trimesh,
+    labels: np.ndarray,
+    band_width: float = 0.025,
+    eta: float = 0.15,
+    *,
+    band_radius: float | None = None,
+    prior_scale: float | None = 0.3,
+    weight_by_length: bool = True,
+    graph: DualGraph | None = None,
+    merge: bool = True,
+) -> np.ndarray:
+    """Move every segment boundary onto the cheapest cut near it, on the full mesh.
+
+    Each pair of adjacent segments ``(a, b)`` is handled in turn (in sorted
+    order, with the labels as updated by the pairs before it): the faces of
+    ``a`` or ``b`` within the band radius of their common boundary are
+    relabelled by a minimum cut; all other faces keep their labels.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The full-resolution mesh, (n,) faces.
+    labels : (n,) int
+        Current segment of every face.
+    band_width : float
+        Band radius as a fraction of ``sqrt(mesh.area)`` (see the module
+        docstring); ignored when ``band_radius`` is given.
+    eta : float
+        Weight of convex angles in the angular distance (Katz & Tal's eta).
+    band_radius : float, optional
+        Band radius in mesh units (distance from the current boundary).
+        When the labels come from a working mesh, about 0.8 times its mean
+        edge length measured best.
+    prior_scale : float or None
+        Keeps the cut near the current boundary: the capacity of an edge at
+        distance ``d`` from it is multiplied by ``1 + (d / (prior_scale *
+        radius))**2`` (twice the cost at ``prior_scale * radius``), so only a
+        clearly cheaper crease pulls the cut far. None gives Katz & Tal's
+        plain cut, which in wide bands wanders to unrelated creases.
+    weight_by_length : bool
+        Multiply each edge capacity by its edge length over the mean edge
+        length, so the cut cost measures length (independent of triangulation).
+    graph : DualGraph, optional
+        The mesh's dual graph if the caller has it; otherwise only the face
+        adjacency is taken from the mesh and angles are computed for band
+        edges alone (much cheaper on large meshes than ``dual_graph``).
+    merge : bool
+        Run :func:`merge_islands` on the result.
+
+    Returns
+    -------
+    (n,) int64
+        Refined labels.
+    """
+    n = len(mesh.faces)
+    labels = _check_labels(labels, n)
+    if not (np.isfinite(eta) and eta >= 0):
+        raise MeshsegError(f"refine: eta must be a non-negative number, got {eta!r}")
+    if band_radius is None:
+        if not (np.isfinite(band_width) and band_width > 0):
+            raise MeshsegError(
+                f"refine: band_width must be a positive fraction of sqrt(area), got {band_width!r}"
+            )
+        radius = float(band_width) * float(np.sqrt(mesh.area))
+    else:
+        if not (np.isfinite(band_radius) and band_radius > 0):
+            raise MeshsegError(f"refine: band_radius must be positive, got {band_radius!r}")
+        radius = float(band_radius)
+    if prior_scale is not None and not (np.isfinite(prior_scale) and prior_scale > 0):
+        raise MeshsegError(f"refine: prior_scale must be positive or None, got {prior_scale!r}")
+    data = _edge_data(mesh, graph, geometry=True)
+    if len(data.pairs) == 0:
+        return labels
+    # work on labels 0..k-1 whatever the caller's ids are
+    ids, labels = np.unique(labels, return_inverse=True)
+    labels = labels.reshape(-1).astype(np.int64)
+    la, lb = labels[data.pairs[:, 0]], labels[data.pairs[:, 1]]
+    cross = la != lb
+    boundary_pairs = np.unique(
+        np.stack([np.minimum(la[cross], lb[cross]), np.maximum(la[cross], lb[cross])], axis=1),
+        axis=0,
+    )
+    if len(boundary_pairs):
+        # a boundary moves at most one radius, so every later band is within 2 radii
+        region = _region(data, labels, 2.0 * radius)
+        counts = np.bincount(labels)
+        mean_ang = _mean_angular(data, eta)
+        mean_len = float(data.length.mean()) or 1.0
+        total = 0
+        for a, b in boundary_pairs:
+            total += _refine_pair(
+                labels,
+                counts,
+                int(a),
+                int(b),
+                region,
+                data,
+                radius,
+                eta,
+                mean_ang,
+                mean_len,
+                weight_by_length,
+                prior_scale,
+            )
+        logger.debug(
+            "refined %d boundaries over %d faces: %d label changes, band radius %.4g",
+            len(boundary_pairs),
+            len(region.faces),
+            total,
+            radius,
+        )
+    if merge:
+        labels = merge_islands(data, labels)
+    return ids[labels].astype(np.int64)
+
+
+def _adjacency_pairs(
+    mesh_or_adjacency: trimesh.Trimesh | DualGraph | sp.spmatrix | sp.sparray | _Edges,
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """(n, pairs (m, 2), weights (m,)) from any of the accepted adjacency forms."""
+    obj = mesh_or_adjacency
+    if isinstance(obj, _Edges):
+        return obj.n_faces, obj.pairs, obj.length
+    if isinstance(obj, DualGraph):
+        return obj.n_faces, obj.pairs, obj.edge_length
+    if isinstance(obj, trimesh.Trimesh):
+        pairs = np.asarray(obj.face_adjacency, dtype=np.int64).reshape(-1, 2)
+        edges = np.asarray(obj.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
+        vertices = np.asarray(obj.vertices, dtype=np.float64)
+        length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+        return len(obj.faces), pairs, length
+    if sp.issparse(obj):
+        coo = sp.coo_matrix(obj)
+        if coo.shape[0] != coo.shape[1]:
+            raise MeshsegError(f"merge_islands: adjacency must be square, got shape {coo.shape}")
+        keep = coo.row != coo.col
+        pairs = np.stack([coo.row[keep], coo.col[keep]], axis=1).astype(np.int64)
+        weights = np.abs(np.asarray(coo.data[keep], dtype=np.float64))
+        return coo.shape[0], pairs, weights
+    raise MeshsegError(
+        "merge_islands: pass a trimesh.Trimesh, a DualGraph or a sparse face adjacency, "
+        f"got {type(obj).__name__}"
+    )
+
+
+def merge_islands(
+    mesh_or_adjacency: trimesh.Trimesh | DualGraph | sp.spmatrix | sp.sparray,
+    labels: np.ndarray,
+) -> np.ndarray:
+    """Make every segment one connected piece by merging its stray pieces away.
+
+    Every connected piece of a label other than that label's largest piece
+    (by face count; ties: the piece with the smallest face index) is given
+    the neighbouring label it shares the most boundary with (edge length, or
+    the adjacency weights), repeated until stable. Each round merges only
+    pieces that touch no smaller stray piece, so two adjacent stray pieces
+    never swap labels. A piece with no neighbours at all (a separate mesh
+    component) keeps its label.
+
+    Parameters
+    ----------
+    mesh_or_adjacency : trimesh.Trimesh, DualGraph or (n, n) sparse
+        Face adjacency. A sparse matrix gives the shared boundary weight of
+        each adjacent face pair (use ones to count shared edges).
+    labels : (n,) int
+
+    Returns
+    -------
+    (n,) int64
+    """
+    n, pairs, weights = _adjacency_pairs(mesh_or_adjacency)
+    labels = _check_labels(labels, n)
+    if n == 0:
+        return labels
+    i, j = pairs[:, 0], pairs[:, 1]
+    for _ in range(n):
+        same = labels[i] == labels[j]
+        graph = sp.coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(n, n))
+        n_comp, comp = csgraph.connected_components(graph, directed=False)
+        size = np.bincount(comp, minlength=n_comp)
+        comp_label = np.empty(n_comp, dtype=np.int64)
+        comp_label[comp] = labels
+        first = np.full(n_comp, n, dtype=np.int64)
+        np.minimum.at(first, comp, np.arange(n))
+        # the main piece of each label: largest, then smallest first face
+        order = np.lexsort((first, -size, comp_label))
+        lab_sorted = comp_label[order]
+        is_head = np.r_[True, lab_sorted[1:] != lab_sorted[:-1]]
+        stray = np.ones(n_comp, dtype=bool)
+        stray[order[is_head]] = False
+        if not stray.any():
+            break
+        # boundary between stray pieces and neighbouring labels
+        ci, cj = comp[i], comp[j]
+        cut = ci != cj
+        src = np.concatenate([ci[cut], cj[cut]])
+        dst = np.concatenate([cj[cut], ci[cut]])
+        w = np.concatenate([weights[cut], weights[cut]])
+        # stray pieces touching a smaller stray piece wait for a later round
+        rank = np.lexsort((first, size))  # rank by (size, first face)
+        pos = np.empty(n_comp, dtype=np.int64)
+        pos[rank] = np.arange(n_comp)
+        blocked = np.zeros(n_comp, dtype=bool)
+        touch = stray[src] & stray[dst] & (pos[dst] < pos[src])
+        blocked[src[touch]] = True
+        active = stray & ~blocked
+        sel = active[src]
+        if not sel.any():
+            break  # only isolated strays (separate mesh components) remain
+        key_c = src[sel]
+        key_l = comp_label[dst[sel]]
+        # sum shared boundary per (piece, neighbour label)
+        uniq, inv = np.unique(np.stack([key_c, key_l], axis=1), axis=0, return_inverse=True)
+        total = np.bincount(inv.reshape(-1), weights=w[sel], minlength=len(uniq))
+        # per piece: label with the largest total, ties to the smallest label
+        best = np.lexsort((uniq[:, 1], -total, uniq[:, 0]))
+        head = np.r_[True, uniq[best[1:], 0] != uniq[best[:-1], 0]]
+        target = np.full(n_comp, -1, dtype=np.int64)
+        target[uniq[best[head], 0]] = uniq[best[head], 1]
+        new_comp_label = np.where(target >= 0, target, comp_label)
+        labels = new_comp_label[comp]
+    return labels
