@@ -5,7 +5,7 @@ seed: 0
 stages:
   - simplify: {target_faces: 4000}
   - distance: {delta: 0.03, eta: 0.15}
-  - affinity: {kernel: gaussian}
+  - affinity: {kernel: laplace}
   - embed: {k: auto}
   - seed
   - kmeans
@@ -18,7 +18,7 @@ stages:
       stages:
         - simplify: {target_faces: 3000}   # each segment re-simplified when large
         - distance: {delta: 0.03, eta: 0.15}
-        - affinity: {kernel: gaussian}
+        - affinity: {kernel: laplace}
         - embed: {k: auto, k_min: 1}
         - seed
         - kmeans

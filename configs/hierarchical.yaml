@@ -6,7 +6,7 @@ seed: 0
 stages:
   - simplify: {target_faces: 4000}
   - distance: {delta: 0.03, eta: 0.15}
-  - affinity: {kernel: gaussian}
+  - affinity: {kernel: laplace}
   - embed: {k: auto}
   - seed
   - kmeans
@@ -19,7 +19,7 @@ stages:
       stages:               # run on each segment as a mesh of its own
         - simplify: {target_faces: 2000}
         - distance: {delta: 0.03, eta: 0.15}
-        - affinity: {kernel: gaussian}
+        - affinity: {kernel: laplace}
         - embed: {k: auto, k_min: 1}   # k_min 1: "one part" is a valid answer
         - seed
         - kmeans

@@ -77,6 +77,10 @@ class State:
         Face-to-face distances on the working mesh.
     affinity : (n, n) float32, optional
         Affinity matrix ``W`` (stages may overwrite it in place to save memory).
+    distance_power : float
+        ``-log W`` grows as distance to this power (2 for a Gaussian of the
+        distance, 1 for the paper's literal kernel and the Laplace kernel);
+        the automatic-k rule uses it to compare rises on the distance scale.
     embedding : (n, k) float64, optional
         Spectral embedding, rows of unit length.
     eigenvalues : (k,) float64, optional
@@ -101,6 +105,7 @@ class State:
     rng: np.random.Generator
     distances: np.ndarray | None = None
     affinity: np.ndarray | None = None
+    distance_power: float = 1.0
     embedding: np.ndarray | None = None
     eigenvalues: np.ndarray | None = None
     k: int | None = None

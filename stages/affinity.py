@@ -18,6 +18,9 @@ from meshseg.state import State
 
 KERNELS = ("literal", "gaussian", "laplace")
 
+#: ``-log W`` is proportional to ``distance ** DISTANCE_POWER[kernel]``.
+DISTANCE_POWER = {"literal": 1.0, "gaussian": 2.0, "laplace": 1.0}
+
 
 def mean_distance(distances: np.ndarray) -> float:
     """Mean of all n^2 entries (the paper's ``sigma``), accumulated in float64."""
@@ -33,7 +36,7 @@ def mean_distance(distances: np.ndarray) -> float:
 
 def affinity_matrix(
     distances: np.ndarray,
-    kernel: str = "gaussian",
+    kernel: str = "laplace",
     sigma: float | None = None,
     out: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
@@ -86,7 +89,7 @@ class AffinityStage(Stage):
     params = {
         "kernel": Param(
             str,
-            "gaussian",
+            "laplace",
             "literal: exp(-d/(2s^2)) as printed in the paper; gaussian: exp(-d^2/(2s^2)); "
             "laplace: exp(-d/s)",
             choices=KERNELS,
@@ -113,6 +116,7 @@ class AffinityStage(Stage):
         sigma = None if self.sigma == "mean" else float(self.sigma)
         out = None if self.keep_distances else distances
         state.affinity, used = affinity_matrix(distances, self.kernel, sigma, out=out)
+        state.distance_power = DISTANCE_POWER[self.kernel]
         if not self.keep_distances:
             state.distances = None
         state.notes["sigma"] = round(used, 6)

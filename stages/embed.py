@@ -102,7 +102,9 @@ def normalize_rows(vectors: np.ndarray) -> np.ndarray:
     return vectors / np.where(norms > 0, norms, 1.0)
 
 
-def choose_k(curve: np.ndarray, jump: float, k_min: int = 2) -> tuple[int, np.ndarray]:
+def choose_k(
+    curve: np.ndarray, jump: float, k_min: int = 2, power: float = 1.0
+) -> tuple[int, np.ndarray]:
     """The paper's stopping rule on a min-max affinity curve.
 
     Representatives are added in min-max order; the count stops where the
@@ -116,9 +118,12 @@ def choose_k(curve: np.ndarray, jump: float, k_min: int = 2) -> tuple[int, np.nd
         ``curve[j]`` is the maximum affinity of representative ``j`` to the
         ones before it (``curve[0]`` unused, ``curve[1]`` the first pair's).
     jump : float
-        Smallest ratio ``-log W_j / -log W_{j+1}`` that counts as a sharp rise.
+        Smallest ratio of the distances ``(-log W_j / -log W_{j+1}) ** (1 / power)``
+        that counts as a sharp rise.
     k_min : int
         Returned when no rise reaches ``jump``, and the smallest count considered.
+    power : float
+        ``-log W`` grows as distance to this power (2 for the Gaussian kernel).
 
     Returns
     -------
@@ -129,7 +134,7 @@ def choose_k(curve: np.ndarray, jump: float, k_min: int = 2) -> tuple[int, np.nd
         representatives.
     """
     values = np.clip(np.asarray(curve, dtype=np.float64)[1:], 1e-300, 1.0 - 1e-12)
-    dist = -np.log(values)
+    dist = (-np.log(values)) ** (1.0 / power)
     if len(dist) < 2:
         return max(1, min(k_min, len(dist) + 1)), np.zeros(0)
     ratios = dist[:-1] / np.maximum(dist[1:], 1e-300)
@@ -204,8 +209,8 @@ class EmbedStage(Stage):
         "jump": Param(
             float,
             3.0,
-            "automatic k: smallest fall ratio of -log(max affinity) between consecutive "
-            "representatives that counts as the sharp rise where counting stops",
+            "automatic k: smallest ratio between the distances (from -log of the max "
+            "affinity) of consecutive min-max representatives that stops the count",
             low=1.0,
         ),
     }
@@ -217,7 +222,7 @@ class EmbedStage(Stage):
         n = affinity.shape[0]
         if self.k == "auto":
             curve = auto_k_curve(affinity, self.k_max)
-            k, ratios = choose_k(curve, self.jump, self.k_min)
+            k, ratios = choose_k(curve, self.jump, self.k_min, state.distance_power)
             k = min(k, n)
             state.notes["k_auto"] = k
             state.notes["affinity_curve"] = [round(float(v), 6) for v in curve[1:]]

@@ -198,6 +198,8 @@ class RecurseStage(Stage):
         state.labels = renumber(leaf_of_face)
         store = state.extras.ns("recurse")
         store["tree"] = [asdict(n) for n in nodes]
+        store["base_seed"] = base_seed
+        store["leaf_nodes"] = leaf_of_face
         store["levels"] = levels
         state.notes["depth"] = depth
         state.notes["leaves"] = int(state.labels.max()) + 1

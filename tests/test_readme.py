@@ -22,7 +22,7 @@ def test_config_reference_matches_the_code() -> None:
     )
     assert match, "README lost its config-reference markers"
     expected = stages_markdown(builtin_stage_names())
-    assert match.group(1) == expected, "regenerate with: meshseg stages --markdown"
+    assert match.group(1) == expected, "regenerate with: python docs/update_readme.py"
 
 
 def test_ci_runs_the_readme_test_command() -> None:

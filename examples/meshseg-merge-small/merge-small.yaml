@@ -4,7 +4,7 @@ seed: 0
 stages:
   - simplify: {target_faces: 4000}
   - distance: {delta: 0.03, eta: 0.15}
-  - affinity: {kernel: gaussian}
+  - affinity: {kernel: laplace}
   - embed: {k: 12}              # deliberately too many segments ...
   - seed
   - kmeans
