@@ -24,7 +24,7 @@ def _argmin_pair(rows: Callable[[np.ndarray], np.ndarray], n: int) -> tuple[int,
     best = (0, min(1, n - 1), np.inf)
     for start in range(0, n, _BLOCK):
         idx = np.arange(start, min(n, start + _BLOCK))
-        block = np.array(rows(idx), dtype=np.float64)
+        block = rows(idx)  # a new array: fancy indexing and matmul both copy
         block[np.arange(len(idx)), idx] = np.inf
         flat = int(np.argmin(block))
         r, c = divmod(flat, n)
@@ -41,8 +41,8 @@ def minmax_order(
     Parameters
     ----------
     rows : callable
-        ``rows(idx)`` returns the (len(idx), n) similarities of points ``idx``
-        to every point.
+        ``rows(idx)`` returns a new (len(idx), n) array of the similarities of
+        points ``idx`` to every point (it is modified in place).
     n : int
         Number of points.
     count : int
