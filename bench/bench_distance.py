@@ -2,8 +2,10 @@
 
 For meshes simplified to a series of face counts, prints a table of: faces,
 scipy's single-process Dijkstra from every face, ours (``n_jobs`` workers, and
-one process), the speed-up, the largest relative difference from scipy, and
-the time Liu & Zhang's Table 1 gives for their whole affinity matrix.
+one process), the speed-up (scipy over ours with ``n_jobs``), the largest
+relative difference from scipy, and the time Liu & Zhang's Table 1 gives for
+their whole affinity matrix. Single-process runs also show their CPU time,
+which other load on the machine disturbs less than wall time.
 
     .venv/bin/python bench/bench_distance.py
     .venv/bin/python bench/bench_distance.py --mesh /work/shared/data/meshes/horse.off --sizes 4000
@@ -49,15 +51,16 @@ def simplified(source: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
     return mesh
 
 
-def best_of(repeat: int, fn, *args, **kwargs) -> tuple[float, object]:
-    """Smallest wall time of ``repeat`` calls of ``fn(*args, **kwargs)``, and its last result."""
-    best = float("inf")
+def best_of(repeat: int, fn, *args, **kwargs) -> tuple[float, float, object]:
+    """Smallest wall and CPU (this process) time of ``repeat`` calls, and the last result."""
+    wall = cpu = float("inf")
     result = None
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = fn(*args, **kwargs)
-        best = min(best, time.perf_counter() - start)
-    return best, result
+        wall = min(wall, time.perf_counter() - start)
+        cpu = min(cpu, time.process_time() - start_cpu)
+    return wall, cpu, result
 
 
 def paper_seconds(faces: int) -> str:
@@ -91,8 +94,9 @@ def main() -> None:
         f"delta={args.delta} eta={args.eta}"
     )
     header = (
-        f"{'faces':>6} {'scipy 1 proc s':>14} {f'ours n_jobs={args.jobs} s':>17} "
-        f"{'ours 1 proc s':>13} {'speed-up':>8} {'max rel diff':>12} {'paper affinity s':>16}"
+        f"{'faces':>6} {'scipy 1 proc s':>14} {'(CPU s)':>7} {f'ours n_jobs={args.jobs} s':>17} "
+        f"{'ours 1 proc s':>13} {'(CPU s)':>7} {'speed-up':>8} {'max rel diff':>12} "
+        f"{'paper affinity s':>16}"
     )
     print(header)
     print("-" * len(header))
@@ -101,13 +105,16 @@ def main() -> None:
         dual = dual_graph(mesh)
         graph = dual.adjacency(dual.katz_tal_weights(args.delta, args.eta))
         n = len(mesh.faces)
-        t_scipy, ref = best_of(args.scipy_repeat, csgraph.dijkstra, graph, directed=False)
-        t_ours, ours = best_of(args.repeat, all_pairs_shortest_paths, graph, n_jobs=args.jobs)
-        t_one, _ = best_of(args.repeat, all_pairs_shortest_paths, graph, n_jobs=1)
+        t_scipy, cpu_scipy, ref = best_of(
+            args.scipy_repeat, csgraph.dijkstra, graph, directed=False
+        )
+        t_ours, _, ours = best_of(args.repeat, all_pairs_shortest_paths, graph, n_jobs=args.jobs)
+        t_one, cpu_one, _ = best_of(args.repeat, all_pairs_shortest_paths, graph, n_jobs=1)
         diff = float(np.max(np.abs(ours - ref) / np.maximum(ref, 1e-12)))
         del ref, ours
         print(
-            f"{n:>6} {t_scipy:>14.3f} {t_ours:>17.3f} {t_one:>13.3f} "
+            f"{n:>6} {t_scipy:>14.3f} {cpu_scipy:>7.3f} {t_ours:>17.3f} {t_one:>13.3f} "
+            f"{cpu_one:>7.3f} "
             f"{t_scipy / t_ours:>7.1f}x {diff:>12.1e} {paper_seconds(n):>16}",
             flush=True,
         )
