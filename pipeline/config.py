@@ -320,6 +320,8 @@ class _Checker:
                 continue
             plain = {k: v for k, v in params.items() if k not in cls.nested_pipelines}
             values, problems = check_params(cls.params, plain)
+            if not problems:
+                problems = cls.check_values(values)
             for param, message in problems:
                 self.add(f"{entry_path}.{param}", message)
             spec = StageSpec(name, cls, values, entry_path)
@@ -370,7 +372,7 @@ class _Checker:
                 # per-component results other than labels do not survive the join
                 available = group_start | ({"labels"} & available)
                 group_start = None
-            missing = [name for name in cls.requires if name not in available]
+            missing = [name for name in cls.requirements(spec.values) if name not in available]
             for name in missing:
                 providers = self._providers(name)
                 hint = f" (provided by: {', '.join(providers)})" if providers else ""

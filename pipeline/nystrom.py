@@ -108,6 +108,9 @@ class NystromResult:
         Kernel width used.
     rank : int
         Number of eigenvalues of the normalized landmark block kept.
+    landmark_affinity : (m, m) float64
+        Affinities between the landmarks (the block ``A`` of ``W``), before
+        normalization; the automatic-k heuristic runs on it.
     """
 
     embedding: np.ndarray
@@ -116,6 +119,7 @@ class NystromResult:
     landmarks: np.ndarray
     sigma: float
     rank: int
+    landmark_affinity: np.ndarray
 
 
 def landmark_distances(
@@ -309,7 +313,8 @@ def nystrom_embedding(
         rows[:, start : start + _BLOCK] = affinity(rows[:, start : start + _BLOCK], sigma)
 
     # 1. degrees of the approximated W
-    values, vectors = _pinv_factor(rows[:, landmarks].astype(np.float64), rcond)
+    landmark_affinity = rows[:, landmarks].astype(np.float64)  # A, (m, m)
+    values, vectors = _pinv_factor(landmark_affinity, rcond)
     row_sums = rows.sum(axis=1, dtype=np.float64)  # C^T 1, (m,)
     coef = vectors @ ((vectors.T @ row_sums) / values)  # A^+ C^T 1
     degree = _rows_t_dot(rows, coef)  # C A^+ C^T 1, (n,)
@@ -357,4 +362,6 @@ def nystrom_embedding(
         sigma,
         np.round(lam, 4),
     )
-    return NystromResult(embedding, lam, eigvecs, landmarks, float(sigma), rank)
+    return NystromResult(
+        embedding, lam, eigvecs, landmarks, float(sigma), rank, landmark_affinity
+    )

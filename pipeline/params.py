@@ -89,6 +89,8 @@ class Param:
             Why the value is not allowed, or None when it is.
         """
         bad = f"must be {self.describe()}; got {_format_value(value)}"
+        if value is None and self.default is None:
+            return None, None  # "not set", for parameters whose default is null
         if isinstance(value, str) and value in self.literals:
             return value, None
         if self.choices is not None:

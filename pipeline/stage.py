@@ -99,6 +99,8 @@ class Stage:
 
     def __init__(self, **values: Any) -> None:
         resolved, problems = check_params(self.params, values)
+        if not problems:
+            problems = self.check_values(resolved)
         if problems:
             raise ConfigError(
                 [
@@ -109,6 +111,20 @@ class Stage:
         self.values: dict[str, Any] = resolved
         for name, value in resolved.items():
             setattr(self, name, value)
+
+    @classmethod
+    def requirements(cls, values: Mapping[str, Any]) -> tuple[str, ...]:
+        """State fields needed with these parameter values (default: ``requires``).
+
+        Override when a parameter changes what the stage reads, e.g. an
+        embedding method that works from the mesh instead of the affinity.
+        """
+        return cls.requires
+
+    @classmethod
+    def check_values(cls, values: Mapping[str, Any]) -> list[tuple[str, str]]:
+        """Problems between parameters, as (parameter, message) pairs (default: none)."""
+        return []
 
     @classmethod
     def from_checked(cls, values: Mapping[str, Any]) -> Stage:

@@ -18,10 +18,14 @@ import scipy.linalg
 import scipy.sparse.linalg as spla
 
 from meshseg.errors import StageError
+from meshseg.geometry import dual_graph
+from meshseg.nystrom import SAMPLINGS, nystrom_embedding
 from meshseg.params import Param
 from meshseg.stage import COMPONENT_SCOPE, Stage
 from meshseg.state import State
 
+from .affinity import DISTANCE_POWER, KERNELS
+from .distance import undirected_graph
 from .seed import minmax_order
 
 #: Below this many faces a dense eigendecomposition is cheaper than ARPACK.
@@ -213,25 +217,79 @@ class EmbedStage(Stage):
             "affinity) of consecutive min-max representatives that stops the count",
             low=1.0,
         ),
+        "method": Param(
+            str,
+            "dense",
+            "dense: the paper's n x n matrices (after distance and affinity stages); "
+            "nystrom: landmark approximation from the mesh alone, memory n x landmarks",
+            choices=("dense", "nystrom"),
+        ),
+        "landmarks": Param(int, 400, "nystrom: number of landmark faces", low=2, high=20000),
+        "sampling": Param(str, "farthest", "nystrom: landmark choice", choices=SAMPLINGS),
+        "delta": Param(
+            float, None, "nystrom only: distance's delta (default 0.03)", low=0.0, high=1.0
+        ),
+        "eta": Param(
+            float,
+            None,
+            "nystrom only: distance's eta (default 0.15)",
+            low=0.0,
+            high=1.0,
+            low_open=True,
+        ),
+        "kernel": Param(
+            str, None, "nystrom only: affinity kernel (default laplace)", choices=KERNELS
+        ),
     }
 
+    @classmethod
+    def requirements(cls, values) -> tuple[str, ...]:
+        return () if values.get("method") == "nystrom" else cls.requires
+
+    @classmethod
+    def check_values(cls, values) -> list[tuple[str, str]]:
+        problems = []
+        if values["method"] == "dense":
+            for name in ("delta", "eta", "kernel"):
+                if values[name] is not None:
+                    problems.append(
+                        (
+                            name,
+                            "is only used with method: nystrom; with the dense method set it "
+                            f"on the {'affinity' if name == 'kernel' else 'distance'} stage",
+                        )
+                    )
+        if values["k_min"] > values["k_max"]:
+            problems.append(("k_min", f"must not exceed k_max ({values['k_max']})"))
+        return problems
+
+    def _target_k(self, state: State, n: int) -> int | None:
+        """The fixed k for this component, or None for automatic."""
+        if self.k == "auto":
+            return None
+        k = int(self.k)
+        if state.component is not None and state.component.count > 1:
+            k = int(allocate_segments(k, state.component.area_fractions)[state.component.index])
+        return max(1, min(k, n))
+
+    def _auto_k(self, state: State, affinity: np.ndarray, power: float) -> int:
+        curve = auto_k_curve(affinity, self.k_max)
+        k, ratios = choose_k(curve, self.jump, self.k_min, power)
+        state.notes["k_auto"] = k
+        state.notes["affinity_curve"] = [round(float(v), 6) for v in curve[1:]]
+        state.notes["jump_ratios"] = [round(float(v), 4) for v in ratios]
+        return k
+
     def run(self, state: State) -> State:
+        if self.method == "nystrom":
+            return self._run_nystrom(state)
         affinity = state.affinity
         if affinity is None:
             raise StageError("no affinity matrix to embed; add an 'affinity' stage first")
         n = affinity.shape[0]
-        if self.k == "auto":
-            curve = auto_k_curve(affinity, self.k_max)
-            k, ratios = choose_k(curve, self.jump, self.k_min, state.distance_power)
-            k = min(k, n)
-            state.notes["k_auto"] = k
-            state.notes["affinity_curve"] = [round(float(v), 6) for v in curve[1:]]
-            state.notes["jump_ratios"] = [round(float(v), 4) for v in ratios]
-        else:
-            k = int(self.k)
-            if state.component is not None and state.component.count > 1:
-                k = int(allocate_segments(k, state.component.area_fractions)[state.component.index])
-        k = max(1, min(k, n))
+        k = self._target_k(state, n)
+        if k is None:
+            k = min(self._auto_k(state, affinity, state.distance_power), n)
         state.k = k
         if k == 1 or n == 1:
             state.embedding = np.ones((n, 1))
@@ -244,4 +302,42 @@ class EmbedStage(Stage):
             state.notes["eigenvalues"] = [round(float(v), 6) for v in values]
         state.affinity = None
         state.notes["k"] = k
+        return state
+
+    def _run_nystrom(self, state: State) -> State:
+        mesh = state.mesh
+        n = len(mesh.faces)
+        delta = 0.03 if self.delta is None else self.delta
+        eta = 0.15 if self.eta is None else self.eta
+        kernel = "laplace" if self.kernel is None else self.kernel
+        landmarks = min(self.landmarks, n)
+        k = self._target_k(state, n)
+        if n <= 2 or (k is not None and k == 1):
+            state.k = 1
+            state.embedding = np.ones((n, 1))
+            state.eigenvalues = np.ones(1)
+            state.notes["k"] = 1
+            return state
+        dual = dual_graph(mesh)
+        graph = undirected_graph(dual.adjacency(dual.katz_tal_weights(delta, eta)))
+        wanted = min(k if k is not None else self.k_max, landmarks)
+        result = nystrom_embedding(
+            graph, wanted, landmarks, kernel, rng=state.rng, sampling=self.sampling
+        )
+        if k is None:
+            k = max(
+                1,
+                min(self._auto_k(state, result.landmark_affinity, DISTANCE_POWER[kernel]), wanted),
+            )
+        state.k = k
+        if k == 1:
+            state.embedding = np.ones((n, 1))
+            state.eigenvalues = np.ones(1)
+        else:
+            state.embedding = normalize_rows(result.vectors[:, :k])
+            state.eigenvalues = result.eigenvalues[:k]
+            state.notes["eigenvalues"] = [round(float(v), 6) for v in result.eigenvalues[:k]]
+        state.notes["k"] = k
+        state.notes["landmarks"] = len(result.landmarks)
+        state.notes["sigma"] = round(result.sigma, 6)
         return state

@@ -19,8 +19,37 @@ from meshseg.state import State
 _BLOCK = 2048
 
 
+#: Above this many points the least similar pair is found by alternating
+#: search instead of scanning all n^2 pairs.
+EXACT_PAIR_POINTS = 8000
+
+
+def _alternating_pair(
+    rows: Callable[[np.ndarray], np.ndarray], n: int, rounds: int = 8
+) -> tuple[int, int, float]:
+    """Least similar pair by alternating search, O(n) per round.
+
+    Starting from point 0, repeatedly jump to the point least similar to the
+    current one until the pair stops changing (the "double sweep" used for
+    graph diameters); exact on well separated clusters, and far cheaper than
+    the n^2 scan on large meshes.
+    """
+    current = 0
+    partner, value = 0, np.inf
+    for _ in range(rounds):
+        row = rows(np.array([current]))[0]
+        row[current] = np.inf
+        nxt = int(np.argmin(row))
+        if nxt == partner:
+            break
+        partner, current, value = current, nxt, float(row[nxt])
+    return min(partner, current), max(partner, current), value
+
+
 def _argmin_pair(rows: Callable[[np.ndarray], np.ndarray], n: int) -> tuple[int, int, float]:
     """Smallest off-diagonal entry of a symmetric matrix given by row blocks."""
+    if n > EXACT_PAIR_POINTS:
+        return _alternating_pair(rows, n)
     best = (0, min(1, n - 1), np.inf)
     for start in range(0, n, _BLOCK):
         idx = np.arange(start, min(n, start + _BLOCK))

@@ -117,3 +117,24 @@ def test_pipeline_from_stage_objects_is_checked() -> None:
     with pytest.raises(meshseg.ConfigError) as info:
         meshseg.Pipeline([DistanceStage(), EmbedStage(), SeedStage(), KMeansStage()])
     assert "stage 'embed' requires 'affinity'" in str(info.value)
+
+
+def test_nystrom_embedding_runs_without_dense_matrices() -> None:
+    mesh, truth = body_with_limbs(4, 3000)
+    config = {"stages": [{"embed": {"method": "nystrom", "landmarks": 200}}, "seed", "kmeans"]}
+    result = meshseg.segment(mesh, config)
+    embed = next(s for s in result.report["stages"] if s["stage"] == "embed")
+    assert embed["notes"]["landmarks"] == 200
+    assert embed["notes"]["k_auto"] == 5
+    assert rand_index_error(result.labels, truth) < 0.02
+
+
+def test_nystrom_only_parameters_are_rejected_on_the_dense_method() -> None:
+    with pytest.raises(meshseg.ConfigError) as info:
+        meshseg.Pipeline.from_dict(
+            {"stages": [*DENSE["stages"][:2], {"embed": {"eta": 0.2}}, "seed", "kmeans"]}
+        )
+    assert str(info.value.problems[0]) == (
+        "<python>: stages[2].eta: is only used with method: nystrom; with the dense method "
+        "set it on the distance stage"
+    )
