@@ -877,8 +877,8 @@ def check_face_budget(n_faces: int, max_faces: int) -> None:
         raise StageError(
             f"the working mesh has {n_faces} faces, above max_faces={max_faces} (each dense "
             f"face-by-face matrix would take {gigabytes:.1f} GB); add a 'simplify' stage "
-            "before it or lower its target_faces, or raise distance.max_faces if you have "
-            "the memory"
+            "before it or lower its target_faces, use the large-mesh config (-c large), or "
+            "raise distance.max_faces if you have the memory"
         )
 
 
