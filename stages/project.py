@@ -160,7 +160,7 @@ class ProjectStage(Stage):
         ),
         "band_width": Param(
             float,
-            0.04,
+            0.025,
             "half-width of the refinement band, as a fraction of sqrt(surface area)",
             low=0.0,
             high=1.0,
