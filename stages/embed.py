@@ -123,9 +123,10 @@ def choose_k(
         ones before it (``curve[0]`` unused, ``curve[1]`` the first pair's).
     jump : float
         Smallest ratio of the distances ``(-log W_j / -log W_{j+1}) ** (1 / power)``
-        that counts as a sharp rise.
+        that counts as a sharp rise. With ``k_min`` 1, a mesh with no rise that
+        high is one part; otherwise the sharpest rise decides.
     k_min : int
-        Returned when no rise reaches ``jump``, and the smallest count considered.
+        Smallest count considered.
     power : float
         ``-log W`` grows as distance to this power (2 for the Gaussian kernel).
 
@@ -147,8 +148,8 @@ def choose_k(
     if len(considered) == 0:
         return k_min, ratios
     best = int(np.argmax(considered))
-    if considered[best] < jump:
-        return k_min, ratios
+    if considered[best] < jump and k_min <= 1:
+        return 1, ratios
     return best + first + 2, ratios
 
 
@@ -213,8 +214,9 @@ class EmbedStage(Stage):
         "jump": Param(
             float,
             3.0,
-            "automatic k: smallest ratio between the distances (from -log of the max "
-            "affinity) of consecutive min-max representatives that stops the count",
+            "automatic k with k_min 1: smallest ratio between the distances (from -log of "
+            "the max affinity) of consecutive min-max representatives that counts as a part "
+            "boundary; below it the mesh is one part",
             low=1.0,
         ),
         "method": Param(

@@ -141,7 +141,9 @@ def test_choose_k_stops_before_the_sharpest_rise() -> None:
     assert len(ratios) == 5
     flat = np.array([np.nan, 0.5, 0.55, 0.6, 0.62])
     assert choose_k(flat, jump=3.0, k_min=1)[0] == 1
-    assert choose_k(flat, jump=3.0, k_min=2)[0] == 2
+    # with k_min 2 the sharpest rise decides even when it is below the threshold
+    assert choose_k(flat, jump=3.0, k_min=2)[0] == 3
+    assert choose_k(curve, jump=3.0, k_min=1)[0] == 5
 
 
 def test_allocate_segments_by_area() -> None:
