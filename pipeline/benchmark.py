@@ -593,7 +593,13 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
         main_k = next(iter(outcome.labels))
     outcome.main_k = main_k
     if task.render:
-        _render_row(task, outcome, mesh, gts, counts)
+        try:
+            _render_row(task, outcome, mesh, gts, counts)
+        except Exception as exc:  # a picture is not worth the scores
+            log.warning("mesh %s: rendering failed: %s", entry.id, _error_text(exc))
+            outcome.images = None
+            note = f"not on the contact sheet: rendering failed: {_error_text(exc)}"
+            row["error"] = f"{row['error']}; {note}" if row["error"] else note
 
 
 def _render_row(task: MeshTask, outcome: MeshOutcome, mesh, gts, counts) -> None:
@@ -638,6 +644,8 @@ def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         prefix = "" if source == "meshseg" else f"{source}_"
         group[source] = {k: _nanmean(r[f"{prefix}{k}"] for r in scored) for k in METRIC_KEYS}
     group["seconds_per_mesh"] = _nanmean(r["seconds"] for r in scored)
+    group["load_seconds_per_mesh"] = _nanmean(r["load_seconds"] for r in scored)
+    group["score_seconds_per_mesh"] = _nanmean(r["score_seconds"] for r in scored)
     group["seconds_total"] = float(sum(r["seconds"] for r in scored))
     stages: dict[str, list[float]] = {}
     for r in scored:
@@ -766,7 +774,17 @@ def summary_markdown(summary: Mapping[str, Any], info: Mapping[str, Any]) -> str
     for source, title in SOURCES:
         table = category_table(summary, source).rstrip("\n")
         lines += [f"## Per category: {title}", "", table, ""]
-    lines += ["## Timings", ""]
+    lines += [
+        "## Timings",
+        "",
+        f"- segmentation {_fmt(overall['seconds_per_mesh'], 2)} s/mesh "
+        f"({_fmt(overall['seconds_total'], 1)} s in all), reading "
+        f"{_fmt(overall['load_seconds_per_mesh'], 2)} s/mesh, scoring "
+        f"{_fmt(overall['score_seconds_per_mesh'], 2)} s/mesh",
+        f"- wall time {_fmt(info.get('wall_seconds'), 1)} s for {overall['meshes']} meshes "
+        f"with {info.get('jobs', 1)} job(s)",
+        "",
+    ]
     if overall["stage_seconds_per_mesh"]:
         lines += [timing_table(summary).rstrip("\n"), ""]
     rows = info.get("rows", [])
@@ -915,6 +933,78 @@ def _progress_line(done: int, total: int, outcome: MeshOutcome) -> str:
     return line
 
 
+#: (setter, getter) symbol pairs of the BLAS libraries numpy and scipy ship or link.
+_BLAS_SYMBOLS = (
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+    ("MKL_Set_Num_Threads", "MKL_Get_Max_Threads"),
+)
+
+
+def _blas_libraries() -> list[tuple[str, Any, Any]]:
+    """(file, setter, getter) of every OpenBLAS / MKL library loaded (Linux; else none)."""
+    import ctypes
+
+    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS)
+
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return []
+    paths = {line.split()[-1] for line in maps.splitlines() if "/" in line}
+    found = []
+    for path in sorted(p for p in paths if "openblas" in p.lower() or "mkl_rt" in p.lower()):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for set_name, get_name in _BLAS_SYMBOLS:
+            setter, getter = getattr(lib, set_name, None), getattr(lib, get_name, None)
+            if setter is not None and getter is not None:
+                found.append((path, setter, getter))
+                break
+    return found
+
+
+def set_blas_threads(threads: int | Mapping[str, int]) -> dict[str, int]:
+    """Set the thread count of every OpenBLAS / MKL library loaded in this process.
+
+    numpy and scipy each bundle an OpenBLAS that starts one thread per core;
+    benchmark workers sharing the cores then fight each other (two workers on
+    2 busy cores ran the 38 PSB meshes 15-45 % faster with one BLAS thread
+    each). The thread count also changes the last bits of eigenvectors,
+    and so, rarely, a few labels: the benchmark runs every mesh with the same
+    count whatever ``jobs`` is. Linux only (reads ``/proc/self/maps``); elsewhere
+    nothing changes.
+
+    Parameters
+    ----------
+    threads : int or dict of str to int
+        One count for every library, or counts by library file (as returned).
+
+    Returns
+    -------
+    dict of str to int
+        The previous count of each library whose count was set, by file.
+    """
+    previous = {}
+    for path, setter, getter in _blas_libraries():
+        count = threads.get(path) if isinstance(threads, Mapping) else threads
+        if count is None:
+            continue
+        previous[path] = int(getter())
+        setter(int(count))
+    return previous
+
+
+def _worker_init(threads: int | None) -> None:
+    if threads is not None:
+        changed = set_blas_threads(threads)
+        log.debug("benchmark worker: BLAS threads %d in %s", threads, list(changed))
+
+
 def _context(name: str | None):
     if name is None:
         name = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
@@ -925,15 +1015,24 @@ def _run_tasks(
     tasks: Sequence[MeshTask],
     jobs: int,
     mp_context: str | None,
+    blas_threads: int | None,
     done: Callable[[MeshOutcome], None],
 ) -> None:
     if jobs <= 1 or len(tasks) <= 1:
-        for task in tasks:
-            done(run_mesh(task))
+        previous = {} if blas_threads is None else set_blas_threads(blas_threads)
+        try:
+            for task in tasks:
+                done(run_mesh(task))
+        finally:
+            set_blas_threads(previous)
         return
-    with concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)), mp_context=_context(mp_context)
-    ) as pool:
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)),
+        mp_context=_context(mp_context),
+        initializer=_worker_init,
+        initargs=(blas_threads,),
+    )
+    try:
         futures = {pool.submit(run_mesh, task): task for task in tasks}
         for future in concurrent.futures.as_completed(futures):
             try:
@@ -943,6 +1042,10 @@ def _run_tasks(
                 row["error"] = f"worker process failed: {_error_text(exc)}"
                 outcome = MeshOutcome(row)
             done(outcome)
+    except BaseException:  # interrupted: don't wait for the meshes still queued
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 def run_benchmark(
@@ -959,6 +1062,7 @@ def run_benchmark(
     progress: Callable[[str], None] | None = None,
     command: str | None = None,
     mp_context: str | None = None,
+    blas_threads: int | None = 1,
 ) -> BenchmarkResult:
     """Segment every mesh of a Princeton-style folder and score it.
 
@@ -988,6 +1092,11 @@ def run_benchmark(
         The command line, for ``run.json``.
     mp_context : {"fork", "spawn", "forkserver"}, optional
         Start method of the worker processes (default: fork where available).
+    blas_threads : int or None
+        BLAS threads while a mesh runs, in this process (restored afterwards)
+        or in each worker; the same for every ``jobs`` so the numbers do not
+        depend on it (see :func:`set_blas_threads`). None: leave the libraries'
+        own setting.
 
     Returns
     -------
@@ -1061,9 +1170,10 @@ def run_benchmark(
         files = _seg_files(seg_dir, outcome, mode)
         if files:
             written.extend(write_files_atomic(files))
+        outcome.labels = {}  # written; keep only the row (and the pictures)
         emit(_progress_line(len(outcomes), total, outcome))
 
-    _run_tasks(tasks, jobs, mp_context, finished)
+    _run_tasks(tasks, jobs, mp_context, blas_threads, finished)
 
     rows = [outcomes[e.id].row for e in dataset.meshes]
     summary = summarize(rows)
@@ -1077,6 +1187,7 @@ def run_benchmark(
         "model_k_file": str(dataset.model_k_file) if use_meta else None,
         "jobs": jobs,
         "mp_context": _context(mp_context).get_start_method() if jobs > 1 else None,
+        "blas_threads": blas_threads,
         "render": render,
         "overrides": list(base),
         "worker_overrides": forced,

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.sparse import csgraph
-from shapes import bead_chain, body_with_limbs, dumbbell
 
 import meshseg.benchmark as bm
 from meshseg import Param, Stage
@@ -23,6 +22,8 @@ from meshseg.mesh_io import load_mesh, seg_text
 from meshseg.metrics import METRIC_KEYS, MeshScorer, human_consistency, score_many
 from meshseg.segfile import read_seg
 from meshseg.stage import COMPONENT_SCOPE
+
+from shapes import bead_chain, body_with_limbs, dumbbell
 
 
 class DualDistance(Stage):
@@ -461,6 +462,26 @@ def test_pool_overrides_respect_the_users_setting() -> None:
     assert bm.pool_overrides(spec, ["test_benchmark:DualDistance.n_jobs=2"]) == []
 
 
+def _blas_threads_in_worker() -> tuple[dict[str, int], dict[str, int], dict[str, int]]:
+    before = bm.set_blas_threads(1)
+    during = bm.set_blas_threads(before)
+    after = bm.set_blas_threads(before)
+    return before, during, after
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="reads /proc/self/maps (Linux)")
+def test_set_blas_threads_sets_and_restores() -> None:
+    import concurrent.futures
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")  # leave this process's threads alone
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=context) as pool:
+        before, during, after = pool.submit(_blas_threads_in_worker).result()
+    assert any("openblas" in p.lower() for p in before)  # numpy's and scipy's wheels
+    assert set(during) == set(before) and all(c == 1 for c in during.values())
+    assert after == before
+
+
 def test_render_writes_a_contact_sheet(data: Path, tmp_path: Path) -> None:
     from PIL import Image
 
@@ -515,3 +536,36 @@ def test_cli_errors(data: Path, tmp_path: Path, capsys) -> None:
     assert main(["benchmark", str(root), "-c", str(config), "-o", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err
     assert "[1/1] 7 Human ? faces  FAILED" in err and "every mesh failed" in err
+
+
+# --------------------------------------------------------------------------- real data
+
+
+def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
+    psb = shared_data / "psb"
+    result = bm.run_benchmark(psb, "default", tmp_path, ids=[1, 81], jobs=2, render=True)
+    meta = bm.read_model_k(psb / bm.MODEL_K_FILE)
+    reference = json.loads((psb / "human_loo_reference.json").read_text())
+    assert result.exit_code == 0
+    assert result.info["worker_overrides"] == ["stages[1].n_jobs=1"]  # the distance stage
+    for row in result.rows:
+        mesh_id = row["id"]
+        assert row["status"] == "ok", row["error"]
+        assert (row["k"], row["k_source"]) == (str(meta[mesh_id]), "meta")
+        mesh = load_mesh(psb / "off" / f"{mesh_id}.off")
+        gts = _gts(psb, mesh_id, len(mesh.faces))
+        ours = read_seg(tmp_path / "seg" / f"{mesh_id}.seg", len(mesh.faces))
+        expected = score_many(mesh, ours, gts)
+        for key in METRIC_KEYS:
+            assert _close(row[key], expected[key]), key
+        # baselines agree with the data set's independent reference
+        ref = reference[str(mesh_id)]
+        assert row["n_human"] == ref["n_human_segs"] and row["faces"] == ref["n_faces"]
+        for key in ("RI", "HD", "GCE", "LCE", "GCEf", "LCEf", "CD"):
+            assert abs(row[f"human_{key}"] - ref["human_pairwise_mean"][key]) < 1e-3, key
+        for key, value in ref["one_segment_baseline_mean"].items():
+            assert abs(row[f"one_segment_{key}"] - value) < 1e-3, key
+        assert row["RI"] < row["one_segment_RI"]
+    assert (tmp_path / "contact_sheet.png").stat().st_size > 10_000
+    md = (tmp_path / "summary.md").read_text()
+    assert "| Human | 1 |" in md and "| Ant | 1 |" in md
