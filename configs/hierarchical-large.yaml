@@ -1,10 +1,11 @@
 # Hierarchical segmentation of large meshes (hundreds of thousands of faces):
 # simplify at the top level and again within every big segment, with the
 # boundaries refined on the full mesh's creases at each level.
+# eta 0.02: the value tuned on the benchmark (configs/tuned.yaml says why)
 seed: 0
 stages:
   - simplify: {target_faces: 4000}
-  - distance: {delta: 0.03, eta: 0.15}
+  - distance: {delta: 0.03, eta: 0.02}
   - affinity: {kernel: laplace}
   - embed: {k: auto}
   - seed
@@ -17,7 +18,7 @@ stages:
       min_contrast: 1.5
       stages:
         - simplify: {target_faces: 3000}   # each segment re-simplified when large
-        - distance: {delta: 0.03, eta: 0.15}
+        - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
         - embed: {k: auto, k_min: 1}
         - seed

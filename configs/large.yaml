@@ -6,13 +6,14 @@
 # memory grows as faces x landmarks; the boundaries are then refined on the
 # full mesh's own creases. See the README's "Large meshes" table for times and
 # scores against the default (simplify to 4000 + dense) path.
+# eta 0.02: the value tuned on the benchmark (configs/tuned.yaml says why)
 seed: 0
 stages:
   # fast-simplification: ~2 s for 1M faces (pymeshlab is ~15x slower)
   - simplify: {target_faces: 20000}
   # Nystrom: distances from 400 landmark faces only, eigenvectors extended to
   # all faces; delta/eta/kernel as in the dense path's distance and affinity.
-  - embed: {method: nystrom, landmarks: 400, k: auto, delta: 0.03, eta: 0.15, kernel: laplace}
+  - embed: {method: nystrom, landmarks: 400, k: auto, delta: 0.03, eta: 0.02, kernel: laplace}
   - seed
   - kmeans
   # nearest-face labels on the full mesh, then a minimum cut in a band around

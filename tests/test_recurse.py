@@ -168,16 +168,20 @@ def test_cli_writes_tree_and_levels(tmp_path: Path, jointed, capsys) -> None:
     write_files_atomic({mesh_path: mesh.export(file_type="ply")})
     cfg = tmp_path / "h.yaml"
     cfg.write_text(json.dumps(config()))
-    assert main(["segment", str(mesh_path), "-c", str(cfg), "-o", str(tmp_path / "out"), "-q"]) == 0
+    argv = ["segment", str(mesh_path), "-c", str(cfg), "-o", str(tmp_path / "out"), "-q"]
+    assert main([*argv, "--render"]) == 0
     out = tmp_path / "out"
     names = sorted(p.name for p in out.iterdir())
     assert names == [
         "jointed.json",
         "jointed.level1.ply",
+        "jointed.level1.png",
         "jointed.level1.seg",
         "jointed.level2.ply",
+        "jointed.level2.png",
         "jointed.level2.seg",
         "jointed.ply",
+        "jointed.png",
         "jointed.seg",
         "jointed.tree.json",
     ]
