@@ -362,6 +362,4 @@ def nystrom_embedding(
         sigma,
         np.round(lam, 4),
     )
-    return NystromResult(
-        embedding, lam, eigvecs, landmarks, float(sigma), rank, landmark_affinity
-    )
+    return NystromResult(embedding, lam, eigvecs, landmarks, float(sigma), rank, landmark_affinity)

@@ -22,6 +22,7 @@ def builtin_registry() -> Registry:
         registry.register(name, default_registry.get(name))
     return registry
 
+
 GOOD = """\
 seed: 3
 stages:

@@ -11,7 +11,6 @@ import scipy.sparse.linalg as spla
 from scipy.cluster.vq import kmeans2
 from scipy.linalg import subspace_angles
 from scipy.sparse import csgraph
-from shapes import body_with_limbs, t_shape
 
 from meshseg.errors import MeshsegError
 from meshseg.geometry import dual_graph
@@ -21,6 +20,8 @@ from meshseg.nystrom import (
     mean_distance_estimate,
     nystrom_embedding,
 )
+
+from shapes import body_with_limbs, t_shape
 
 K = 5
 

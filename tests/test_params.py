@@ -59,9 +59,7 @@ def test_check_params_fills_defaults_and_reports_unknown_names() -> None:
     declared = {"k": K, "kernel": KERNEL}
     resolved, problems = check_params(declared, {"k": 3, "kernal": "literal"})
     assert resolved == {"k": 3, "kernel": "gaussian"}
-    assert problems == [
-        ("kernal", "unknown parameter; did you mean 'kernel'? (valid: k, kernel)")
-    ]
+    assert problems == [("kernal", "unknown parameter; did you mean 'kernel'? (valid: k, kernel)")]
 
 
 def test_suggest_is_empty_when_nothing_is_close() -> None:

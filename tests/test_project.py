@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from shapes import body_with_limbs, limbs_with_joints
 
 from meshseg.errors import StageError
 from meshseg.stages.project import nearest_face_labels
 from meshseg.stages.simplify import simplify_mesh
+
+from shapes import body_with_limbs, limbs_with_joints
 
 DIRECTIONS = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / np.sqrt(3)
 CAP_PLANE = np.sqrt(1.0 - 0.3**2)  # limbs of radius 0.3 leave the unit body beyond this

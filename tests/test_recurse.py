@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shapes import limbs_with_joints
 
 import meshseg
 from meshseg.cli import main
@@ -17,6 +16,8 @@ from meshseg.mesh_io import write_files_atomic
 from meshseg.metrics import rand_index_error
 from meshseg.runner import Pipeline
 from meshseg.stages.recurse import cut_contrast, format_tree
+
+from shapes import limbs_with_joints
 
 SUB = ["distance", "affinity", {"embed": {"k": "auto", "k_min": 1}}, "seed", "kmeans"]
 

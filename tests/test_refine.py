@@ -10,11 +10,12 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
-from shapes import body_with_limbs, t_shape
 
 from meshseg.errors import MeshsegError
 from meshseg.geometry import dual_graph
 from meshseg.refine import merge_islands, min_cut_source_side, refine_boundaries
+
+from shapes import body_with_limbs, t_shape
 
 # ---------------------------------------------------------------------------
 # helpers

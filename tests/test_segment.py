@@ -14,6 +14,7 @@ from meshseg.stages.distance import DistanceStage
 from meshseg.stages.embed import EmbedStage
 from meshseg.stages.kmeans import KMeansStage
 from meshseg.stages.seed import SeedStage
+
 from shapes import bead_chain, body_with_limbs, dumbbell, t_shape
 
 DENSE = {

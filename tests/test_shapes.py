@@ -7,9 +7,10 @@ import pytest
 import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
-from shapes import bead_chain, body_with_limbs, dumbbell, limbs_with_joints, t_shape
 
 from meshseg.geometry import dual_graph, face_components
+
+from shapes import bead_chain, body_with_limbs, dumbbell, limbs_with_joints, t_shape
 
 # (builder, number of parts of its labels)
 SHAPES = {

@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from shapes import body_with_limbs, dumbbell
 
 import meshseg.stages.simplify as simplify_module
 from meshseg.errors import StageError
 from meshseg.geometry import face_components
 from meshseg.stages.simplify import clean_faces, component_problems, simplify_mesh
+
+from shapes import body_with_limbs, dumbbell
 
 
 @pytest.fixture(scope="module")

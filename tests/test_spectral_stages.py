@@ -118,7 +118,7 @@ def test_kmeans_recovers_separated_clusters_from_minmax_seeds() -> None:
     truth = rng.integers(0, 3, 300)
     points = normalize_rows(centers[truth] + rng.normal(scale=0.1, size=(300, 3)))
     seeds, _ = minmax_seeds(points, 3)
-    labels, found, iterations = kmeans(points, points[seeds])
+    labels, _, iterations = kmeans(points, points[seeds])
     assert iterations < 20
     # each found cluster is exactly one true cluster
     table = np.zeros((3, 3), int)
