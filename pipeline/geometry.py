@@ -129,11 +129,127 @@ def unfolded_centroid_distance(
     return np.hypot(x1 - cross, y1) + np.hypot(x2 - cross, y2)
 
 
+def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of faces sharing an edge, as :attr:`trimesh.Trimesh.face_adjacency` (same order).
+
+    An edge used by exactly two faces gives one pair; edges of one face or
+    of three or more faces (non-manifold) give none, and neither does an
+    edge a degenerate face uses twice. Pairs come in the order of their
+    shared edge ``(lo, hi)`` sorted by ``(hi, lo)``, as trimesh returns them,
+    at a fraction of the cost (no cached-property hashing).
+
+    Parameters
+    ----------
+    faces : (n, 3) int
+
+    Returns
+    -------
+    pairs : (m, 2) int64
+        Adjacent faces, ``pairs[:, 0] < pairs[:, 1]``.
+    edges : (m, 2) int64
+        The shared mesh edge of each pair, ``edges[:, 0] < edges[:, 1]``.
+    """
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        empty = np.zeros((0, 2), dtype=np.int64)
+        return empty, empty.copy()
+    # half-edge 3 f + j runs from corner j to corner j + 1 of face f
+    start = faces.reshape(-1)
+    end = faces[:, [1, 2, 0]].reshape(-1)
+    lo = np.minimum(start, end)
+    hi = np.maximum(start, end)
+    key = hi * (int(faces.max()) + 1) + lo
+    # sort (key, half-edge) pairs packed into one int64 when they fit: faster than argsort
+    shift = int(len(key) - 1).bit_length()
+    if int(key.max()) < 1 << (62 - shift):
+        packed = np.sort((key << shift) | np.arange(len(key), dtype=np.int64))
+        order = packed & ((1 << shift) - 1)
+        ordered = packed >> shift
+    else:
+        order = np.argsort(key)
+        ordered = key[order]
+    first_of_run = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    run_length = np.diff(np.r_[first_of_run, len(ordered)])
+    twice = first_of_run[run_length == 2]
+    first, second = order[twice], order[twice + 1]
+    f0, f1 = first // 3, second // 3
+    keep = f0 != f1
+    first = first[keep]
+    pairs = np.stack([f0[keep], f1[keep]], axis=1)
+    pairs.sort(axis=1)
+    edges = np.stack([lo[first], hi[first]], axis=1)
+    return pairs, edges
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit face normals, zero for degenerate faces, as :attr:`trimesh.Trimesh.face_normals`.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (n, 3) int
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    crosses = trimesh.triangles.cross(np.asarray(vertices, dtype=np.float64)[faces])
+    unit, valid = trimesh.triangles.normals(crosses=crosses)
+    if valid.all():
+        return unit
+    padded = np.zeros((len(crosses), 3), dtype=np.float64)
+    padded[valid] = unit
+    return padded
+
+
+def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Total area of the faces, as :attr:`trimesh.Trimesh.area`.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (n, 3) int
+    """
+    crosses = trimesh.triangles.cross(np.asarray(vertices, dtype=np.float64)[faces])
+    return float(trimesh.triangles.area(crosses=crosses).sum())
+
+
+def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face centroids, (n, 3) float64, equal to :attr:`trimesh.Trimesh.triangles_center`.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (n, 3) int
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    # the same additions in the same order as triangles.mean(axis=1), without the (n, 3, 3) copy
+    return (vertices[faces[:, 0]] + vertices[faces[:, 1]] + vertices[faces[:, 2]]) / 3.0
+
+
+def unshared_vertex(faces: np.ndarray, pairs: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Vertex of each face of a pair off the shared edge, (m, 2) int64, as trimesh.
+
+    -1 where a face does not have exactly one such vertex (degenerate faces),
+    as :attr:`trimesh.Trimesh.face_adjacency_unshared`.
+    """
+    out = np.full(pairs.shape, -1, dtype=np.int64)
+    for column in range(2):
+        tri = faces[pairs[:, column]]
+        off = (tri != edges[:, :1]) & (tri != edges[:, 1:])
+        ok = off.sum(axis=1) == 1
+        out[ok, column] = tri[ok][off[ok]]
+    return out
+
+
 def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     """Build the dual graph of ``mesh`` with Katz & Tal's per-edge geometry.
 
-    Edges shared by more than two faces (non-manifold) contribute one dual
-    edge per adjacent pair, as :attr:`trimesh.Trimesh.face_adjacency` reports.
+    Only edges shared by exactly two faces become dual edges (as
+    :attr:`trimesh.Trimesh.face_adjacency`, which this reproduces exactly,
+    in the same order); an edge of three or more faces (non-manifold)
+    separates them.
 
     Parameters
     ----------
@@ -144,19 +260,21 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     -------
     DualGraph
     """
-    pairs = np.array(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
-    edges = np.array(mesh.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
-    if len(pairs):
-        order = pairs[:, 0] > pairs[:, 1]
-        pairs[order] = pairs[order][:, ::-1]
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    normals = np.asarray(mesh.face_normals, dtype=np.float64)
+    pairs, edges = face_adjacency(faces)
+    normals = face_normals(vertices, faces)
     cos_angle = np.clip(np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]), -1, 1)
     # a zero-area face has no normal: let it join its neighbours at no angular cost
     has_normal = np.linalg.norm(normals, axis=1) > 0.5
     cos_angle[~(has_normal[pairs[:, 0]] & has_normal[pairs[:, 1]])] = 1.0
-    convex = np.asarray(mesh.face_adjacency_convex, dtype=bool).reshape(-1)
+    # convex as trimesh's face_adjacency_convex: the second face's far vertex
+    # lies below the first face's plane (up to tol.merge)
+    other = unshared_vertex(faces, pairs, edges)[:, 1]
+    projection = np.dot(
+        (vertices[other] - vertices[edges[:, 0]]) * normals[pairs[:, 0]], [1.0, 1.0, 1.0]
+    )
+    convex = projection < trimesh.tol.merge
     geodesic = unfolded_centroid_distance(vertices, faces, pairs, edges)
     edge_length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
     return DualGraph(
@@ -177,7 +295,7 @@ def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
     does not depend on anything but the mesh.
     """
     n = len(mesh.faces)
-    pairs = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    pairs, _ = face_adjacency(mesh.faces)
     graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, raw = csgraph.connected_components(graph, directed=False)
     # renumber by first appearance so component 0 holds face 0
