@@ -62,8 +62,65 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trim
             f"{source}: face {f} refers to vertex {faces[f].tolist()} but the mesh has "
             f"{len(vertices)} vertices ({len(out_of_range)} such faces); repair the mesh"
         )
-    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    merge_vertices(mesh)
     return mesh
+
+
+def _group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Identical rows of an (r, 3) int64 array, numbered by first appearance.
+
+    Returns ``first`` (g,), the index of each group's first row (ascending),
+    and ``group`` (r,), the group of every row. Rows are sorted by a 64-bit
+    hash; equal hashes are checked to hold equal rows, and on a collision
+    the rows are sorted exactly instead.
+    """
+    mixed = rows.astype(np.uint64)
+    key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    key ^= mixed[:, 2]
+    order = np.argsort(key, kind="stable")
+    ordered = key[order]
+    same = ordered[1:] == ordered[:-1]
+    if same.any():
+        sorted_rows = rows[order]
+        if not (sorted_rows[1:][same] == sorted_rows[:-1][same]).all():  # hash collision
+            order = np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))
+            sorted_rows = rows[order]
+            same = (sorted_rows[1:] == sorted_rows[:-1]).all(axis=1)
+    # stable sorts keep each group's rows in input order: its first is the first row
+    starts = np.flatnonzero(np.r_[True, ~same])
+    first = order[starts]
+    rank = np.empty(len(first), dtype=np.int64)
+    by_first = np.argsort(first)
+    rank[by_first] = np.arange(len(first))
+    group = np.empty(len(rows), dtype=np.int64)
+    group[order] = rank[np.cumsum(np.r_[True, ~same]) - 1]
+    return first[by_first], group
+
+
+def merge_vertices(mesh: trimesh.Trimesh) -> None:
+    """Merge vertices at the same position, in place, exactly as trimesh does.
+
+    Equivalent to ``mesh.merge_vertices(merge_tex=True, merge_norm=True)``:
+    positions are compared after rounding to ``trimesh.tol.merge``;
+    unreferenced vertices are dropped and the survivors keep the order of
+    their first appearance. Faster on large meshes (a hash sort instead of a
+    sort of structured rows), and a mesh with nothing to merge is left as it is.
+    """
+    vertices = np.asarray(mesh.vertices)
+    faces = np.asarray(mesh.faces)
+    if len(vertices) == 0:
+        return
+    digits = trimesh.util.decimal_to_digits(trimesh.tol.merge)
+    referenced = np.zeros(len(vertices), dtype=bool)
+    referenced[faces] = True
+    rows = (vertices[referenced] * 10**digits).round().astype(np.int64)
+    first, group = _group_rows(rows)
+    if len(first) == len(vertices):
+        return  # every vertex used and distinct: merging changes nothing
+    inverse = np.zeros(len(vertices), dtype=np.int64)
+    inverse[referenced] = group
+    mesh.update_vertices(mask=np.flatnonzero(referenced)[first], inverse=inverse)
 
 
 def as_mesh(mesh_or_path: Any, source: str | None = None) -> trimesh.Trimesh:
@@ -99,12 +156,28 @@ def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
             f"meshseg reads {', '.join(MESH_SUFFIXES)}"
         )
     try:
-        mesh = trimesh.load(path, force="mesh", process=False)
+        mesh = _read_mesh(path)
     except Exception as exc:  # any reader failure means a bad file
         raise MeshError(f"cannot read {path} as a mesh: {type(exc).__name__}: {exc}") from None
     if not isinstance(mesh, trimesh.Trimesh):
         raise MeshError(f"{path}: the file holds no triangle mesh")
     return validate_mesh(mesh, str(path))
+
+
+def _read_mesh(path: Path) -> trimesh.Geometry:
+    """``trimesh.load(path, force="mesh", process=False)`` without its copies.
+
+    A file holding one mesh placed with the identity transform gives that
+    mesh directly; anything else is concatenated by trimesh as before
+    (``Scene.to_mesh`` copies the arrays twice, a second on 0.8 M faces).
+    """
+    scene = trimesh.load_scene(path, process=False)
+    if len(scene.geometry) == 1 and len(scene.graph.nodes_geometry) == 1:
+        transform, name = scene.graph[scene.graph.nodes_geometry[0]]
+        geometry = scene.geometry[name]
+        if isinstance(geometry, trimesh.Trimesh) and np.array_equal(transform, np.eye(4)):
+            return geometry
+    return scene.to_mesh()
 
 
 def package_versions() -> dict[str, str]:
@@ -120,17 +193,46 @@ def package_versions() -> dict[str, str]:
 
 def seg_text(labels: np.ndarray) -> str:
     """Labels in the Princeton benchmark's ``.seg`` format: one integer per line."""
-    return "".join(f"{int(v)}\n" for v in np.asarray(labels))
+    values = np.asarray(labels)
+    if values.size == 0:
+        return ""
+    # each distinct label is formatted once, then looked up per face
+    distinct, inverse = np.unique(values.astype(np.int64), return_inverse=True)
+    lines = np.array([f"{v}\n" for v in distinct.tolist()], dtype=object)
+    return "".join(lines[inverse.reshape(-1)].tolist())
 
 
 def colored_ply(mesh: trimesh.Trimesh, labels: np.ndarray) -> bytes:
-    """Binary PLY of ``mesh`` with one distinct color per segment."""
+    """Binary PLY of ``mesh`` with one distinct color per segment.
+
+    Float32 vertex positions and one RGBA color per face, the layout
+    trimesh's PLY exporter writes for a mesh with face colors, packed with
+    numpy directly.
+    """
     from .render import segment_colors
 
-    colored = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    vertices = np.asarray(mesh.vertices)
+    faces = np.asarray(mesh.faces)
     rgb = segment_colors(labels)
-    colored.visual.face_colors = np.column_stack([rgb, np.full(len(rgb), 255, np.uint8)])
-    return colored.export(file_type="ply")
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment meshseg segmentation\n"
+        f"element vertex {len(vertices)}\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        f"element face {len(faces)}\n"
+        "property list uchar int vertex_indices\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
+        "end_header\n"
+    )
+    packed = np.zeros(
+        len(faces), dtype=[("count", "<u1"), ("index", "<i4", (3,)), ("rgba", "<u1", (4,))]
+    )
+    packed["count"] = 3
+    packed["index"] = faces
+    packed["rgba"][:, :3] = rgb
+    packed["rgba"][:, 3] = 255
+    return b"".join(
+        [header.encode(), np.asarray(vertices, dtype="<f4").tobytes(), packed.tobytes()]
+    )
 
 
 def _json_default(value: Any) -> Any:
