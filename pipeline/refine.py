@@ -43,7 +43,7 @@ import trimesh
 from scipy.sparse import csgraph
 
 from .errors import MeshsegError
-from .geometry import DualGraph
+from .geometry import DualGraph, face_adjacency, face_normals, surface_area
 
 logger = logging.getLogger(__name__)
 
@@ -135,11 +135,10 @@ def _edge_data(
             )
         pairs, edges, length = graph.pairs, graph.edges, graph.edge_length
     else:
-        pairs = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
-        edges = np.asarray(mesh.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
+        pairs, edges = face_adjacency(faces)
         length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
         if geometry:
-            normals = np.asarray(mesh.face_normals, dtype=np.float64)
+            normals = face_normals(vertices, faces)
     indptr, neighbour, edge_id = _by_face(n, pairs)
     return _Edges(
         n, pairs, edges, length, indptr, neighbour, edge_id, vertices, faces, normals, graph
@@ -396,7 +395,8 @@ def refine_boundaries(
             raise MeshsegError(
                 f"refine: band_width must be a positive fraction of sqrt(area), got {band_width!r}"
             )
-        radius = float(band_width) * float(np.sqrt(mesh.area))
+        area = surface_area(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+        radius = float(band_width) * float(np.sqrt(area))
     else:
         if not (np.isfinite(band_radius) and band_radius > 0):
             raise MeshsegError(f"refine: band_radius must be positive, got {band_radius!r}")
@@ -459,9 +459,8 @@ def _adjacency_pairs(
     if isinstance(obj, DualGraph):
         return obj.n_faces, obj.pairs, obj.edge_length
     if isinstance(obj, trimesh.Trimesh):
-        pairs = np.asarray(obj.face_adjacency, dtype=np.int64).reshape(-1, 2)
-        edges = np.asarray(obj.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
         vertices = np.asarray(obj.vertices, dtype=np.float64)
+        pairs, edges = face_adjacency(obj.faces)
         length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
         return len(obj.faces), pairs, length
     if sp.issparse(obj):

@@ -21,6 +21,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from meshseg.errors import StageError
+from meshseg.geometry import face_centroids
 from meshseg.params import Param
 from meshseg.refine import refine_boundaries
 from meshseg.stage import Stage
@@ -105,8 +106,8 @@ def nearest_face_labels(
             "of the full mesh can be labelled; check the simplify stage's target"
         )
     start = time.perf_counter()
-    tree = cKDTree(np.asarray(working_mesh.triangles_center))
-    points = np.asarray(full_mesh.triangles_center)
+    tree = cKDTree(face_centroids(working_mesh.vertices, working_mesh.faces))
+    points = face_centroids(full_mesh.vertices, full_mesh.faces)
     k = min(int(candidates), n_work)
     if k == 1:
         _, nearest = tree.query(points, workers=-1)
