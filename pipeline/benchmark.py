@@ -420,6 +420,8 @@ class MeshOutcome:
         Our labels of each run, by requested k.
     main_k : int or None
         The run written to ``seg/<id>.seg`` and shown on the contact sheet.
+    levels : list of (n,) int64
+        Labels of each tree level of the first run, for hierarchical configs.
     images : list of (H, W, 3) uint8, optional
         Ours and the matched human segmentation, for the contact sheet.
     caption : str
@@ -429,6 +431,7 @@ class MeshOutcome:
     labels: dict[int | None, np.ndarray] = field(default_factory=dict)
     main_k: int | None = None
     images: list[np.ndarray] | None = None
+    levels: list[np.ndarray] = field(default_factory=list)
     caption: str = ""
 
 
@@ -551,6 +554,9 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
             errors[k] = _error_text(exc)
             continue
         outcome.labels[k] = result.labels
+        store = result.state.extras.get("recurse")
+        if store and k == runs[0]:
+            outcome.levels = list(store["levels"])
         seconds += float(result.report["seconds"])
         for record in result.report["stages"]:
             name = str(record["stage"])
@@ -577,6 +583,13 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
         row.update({f"human_{k}": v for k, v in human.items()})
     one = scorer.score_many(np.zeros(n, dtype=np.int64), prepared)
     row.update({f"one_segment_{k}": v for k, v in one.items()})
+    row["levels"] = [
+        {
+            "segments": segment_count(level),
+            **scorer.score_many(scorer.prepare(level, f"level {depth}"), prepared),
+        }
+        for depth, level in enumerate(outcome.levels, start=1)
+    ]
     row["score_seconds"] = time.perf_counter() - tick
 
     if errors:
@@ -643,6 +656,14 @@ def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     for source, _ in SOURCES:
         prefix = "" if source == "meshseg" else f"{source}_"
         group[source] = {k: _nanmean(r[f"{prefix}{k}"] for r in scored) for k in METRIC_KEYS}
+    depth = max((len(r.get("levels") or []) for r in scored), default=0)
+    group["levels"] = [
+        {
+            key: _nanmean(r["levels"][d][key] for r in scored if len(r.get("levels") or []) > d)
+            for key in ("segments", *METRIC_KEYS)
+        }
+        for d in range(depth)
+    ]
     group["seconds_per_mesh"] = _nanmean(r["seconds"] for r in scored)
     group["load_seconds_per_mesh"] = _nanmean(r["load_seconds"] for r in scored)
     group["score_seconds_per_mesh"] = _nanmean(r["score_seconds"] for r in scored)
@@ -746,6 +767,16 @@ def timing_table(summary: Mapping[str, Any]) -> str:
     return _md(rows)
 
 
+def levels_table(summary: Mapping[str, Any], keys: Sequence[str] = TABLE_KEYS) -> str:
+    """Markdown table of a hierarchical run: each tree level scored like the leaves."""
+    header = ["level", "segments", *("1-RI" if k == "RI" else k for k in keys)]
+    body = [
+        [f"level {d}", _fmt(level["segments"], 1), *(_fmt(level[k]) for k in keys)]
+        for d, level in enumerate(summary["overall"]["levels"], start=1)
+    ]
+    return _md([header, *body])
+
+
 def summary_markdown(summary: Mapping[str, Any], info: Mapping[str, Any]) -> str:
     """The whole ``summary.md``: overall table, per-category tables, timings, failures."""
     overall = summary["overall"]
@@ -771,6 +802,8 @@ def summary_markdown(summary: Mapping[str, Any], info: Mapping[str, Any]) -> str
         markdown_table(summary).rstrip("\n"),
         "",
     ]
+    if overall.get("levels"):
+        lines += ["## Hierarchy levels", "", levels_table(summary).rstrip("\n"), ""]
     for source, title in SOURCES:
         table = category_table(summary, source).rstrip("\n")
         lines += [f"## Per category: {title}", "", table, ""]

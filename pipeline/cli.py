@@ -17,6 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
+from .benchmark import add_benchmark_parser
 from .errors import MeshsegError, PluginError
 from .mesh_io import (
     colored_ply,
@@ -337,12 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--size", type=int, default=600, help="pixels per view")
     ren.set_defaults(func=cmd_render)
 
-    try:
-        from .benchmark import add_benchmark_parser
-    except ImportError:  # the benchmark module is optional while it is being written
-        pass
-    else:
-        add_benchmark_parser(sub)
+    add_benchmark_parser(sub)
     return parser
 
 

@@ -569,3 +569,26 @@ def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
     assert (tmp_path / "contact_sheet.png").stat().st_size > 10_000
     md = (tmp_path / "summary.md").read_text()
     assert "| Human | 1 |" in md and "| Ant | 1 |" in md
+
+
+def test_hierarchical_config_scores_every_level(data: Path, tmp_path: Path) -> None:
+    sub = ["distance", "affinity", {"embed": {"k": 2}}, "seed", "kmeans"]
+    config = {
+        "seed": 0,
+        "stages": [
+            *CONFIG["stages"],
+            {"recurse": {"max_depth": 2, "min_faces": 50, "min_contrast": 0.0, "stages": sub}},
+        ],
+    }
+    result = bm.run_benchmark(data, config, tmp_path / "tree", k_from="model", ids=[1])
+    row = result.rows[0]
+    assert len(row["levels"]) == 2
+    # level 1 is the flat segmentation with the model's k, level 2 the leaves
+    assert row["levels"][0]["segments"] == int(row["k"])
+    assert row["levels"][1]["segments"] > row["levels"][0]["segments"]
+    assert row["levels"][1]["RI"] == pytest.approx(row["RI"])
+    flat = bm.run_benchmark(data, CONFIG, tmp_path / "flat", k_from="model", ids=[1]).rows[0]
+    assert row["levels"][0]["RI"] == pytest.approx(flat["RI"])
+    text = (tmp_path / "tree" / "summary.md").read_text()
+    assert "## Hierarchy levels" in text
+    assert "| level 2 |" in text
