@@ -56,10 +56,12 @@ from typing import Any
 import numpy as np
 
 from .api import k_override, resolve_config
+from .atomic import write_files_atomic
 from .config import PipelineSpec
 from .errors import MeshsegError
-from .mesh_io import json_text, load_mesh, package_versions, png_bytes, seg_text, write_files_atomic
+from .mesh_io import json_text, load_mesh, package_versions, seg_text
 from .metrics import METRIC_KEYS, MeshScorer
+from .render import encode_png
 from .runner import Pipeline, RunHooks
 from .segfile import read_seg
 
@@ -1244,7 +1246,7 @@ def run_benchmark(
     if render:
         sheet = _contact_sheet([outcomes[e.id] for e in dataset.meshes])
         if sheet is not None:
-            files[outdir / "contact_sheet.png"] = png_bytes(sheet)
+            files[outdir / "contact_sheet.png"] = encode_png(sheet)
     info["summary"] = {"overall": summary["overall"], "categories": summary["categories"]}
     files[outdir / "run.json"] = json_text(_json_safe(info))
     written.extend(write_files_atomic(files))

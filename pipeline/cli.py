@@ -17,6 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
+from .atomic import write_files_atomic
 from .benchmark import add_benchmark_parser
 from .errors import MeshsegError, PluginError
 from .mesh_io import (
@@ -24,11 +25,10 @@ from .mesh_io import (
     json_text,
     load_mesh,
     package_versions,
-    png_bytes,
     seg_text,
-    write_files_atomic,
 )
 from .registry import default_registry
+from .render import encode_png
 from .runner import Pipeline, RunHooks
 
 log = logging.getLogger("meshseg")
@@ -119,7 +119,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
     if args.render:
         from .render import render_mesh_labels
 
-        files[outdir / f"{stem}.png"] = png_bytes(render_mesh_labels(mesh, result.labels))
+        files[outdir / f"{stem}.png"] = encode_png(render_mesh_labels(mesh, result.labels))
     files.update(_tree_files(outdir, stem, mesh, result, args.render))
     report["write_seconds"] = round(time.perf_counter() - tick, 4)
     report["total_seconds"] = round(time.perf_counter() - start, 4)
@@ -149,7 +149,7 @@ def _tree_files(outdir: Path, stem: str, mesh, result, render: bool) -> dict[Pat
             from .render import render_mesh_labels
 
             image = render_mesh_labels(mesh, labels)
-            files[outdir / f"{stem}.level{depth}.png"] = png_bytes(image)
+            files[outdir / f"{stem}.level{depth}.png"] = encode_png(image)
     return files
 
 
@@ -279,7 +279,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     labels = read_seg(args.labels, len(mesh.faces))
     views = tuple(args.view) if args.view else ("front", "iso", "back")
     image = render_mesh_labels(mesh, labels, views=views, size=args.size)
-    write_files_atomic({Path(args.output): png_bytes(image)})
+    write_files_atomic({Path(args.output): encode_png(image)})
     print(f"wrote {args.output}")
     return 0
 

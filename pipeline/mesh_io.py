@@ -9,13 +9,10 @@ first and renamed only when every one of them is complete.
 
 from __future__ import annotations
 
-import contextlib
 import importlib.metadata as metadata
-import io
 import json
 import os
 import platform
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -250,39 +247,3 @@ def _json_default(value: Any) -> Any:
 def json_text(data: Mapping[str, Any]) -> str:
     """Indented JSON with numpy values converted."""
     return json.dumps(data, indent=2, default=_json_default) + "\n"
-
-
-def write_files_atomic(files: Mapping[Path, bytes | str]) -> list[Path]:
-    """Write several files so that either all appear complete or none changes.
-
-    Every file is first written to a temporary name in its directory; the
-    renames happen only after all writes succeeded.
-    """
-    staged: list[tuple[str, Path]] = []
-    try:
-        for target, content in files.items():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            data = content.encode() if isinstance(content, str) else content
-            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-            staged.append((tmp, target))
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
-                handle.flush()
-                os.fsync(handle.fileno())
-        for tmp, target in staged:
-            os.replace(tmp, target)
-    except BaseException:
-        for tmp, _ in staged:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-        raise
-    return [target for _, target in staged]
-
-
-def png_bytes(image: np.ndarray) -> bytes:
-    """Encode an (h, w, 3) uint8 image as PNG."""
-    from PIL import Image
-
-    buffer = io.BytesIO()
-    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buffer, format="PNG")
-    return buffer.getvalue()

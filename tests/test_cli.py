@@ -158,3 +158,16 @@ def test_render_command(capsys, mesh_file: Path, tmp_path: Path) -> None:
     truth = mesh_file.parent / "truth.seg"
     code, _, _ = run(capsys, "render", str(mesh_file), str(truth), "-o", str(png), "--view", "iso")
     assert code == 0 and png.stat().st_size > 1000
+
+
+def test_outputs_get_normal_permissions(capsys, tmp_path: Path) -> None:
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        assert main(["segment", "--example", "-o", str(tmp_path), "-q"]) == 0
+    finally:
+        os.umask(mask)
+    for path in tmp_path.iterdir():
+        assert path.stat().st_mode & 0o777 == 0o644, path.name
+    assert not list(tmp_path.glob(".*.tmp"))

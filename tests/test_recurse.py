@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import meshseg
+from meshseg.atomic import write_files_atomic
 from meshseg.cli import main
 from meshseg.config import config_from_data
 from meshseg.errors import ConfigError
-from meshseg.mesh_io import write_files_atomic
 from meshseg.metrics import rand_index_error
 from meshseg.runner import Pipeline
 from meshseg.stages.recurse import cut_contrast, format_tree
