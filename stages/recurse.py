@@ -194,7 +194,8 @@ class RecurseStage(Stage):
                     next_frontier.append((child_id, child_faces))
             frontier = next_frontier
         depth = max(n.depth for n in nodes)
-        levels = [level_labels(leaf_of_face, nodes, d) for d in range(1, depth + 1)]
+        # one labelling per level down to max_depth; below a leaf the leaf itself
+        levels = [level_labels(leaf_of_face, nodes, d) for d in range(1, self.max_depth + 1)]
         state.labels = renumber(leaf_of_face)
         store = state.extras.ns("recurse")
         store["tree"] = [asdict(n) for n in nodes]
