@@ -60,7 +60,7 @@ from .atomic import write_files_atomic
 from .config import PipelineSpec
 from .errors import MeshsegError
 from .mesh_io import json_text, load_mesh, package_versions, seg_text
-from .metrics import METRIC_KEYS, MeshScorer
+from .metrics import METRIC_KEYS, MeshScorer, mean_scores
 from .render import encode_png
 from .runner import Pipeline, RunHooks
 from .segfile import read_seg
@@ -470,15 +470,6 @@ def _ks_text(values: Iterable[int | None]) -> str:
     return ";".join("auto" if v is None else str(v) for v in values)
 
 
-def _mean_dicts(scores: Sequence[Mapping[str, float]]) -> dict[str, float]:
-    out = {}
-    for key in METRIC_KEYS:
-        values = np.array([s[key] for s in scores], dtype=np.float64)
-        values = values[~np.isnan(values)]
-        out[key] = float(values.mean()) if len(values) else float("nan")
-    return out
-
-
 def empty_row(entry: MeshEntry) -> dict[str, Any]:
     """A ``failed`` row of ``entry`` with every score undefined, to be filled in."""
     nan = float("nan")
@@ -579,7 +570,7 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
     prepared = [scorer.prepare(g, str(p)) for g, p in zip(gts, entry.segs, strict=True)]
     ours = {k: scorer.prepare(labels, "our labels") for k, labels in outcome.labels.items()}
     pairs = [(ours[k], g) for k, g in zip(ks, prepared, strict=True) if k in ours]
-    row.update(_mean_dicts([scorer.score(a, b) for a, b in pairs]))
+    row.update(mean_scores([scorer.score(a, b) for a, b in pairs]))
     if len(prepared) >= 2:
         human = scorer.human_consistency(prepared)
         row.update({f"human_{k}": v for k, v in human.items()})

@@ -435,7 +435,7 @@ class MeshScorer:
             raise MeshsegError("score_many needs at least one reference segmentation")
         pred = self.prepare(pred, "predicted labels")
         scores = [self.score(pred, self.prepare(g, f"reference {i}")) for i, g in enumerate(gts)]
-        return _mean_scores(scores)
+        return mean_scores(scores)
 
     def human_consistency(self, gts: Sequence[np.ndarray | Segmentation]) -> dict:
         """Mean of :meth:`score` over all pairs ``(gts[i], gts[j])``, ``i < j``.
@@ -448,10 +448,10 @@ class MeshScorer:
             )
         prepared = [self.prepare(g, f"segmentation {i}") for i, g in enumerate(gts)]
         scores = [self.score(s, t) for s, t in itertools.combinations(prepared, 2)]
-        return _mean_scores(scores)
+        return mean_scores(scores)
 
 
-def _mean_scores(scores: list[dict]) -> dict:
+def mean_scores(scores: list[dict]) -> dict:
     """Key-wise mean of score dicts; NaN values (undefined CD) are left out."""
     out = {}
     for key in METRIC_KEYS:
