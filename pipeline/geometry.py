@@ -181,8 +181,13 @@ def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pairs, edges
 
 
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit face normals, zero for degenerate faces, as :attr:`trimesh.Trimesh.face_normals`.
+def face_normals_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+    """Unit face normals and total area from one cross product per face.
+
+    The normals equal :attr:`trimesh.Trimesh.face_normals` (zero for a
+    degenerate face) and the area :attr:`trimesh.Trimesh.area`, bit for bit:
+    the same trimesh functions on the same arrays, without the cached-property
+    machinery.
 
     Parameters
     ----------
@@ -191,15 +196,28 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    (n, 3) float64
+    normals : (n, 3) float64
+    area : float
     """
     crosses = trimesh.triangles.cross(np.asarray(vertices, dtype=np.float64)[faces])
+    area = float(trimesh.triangles.area(crosses=crosses).sum())
     unit, valid = trimesh.triangles.normals(crosses=crosses)
     if valid.all():
-        return unit
+        return unit, area
     padded = np.zeros((len(crosses), 3), dtype=np.float64)
     padded[valid] = unit
-    return padded
+    return padded, area
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit face normals, (n, 3) float64, as :attr:`trimesh.Trimesh.face_normals`.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (n, 3) int
+    """
+    return face_normals_and_area(vertices, faces)[0]
 
 
 def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:

@@ -34,6 +34,7 @@ mesh can give ``band_radius`` directly (about 0.8 working-mesh edges).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 
@@ -43,7 +44,7 @@ import trimesh
 from scipy.sparse import csgraph
 
 from .errors import MeshsegError
-from .geometry import DualGraph, face_adjacency, face_normals, surface_area
+from .geometry import DualGraph, face_adjacency, face_centroids, face_normals_and_area
 
 logger = logging.getLogger(__name__)
 
@@ -67,6 +68,8 @@ class _Edges:
     ``vertices``, ``faces`` and ``normals`` are plain arrays (None when only
     the adjacency is needed), read once from the mesh: trimesh re-hashes its
     arrays on every cached-property access, which costs seconds at 800k faces.
+    ``cos`` and ``convex`` (m,) hold :meth:`cos_convex` of every edge when it
+    was computed ahead (otherwise it is computed for the edges asked).
     """
 
     n_faces: int
@@ -80,6 +83,8 @@ class _Edges:
     faces: np.ndarray | None = None
     normals: np.ndarray | None = None
     graph: DualGraph | None = None
+    cos: np.ndarray | None = None
+    convex: np.ndarray | None = None
 
     def incident(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Edges at ``nodes``: (position in ``nodes``, neighbour face, edge index), each (r,)."""
@@ -98,6 +103,8 @@ class _Edges:
         """
         if self.graph is not None:
             return self.graph.cos_angle[idx], self.graph.convex[idx]
+        if self.cos is not None:
+            return self.cos[idx], self.convex[idx]
         f0 = self.pairs[idx, 0]
         f1 = self.pairs[idx, 1]
         e = self.edges[idx]
@@ -117,13 +124,14 @@ class _Edges:
 
 def _edge_data(
     mesh: trimesh.Trimesh, graph: DualGraph | None = None, geometry: bool = False
-) -> _Edges:
-    """Collect the dual edges of ``mesh`` (from ``graph`` when given).
+) -> tuple[_Edges, float | None]:
+    """Collect the dual edges of ``mesh`` (from ``graph`` when given), and its area.
 
-    With ``geometry`` the vertex, face and normal arrays are read too.
+    With ``geometry`` the vertex, face and normal arrays are read too, and
+    the surface area (None otherwise) comes from the same cross products.
     """
     n = len(mesh.faces)
-    vertices = faces = normals = None
+    vertices = faces = normals = area = None
     if geometry or graph is None:
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         faces = np.asarray(mesh.faces, dtype=np.int64)
@@ -134,15 +142,18 @@ def _edge_data(
                 "pass the dual graph of this mesh"
             )
         pairs, edges, length = graph.pairs, graph.edges, graph.edge_length
+        if geometry:
+            area = face_normals_and_area(vertices, faces)[1]
     else:
         pairs, edges = face_adjacency(faces)
         length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
         if geometry:
-            normals = face_normals(vertices, faces)
+            normals, area = face_normals_and_area(vertices, faces)
     indptr, neighbour, edge_id = _by_face(n, pairs)
-    return _Edges(
+    data = _Edges(
         n, pairs, edges, length, indptr, neighbour, edge_id, vertices, faces, normals, graph
     )
+    return data, area
 
 
 def _by_face(n: int, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,21 +217,93 @@ def min_cut_source_side(capacity: sp.csr_matrix, source: int, sink: int) -> tupl
     return side, int(result.flow_value)
 
 
-def _centroid_distance(data: _Edges) -> np.ndarray:
+def _centroid_distance(data: _Edges, centroids: np.ndarray) -> np.ndarray:
     """Centroid-to-centroid distance of every dual edge, (m,), never exactly zero."""
-    v = data.vertices
-    centroids = (v[data.faces[:, 0]] + v[data.faces[:, 1]] + v[data.faces[:, 2]]) / 3.0
     dist = np.linalg.norm(centroids[data.pairs[:, 0]] - centroids[data.pairs[:, 1]], axis=1)
     # a zero weight would drop the edge from the sparse graph
     return np.maximum(dist, 1e-12 * max(float(dist.max(initial=0.0)), 1e-300))
 
 
-def _mean_angular(data: _Edges, eta: float) -> float:
-    """Mean angular distance over the mesh (over a regular subsample on large meshes)."""
+@dataclass(frozen=True)
+class PreparedMesh:
+    """What :func:`refine_boundaries` needs of a mesh whatever its labels.
+
+    Build it with :func:`prepare_refinement`, possibly ahead of time (the
+    pipeline does so while the decimator runs); pass it to
+    :func:`refine_boundaries` with the same mesh.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        The mesh it was built from.
+    area : float
+        Surface area.
+    centroids : (n, 3) float64
+        Face centroids.
+    data : _Edges
+        Dual edges with their by-face layout, normals and the mesh arrays.
+    weight : (m,) float64
+        Centroid-to-centroid length of each dual edge.
+    distance_graph : (n, n) sparse
+        The dual graph with ``weight`` on its edges, for band distances.
+    sample_cos, sample_convex : (s,) float64, (s,) bool
+        Dihedral cosine and convexity of the regular edge sample the mean
+        angular distance is taken over.
+    """
+
+    mesh: trimesh.Trimesh
+    area: float
+    centroids: np.ndarray
+    data: _Edges
+    weight: np.ndarray
+    distance_graph: sp.csr_matrix
+    sample_cos: np.ndarray
+    sample_convex: np.ndarray
+
+    def mean_angular(self, eta: float) -> float:
+        """Mean angular distance over the mesh (over a regular subsample on large meshes)."""
+        base = np.clip(1.0 - self.sample_cos, 0.0, 2.0)
+        ang = np.where(self.sample_convex, eta * base, base)
+        mean = float(ang.mean()) if len(ang) else 0.0
+        return mean if mean > 0 else 1.0
+
+
+def prepare_refinement(
+    mesh: trimesh.Trimesh, graph: DualGraph | None = None, *, all_angles: bool = False
+) -> PreparedMesh:
+    """Compute the label-independent arrays of ``mesh`` that refinement reads.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The full-resolution mesh, (n,) faces.
+    graph : DualGraph, optional
+        The mesh's dual graph if the caller has it (see :func:`refine_boundaries`).
+    all_angles : bool
+        Also compute the dihedral angle of every dual edge now, instead of
+        those of the bands later: more work in all, less in
+        :func:`refine_boundaries` (worth it when this runs ahead, beside
+        other work).
+
+    Returns
+    -------
+    PreparedMesh
+    """
+    data, area = _edge_data(mesh, graph, geometry=True)
+    if all_angles and graph is None:
+        cos, convex = data.cos_convex(np.arange(len(data.pairs)))
+        data = dataclasses.replace(data, cos=cos, convex=convex)
+    n = data.n_faces
+    centroids = face_centroids(data.vertices, data.faces)
+    weight = _centroid_distance(data, centroids)
+    distance_graph = sp.csr_matrix(
+        (weight[data.edge_id], data.neighbour, data.indptr), shape=(n, n)
+    )
     m = len(data.pairs)
-    step = max(1, m // _MEAN_SAMPLE)
-    mean = float(data.angular(np.arange(0, m, step), eta).mean()) if m else 0.0
-    return mean if mean > 0 else 1.0
+    sample_cos, sample_convex = data.cos_convex(np.arange(0, m, max(1, m // _MEAN_SAMPLE)))
+    return PreparedMesh(
+        mesh, float(area), centroids, data, weight, distance_graph, sample_cos, sample_convex
+    )
 
 
 @dataclass(frozen=True)
@@ -237,11 +320,10 @@ class _Region:
     pairs: np.ndarray
 
 
-def _region(data: _Edges, labels: np.ndarray, radius: float) -> _Region:
+def _region(prepared: PreparedMesh, labels: np.ndarray, radius: float) -> _Region:
     """Faces within ``radius`` of any boundary: every band of every later pair lies in it."""
+    data, weight, full = prepared.data, prepared.weight, prepared.distance_graph
     n = data.n_faces
-    weight = _centroid_distance(data)
-    full = sp.csr_matrix((weight[data.edge_id], data.neighbour, data.indptr), shape=(n, n))
     cross = labels[data.pairs[:, 0]] != labels[data.pairs[:, 1]]
     seeds = np.unique(data.pairs[cross])
     dist = csgraph.dijkstra(full, indices=seeds, min_only=True, limit=radius)
@@ -342,6 +424,7 @@ def refine_boundaries(
     weight_by_length: bool = True,
     graph: DualGraph | None = None,
     merge: bool = True,
+    prepared: PreparedMesh | None = None,
 ) -> np.ndarray:
     """Move every segment boundary onto the cheapest cut near it, on the full mesh.
 
@@ -380,6 +463,9 @@ def refine_boundaries(
         edges alone (much cheaper on large meshes than ``dual_graph``).
     merge : bool
         Run :func:`merge_islands` on the result.
+    prepared : PreparedMesh, optional
+        :func:`prepare_refinement` of this mesh (and ``graph``), if the
+        caller built it already; it replaces all label-independent work.
 
     Returns
     -------
@@ -395,15 +481,21 @@ def refine_boundaries(
             raise MeshsegError(
                 f"refine: band_width must be a positive fraction of sqrt(area), got {band_width!r}"
             )
-        area = surface_area(np.asarray(mesh.vertices), np.asarray(mesh.faces))
-        radius = float(band_width) * float(np.sqrt(area))
-    else:
-        if not (np.isfinite(band_radius) and band_radius > 0):
-            raise MeshsegError(f"refine: band_radius must be positive, got {band_radius!r}")
-        radius = float(band_radius)
+    elif not (np.isfinite(band_radius) and band_radius > 0):
+        raise MeshsegError(f"refine: band_radius must be positive, got {band_radius!r}")
     if prior_scale is not None and not (np.isfinite(prior_scale) and prior_scale > 0):
         raise MeshsegError(f"refine: prior_scale must be positive or None, got {prior_scale!r}")
-    data = _edge_data(mesh, graph, geometry=True)
+    if prepared is None:
+        prepared = prepare_refinement(mesh, graph)
+    elif prepared.mesh is not mesh or prepared.data.n_faces != n:
+        raise MeshsegError(
+            "refine: `prepared` was built for another mesh; pass prepare_refinement(mesh)"
+        )
+    if band_radius is None:
+        radius = float(band_width) * float(np.sqrt(prepared.area))
+    else:
+        radius = float(band_radius)
+    data = prepared.data
     if len(data.pairs) == 0:
         return labels
     # work on labels 0..k-1 whatever the caller's ids are
@@ -417,9 +509,9 @@ def refine_boundaries(
     )
     if len(boundary_pairs):
         # a boundary moves at most one radius, so every later band is within 2 radii
-        region = _region(data, labels, 2.0 * radius)
+        region = _region(prepared, labels, 2.0 * radius)
         counts = np.bincount(labels)
-        mean_ang = _mean_angular(data, eta)
+        mean_ang = prepared.mean_angular(eta)
         mean_len = float(data.length.mean()) or 1.0
         total = 0
         for a, b in boundary_pairs:

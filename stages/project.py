@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 from meshseg.errors import StageError
 from meshseg.geometry import face_centroids
 from meshseg.params import Param
-from meshseg.refine import refine_boundaries
+from meshseg.refine import PreparedMesh, prepare_refinement, refine_boundaries
 from meshseg.stage import Stage
 from meshseg.state import State
 
@@ -48,6 +48,7 @@ def nearest_face_labels(
     full_mesh: trimesh.Trimesh,
     candidates: int = 1,
     chunk: int = 100_000,
+    full_centroids: np.ndarray | None = None,
 ) -> np.ndarray:
     """Label every face of ``full_mesh`` with the label of the nearest working face.
 
@@ -69,6 +70,8 @@ def nearest_face_labels(
         triangle among that many nearest centroids.
     chunk : int
         Full faces handled per batch when ``candidates > 1`` (bounds memory).
+    full_centroids : (n, 3) float, optional
+        The face centroids of ``full_mesh`` if the caller has them.
 
     Returns
     -------
@@ -107,7 +110,14 @@ def nearest_face_labels(
         )
     start = time.perf_counter()
     tree = cKDTree(face_centroids(working_mesh.vertices, working_mesh.faces))
-    points = face_centroids(full_mesh.vertices, full_mesh.faces)
+    if full_centroids is None:
+        points = face_centroids(full_mesh.vertices, full_mesh.faces)
+    else:
+        points = np.asarray(full_centroids, dtype=np.float64)
+        if points.shape != (n_full, 3):
+            raise StageError(
+                f"project: got centroids of shape {points.shape} for {n_full} full faces"
+            )
     k = min(int(candidates), n_work)
     if k == 1:
         _, nearest = tree.query(points, workers=-1)
@@ -139,6 +149,22 @@ def _closest_candidate(
     closest = trimesh.triangles.closest_point(triangles[flat], repeated)
     dist = np.einsum("ij,ij->i", closest - repeated, closest - repeated).reshape(-1, k)
     return cand[np.arange(len(points)), np.argmin(dist, axis=1)]
+
+
+#: ``state.extras`` namespace where a stage before ``project`` may leave
+#: :func:`~meshseg.refine.prepare_refinement` of the full mesh (key "prepared").
+PREPARED_NAMESPACE = "meshseg.project"
+
+
+def take_prepared(state: State) -> PreparedMesh | None:
+    """Remove and return the refinement data prepared for ``state.full_mesh``, if any.
+
+    Data prepared for another mesh object is dropped and None returned.
+    """
+    prepared = state.extras.get(PREPARED_NAMESPACE, {}).pop("prepared", None)
+    if prepared is not None and prepared.mesh is not state.full_mesh:
+        return None
+    return prepared
 
 
 # ---------------------------------------------------------------------------
@@ -180,11 +206,22 @@ class ProjectStage(Stage):
     def run(self, state: State) -> State:
         working, full = state.mesh, state.full_mesh
         simplified = not same_mesh(working, full)
-        labels = nearest_face_labels(working, state.labels, full)
-        if simplified and self.refine == "mincut":
+        prepared = take_prepared(state)
+        refine = simplified and self.refine == "mincut"
+        if refine and prepared is None:
+            prepared = prepare_refinement(full)
+        labels = nearest_face_labels(
+            working,
+            state.labels,
+            full,
+            full_centroids=prepared.centroids if prepared is not None else None,
+        )
+        if refine:
             tick = time.perf_counter()
             projected = labels
-            labels = refine_boundaries(full, projected, self.band_width, self.eta)
+            labels = refine_boundaries(
+                full, projected, self.band_width, self.eta, prepared=prepared
+            )
             state.notes["refine_seconds"] = round(time.perf_counter() - tick, 4)
             state.notes["refined_faces_changed"] = int((labels != projected).sum())
         state.notes["faces_out"] = len(full.faces)

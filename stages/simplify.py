@@ -29,7 +29,9 @@ backend) before a :class:`~meshseg.errors.StageError` is raised.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import time
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -40,7 +42,9 @@ from scipy.spatial import cKDTree
 from meshseg.errors import StageError
 from meshseg.geometry import face_components
 from meshseg.params import Param
+from meshseg.refine import prepare_refinement
 from meshseg.stage import Stage
+from meshseg.stages.project import PREPARED_NAMESPACE
 from meshseg.state import State
 
 logger = logging.getLogger(__name__)
@@ -51,6 +55,9 @@ BACKENDS = ("fast-simplification", "pymeshlab")
 TINY_COMPONENT_BUDGET = 10.0
 #: a result within this factor of the target counts as having reached it
 TARGET_SLACK = 1.05
+#: from this many input faces the first decimation runs in a forked worker
+#: while this process does other work (components, the caller's ``beside``)
+OVERLAP_MIN_FACES = 100_000
 
 # Every parameter of MeshLab's filter is passed explicitly: pymeshlab keeps the
 # values of a previous call as the defaults of the next one in the same process.
@@ -214,6 +221,33 @@ def _resolve_duplicates(faces: np.ndarray) -> np.ndarray:
     return keep
 
 
+def _carry_tags(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    tags: np.ndarray,
+    raw: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """fast-simplification's output ``raw`` (vertices, faces, collapses) with the tags carried."""
+    import fast_simplification
+
+    out_v, out_f, collapses = raw
+    # survivors keep their input order: referenced and never collapsed away
+    alive = np.zeros(len(vertices), dtype=bool)
+    alive[faces.reshape(-1)] = True
+    alive[np.asarray(collapses, dtype=np.int64).reshape(-1, 2)[:, 1]] = False
+    survivors = np.nonzero(alive)[0]
+    if len(survivors) == len(out_v):
+        out_tags = tags[survivors]
+    else:  # some survivor lost all its faces: ask the library for the exact mapping
+        _, _, mapping = fast_simplification.replay_simplification(
+            np.ascontiguousarray(vertices), np.ascontiguousarray(faces), collapses
+        )
+        out_tags = np.zeros(len(out_v), dtype=np.int64)
+        kept = mapping >= 0
+        out_tags[mapping[kept]] = tags[kept]
+    return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64), out_tags
+
+
 def _decimate(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -233,24 +267,14 @@ def _decimate(
 
         if target >= len(faces):
             return vertices, faces, tags
-        points = np.ascontiguousarray(vertices)
-        triangles = np.ascontiguousarray(faces)
-        out_v, out_f, collapses = fast_simplification.simplify(
-            points, triangles, target_count=target, agg=agg, return_collapses=True
+        raw = fast_simplification.simplify(
+            np.ascontiguousarray(vertices),
+            np.ascontiguousarray(faces),
+            target_count=target,
+            agg=agg,
+            return_collapses=True,
         )
-        # survivors keep their input order: referenced and never collapsed away
-        alive = np.zeros(len(vertices), dtype=bool)
-        alive[faces.reshape(-1)] = True
-        alive[np.asarray(collapses, dtype=np.int64).reshape(-1, 2)[:, 1]] = False
-        survivors = np.nonzero(alive)[0]
-        if len(survivors) == len(out_v):
-            out_tags = tags[survivors]
-        else:  # some survivor lost all its faces: ask the library for the exact mapping
-            _, _, mapping = fast_simplification.replay_simplification(points, triangles, collapses)
-            out_tags = np.zeros(len(out_v), dtype=np.int64)
-            kept = mapping >= 0
-            out_tags[mapping[kept]] = tags[kept]
-        return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64), out_tags
+        return _carry_tags(vertices, faces, tags, raw)
     import pymeshlab
 
     meshset = pymeshlab.MeshSet()
@@ -277,20 +301,25 @@ def _decimate_clean(
     target: int,
     backend: str,
     agg: float,
+    raw: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Decimate and clean, with one correction pass when the count is off by over 5 %.
 
     A decimator that stopped short is run again on its own output; a result
     that cleaning shrank well below the target is redone from the input with
     the target raised by the shortfall (the better of the two is kept).
+    ``raw`` is the first decimation's output if it was computed already.
     """
 
-    def once(v: np.ndarray, f: np.ndarray, t: np.ndarray, goal: int) -> tuple:
-        out_v, out_f, out_t = _decimate(v, f, t, goal, backend, agg)
+    def once(v: np.ndarray, f: np.ndarray, t: np.ndarray, goal: int, first=None) -> tuple:
+        if first is None:
+            out_v, out_f, out_t = _decimate(v, f, t, goal, backend, agg)
+        else:
+            out_v, out_f, out_t = _carry_tags(v, f, t, first)
         out_v, out_f, index = clean_faces(out_v, out_f, return_index=True)
         return out_v, out_f, out_t[index]
 
-    out = once(vertices, faces, tags, target)
+    out = once(vertices, faces, tags, target, raw)
     if len(out[1]) > TARGET_SLACK * target:
         out = once(*out, target)
     elif len(out[1]) < (2.0 - TARGET_SLACK) * target:
@@ -300,6 +329,89 @@ def _decimate_clean(
             logger.debug("simplify: cleaning removed many faces, redid with target %d", ask)
             out = again
     return out
+
+
+def _can_fork_worker() -> bool:
+    """Whether this process may fork a multiprocessing worker."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return False
+    return not multiprocessing.current_process().daemon
+
+
+def _simplify_child(
+    points: np.ndarray, triangles: np.ndarray, target: int, agg: float, sender
+) -> None:
+    """Body of the forked worker: one fast-simplification run, sent back whole."""
+    try:
+        import fast_simplification
+
+        out = fast_simplification.simplify(
+            points, triangles, target_count=target, agg=agg, return_collapses=True
+        )
+        sender.send(("ok", tuple(np.asarray(a) for a in out)))
+    except Exception as exc:  # reported; the parent reruns the call to raise it itself
+        sender.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        sender.close()
+
+
+def _simplify_beside(
+    points: np.ndarray,
+    triangles: np.ndarray,
+    target: int,
+    agg: float,
+    work: Callable[[], None],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Run fast-simplification in a forked worker while ``work()`` runs in this process.
+
+    fast-simplification holds the GIL for its whole run, so other work can
+    only overlap it from another process. The worker inherits the arrays by
+    fork and returns the library's output unchanged (the same call gives the
+    same result in any process).
+
+    Returns
+    -------
+    (out_vertices, out_faces, collapses) or None
+        None, with ``work`` not run, when no worker can be forked here; None
+        after ``work`` ran when the worker failed (the caller then decimates
+        in this process).
+    """
+    if not _can_fork_worker():
+        return None
+    ctx = multiprocessing.get_context("fork")
+    receiver, sender = ctx.Pipe(duplex=False)
+    proc = ctx.Process(
+        target=_simplify_child,
+        args=(points, triangles, target, agg, sender),
+        name="meshseg-simplify",
+        daemon=True,
+    )
+    try:
+        proc.start()
+    except OSError as exc:  # fork refused (memory, process limit)
+        logger.info("simplify: cannot fork a decimation worker (%s); decimating here", exc)
+        receiver.close()
+        sender.close()
+        return None
+    sender.close()
+    try:
+        work()
+        try:
+            status, payload = receiver.recv()
+        except EOFError:
+            logger.warning("simplify: the decimation worker died; decimating in this process")
+            return None
+        if status != "ok":
+            logger.info("simplify: the decimation worker failed (%s)", payload)
+            return None
+        return payload
+    finally:
+        receiver.close()
+        if proc.is_alive() and proc.exitcode is None:
+            proc.join(timeout=5.0)
+        if proc.is_alive():
+            proc.terminate()
+        proc.join()
 
 
 def component_problems(
@@ -384,6 +496,8 @@ def simplify_mesh(
     backend: str = "fast-simplification",
     agg: float = 5,
     rng: np.random.Generator | None = None,
+    *,
+    beside: Callable[[], None] | None = None,
 ) -> trimesh.Trimesh:
     """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
 
@@ -403,6 +517,12 @@ def simplify_mesh(
     rng : numpy.random.Generator, optional
         Unused: both decimators are deterministic. Accepted so every stage
         function takes one.
+    beside : callable, optional
+        Work for this process while the first decimation runs: on a mesh of
+        at least :data:`OVERLAP_MIN_FACES` faces, with fast-simplification
+        first, fast-simplification runs in a forked worker and ``beside()``
+        (and the input's components) here. Not called when no worker can be
+        forked or the mesh is smaller. The result is the same either way.
 
     Returns
     -------
@@ -436,14 +556,28 @@ def simplify_mesh(
     center = 0.5 * (lo + hi)
     scale = float(np.linalg.norm(hi - lo)) or 1.0
     unit = (vertices - center) / scale
-    comp_in = face_components(mesh)
+    attempts = _attempts(backend, agg)
+    comp_in = None
+    raw = None
+    if n_in >= OVERLAP_MIN_FACES and attempts[0][0] == "fast-simplification":
+
+        def work() -> None:
+            nonlocal comp_in
+            comp_in = face_components(mesh)
+            if beside is not None:
+                beside()
+
+        raw = _simplify_beside(unit, faces, target, attempts[0][1], work)
+    if comp_in is None:
+        comp_in = face_components(mesh)
     tags = np.zeros(len(vertices), dtype=np.int64)
     tags[faces.reshape(-1)] = np.repeat(comp_in, 3)
     report: list[str] = []
     fallback: tuple[trimesh.Trimesh, str] | None = None
-    for name, level in _attempts(backend, agg):
+    for name, level in attempts:
         t0 = time.perf_counter()
-        out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level)
+        out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level, raw)
+        raw = None  # only the first attempt's first decimation was computed ahead
         result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
         label = name if name == "pymeshlab" else f"{name} agg={level:g}"
         problems = component_problems(comp_in, result, origin, target)
@@ -512,7 +646,19 @@ class SimplifyStage(Stage):
 
     def run(self, state: State) -> State:
         faces_in = len(state.mesh.faces)
-        state.mesh = simplify_mesh(state.mesh, self.target_faces, self.backend, self.agg)
+        beside = None
+        if state.mesh is state.full_mesh:
+            full = state.full_mesh
+
+            def beside() -> None:
+                # the project stage's full-mesh arrays, built while the decimator runs
+                state.extras.ns(PREPARED_NAMESPACE)["prepared"] = prepare_refinement(
+                    full, all_angles=True
+                )
+
+        state.mesh = simplify_mesh(
+            state.mesh, self.target_faces, self.backend, self.agg, beside=beside
+        )
         state.notes["faces_out"] = len(state.mesh.faces)
         state.notes["simplified"] = len(state.mesh.faces) < faces_in
         return state
