@@ -129,7 +129,9 @@ def minmax_seeds(embedding: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]
         raise StageError(f"cannot pick {k} seeds among {n} faces; lower k")
     if k == 1:
         return np.zeros(1, dtype=np.int64), np.full(1, np.nan)
-    return minmax_order(lambda idx: embedding[idx] @ embedding.T, n, k)
+    # float32 halves the memory traffic of the n x n scan; cosines need no more
+    rows32 = np.asarray(embedding, dtype=np.float32)
+    return minmax_order(lambda idx: rows32[idx] @ rows32.T, n, k)
 
 
 class SeedStage(Stage):
