@@ -79,8 +79,13 @@ def main() -> None:
             print(f"  {record['stage']:<15} {record['seconds']:7.2f} s")
         else:
             for level, seconds in enumerate(record["notes"]["per_level_seconds"][1:], 1):
-                count = sum(1 for n in tree if n["depth"] == level and n["k"])
-                print(f"  level {level} -> {level + 1}    {seconds:7.2f} s  ({count} splits)")
+                at_level = [n for n in tree if n["depth"] == level]
+                split = sum(1 for n in at_level if n["children"])
+                stops = sorted({n["stop"] for n in at_level if n["stop"]})
+                print(
+                    f"  level {level} -> {level + 1}    {seconds:7.2f} s  ({len(at_level)} "
+                    f"segments, {split} split; stops: {', '.join(stops) or '-'})"
+                )
     print(f"  write           {report['write_seconds']:7.2f} s")
     leaves = sum(1 for n in tree if not n["children"])
     print(

@@ -20,7 +20,7 @@ stages:
         - simplify: {target_faces: 3000}   # each segment re-simplified when large
         - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
-        - embed: {k: auto, k_min: 1}
+        - embed: {k: auto, k_min: 1, jump: 1.5}
         - seed
         - kmeans
         - project: {refine: mincut}

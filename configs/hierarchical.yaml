@@ -21,7 +21,7 @@ stages:
         - simplify: {target_faces: 2000}
         - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
-        - embed: {k: auto, k_min: 1}   # k_min 1: "one part" is a valid answer
+        - embed: {k: auto, k_min: 1, jump: 1.5}  # k_min 1: "one part" is a valid answer
         - seed
         - kmeans
         - project
