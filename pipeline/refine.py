@@ -34,7 +34,6 @@ mesh can give ``band_radius`` directly (about 0.8 working-mesh edges).
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from dataclasses import dataclass
 
@@ -68,8 +67,6 @@ class _Edges:
     ``vertices``, ``faces`` and ``normals`` are plain arrays (None when only
     the adjacency is needed), read once from the mesh: trimesh re-hashes its
     arrays on every cached-property access, which costs seconds at 800k faces.
-    ``cos`` and ``convex`` (m,) hold :meth:`cos_convex` of every edge when it
-    was computed ahead (otherwise it is computed for the edges asked).
     """
 
     n_faces: int
@@ -83,8 +80,6 @@ class _Edges:
     faces: np.ndarray | None = None
     normals: np.ndarray | None = None
     graph: DualGraph | None = None
-    cos: np.ndarray | None = None
-    convex: np.ndarray | None = None
 
     def incident(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Edges at ``nodes``: (position in ``nodes``, neighbour face, edge index), each (r,)."""
@@ -103,8 +98,6 @@ class _Edges:
         """
         if self.graph is not None:
             return self.graph.cos_angle[idx], self.graph.convex[idx]
-        if self.cos is not None:
-            return self.cos[idx], self.convex[idx]
         f0 = self.pairs[idx, 0]
         f1 = self.pairs[idx, 1]
         e = self.edges[idx]
@@ -268,9 +261,7 @@ class PreparedMesh:
         return mean if mean > 0 else 1.0
 
 
-def prepare_refinement(
-    mesh: trimesh.Trimesh, graph: DualGraph | None = None, *, all_angles: bool = False
-) -> PreparedMesh:
+def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) -> PreparedMesh:
     """Compute the label-independent arrays of ``mesh`` that refinement reads.
 
     Parameters
@@ -279,20 +270,12 @@ def prepare_refinement(
         The full-resolution mesh, (n,) faces.
     graph : DualGraph, optional
         The mesh's dual graph if the caller has it (see :func:`refine_boundaries`).
-    all_angles : bool
-        Also compute the dihedral angle of every dual edge now, instead of
-        those of the bands later: more work in all, less in
-        :func:`refine_boundaries` (worth it when this runs ahead, beside
-        other work).
 
     Returns
     -------
     PreparedMesh
     """
     data, area = _edge_data(mesh, graph, geometry=True)
-    if all_angles and graph is None:
-        cos, convex = data.cos_convex(np.arange(len(data.pairs)))
-        data = dataclasses.replace(data, cos=cos, convex=convex)
     n = data.n_faces
     centroids = face_centroids(data.vertices, data.faces)
     weight = _centroid_distance(data, centroids)

@@ -652,9 +652,7 @@ class SimplifyStage(Stage):
 
             def beside() -> None:
                 # the project stage's full-mesh arrays, built while the decimator runs
-                state.extras.ns(PREPARED_NAMESPACE)["prepared"] = prepare_refinement(
-                    full, all_angles=True
-                )
+                state.extras.ns(PREPARED_NAMESPACE)["prepared"] = prepare_refinement(full)
 
         state.mesh = simplify_mesh(
             state.mesh, self.target_faces, self.backend, self.agg, beside=beside
