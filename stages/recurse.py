@@ -12,7 +12,9 @@ node's path in the tree, so the result does not depend on processing order.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -26,6 +28,8 @@ from meshseg.params import Param
 from meshseg.runner import Pipeline, RunHooks, renumber
 from meshseg.stage import Stage
 from meshseg.state import State
+
+from .distance import available_cpus
 
 log = logging.getLogger("meshseg")
 
@@ -152,6 +156,15 @@ class RecurseStage(Stage):
         "eta": Param(
             float, 0.15, "convex-edge factor used to measure cut contrast", low=0.0, high=1.0
         ),
+        "jobs": Param(
+            int,
+            "auto",
+            "processes that split the segments of one level at once ('auto': one per CPU "
+            "when the mesh has 50k faces or more)",
+            low=1,
+            high=64,
+            literals=("auto",),
+        ),
     }
 
     def __init__(self, stages: PipelineSpec | None = None, **values: Any) -> None:
@@ -180,11 +193,23 @@ class RecurseStage(Stage):
         frontier = self._add_children(nodes, root, np.arange(len(mesh.faces)), top, face_area)
         for node_id, faces in frontier:
             leaf_of_face[faces] = node_id
+        jobs = self._jobs(len(mesh.faces))
+        level_seconds = [0.0]
         while frontier:
+            tick = time.perf_counter()
+            todo = [(i, f) for i, f in frontier if self._may_split(nodes[i], total_area)]
+            results = _segment_nodes(
+                mesh,
+                self.sub_pipeline,
+                self.sub_spec,
+                base_seed,
+                [(nodes[i].path, f) for i, f in todo],
+                jobs,
+            )
             next_frontier = []
-            for node_id, faces in frontier:
+            for (node_id, faces), (labels, k, seconds) in zip(todo, results, strict=True):
                 node = nodes[node_id]
-                children = self._split(node, mesh, faces, face_area, total_area, base_seed)
+                children = self._accept(node, mesh, faces, labels, k, seconds)
                 if children is None:
                     continue
                 for child_id, child_faces in self._add_children(
@@ -193,6 +218,7 @@ class RecurseStage(Stage):
                     leaf_of_face[child_faces] = child_id
                     next_frontier.append((child_id, child_faces))
             frontier = next_frontier
+            level_seconds.append(round(time.perf_counter() - tick, 4))
         depth = max(n.depth for n in nodes)
         # one labelling per level down to max_depth; below a leaf the leaf itself
         levels = [level_labels(leaf_of_face, nodes, d) for d in range(1, self.max_depth + 1)]
@@ -205,9 +231,9 @@ class RecurseStage(Stage):
         state.notes["depth"] = depth
         state.notes["leaves"] = int(state.labels.max()) + 1
         state.notes["nodes"] = len(nodes)
-        state.notes["per_level_seconds"] = [
-            round(sum(n.seconds for n in nodes if n.depth == d), 4) for d in range(depth + 1)
-        ]
+        # wall seconds spent splitting the segments of each level (index 0: the root)
+        state.notes["per_level_seconds"] = level_seconds
+        state.notes["jobs"] = jobs
         return state
 
     @staticmethod
@@ -232,44 +258,99 @@ class RecurseStage(Stage):
             made.append((child.id, child_faces))
         return made
 
-    def _split(
+    def _jobs(self, n_faces: int) -> int:
+        if self.jobs != "auto":
+            return int(self.jobs)
+        return available_cpus() if n_faces >= PARALLEL_MIN_FACES else 1
+
+    def _may_split(self, node: Node, total_area: float) -> bool:
+        """Apply the stopping rules that need no computation (sets ``node.stop``)."""
+        if node.depth >= self.max_depth:
+            node.stop = "max_depth"
+        elif node.faces < self.min_faces:
+            node.stop = "min_faces"
+        elif total_area > 0 and node.area / total_area < self.min_area:
+            node.stop = "min_area"
+        return node.stop is None
+
+    def _accept(
         self,
         node: Node,
         mesh: trimesh.Trimesh,
         faces: np.ndarray,
-        face_area: np.ndarray,
-        total_area: float,
-        base_seed: int,
+        labels: np.ndarray,
+        k: int,
+        seconds: float,
     ) -> np.ndarray | None:
-        """Labels of ``faces`` for the node's children, or None (and ``node.stop`` set)."""
-        if node.depth >= self.max_depth:
-            node.stop = "max_depth"
-            return None
-        if node.faces < self.min_faces:
-            node.stop = "min_faces"
-            return None
-        if total_area > 0 and node.area / total_area < self.min_area:
-            node.stop = "min_area"
-            return None
-        tick = time.perf_counter()
-        sub_mesh = mesh.submesh([faces], append=True)
-        pipeline = Pipeline(self.sub_pipeline.stages, seed=base_seed, spec=self.sub_spec)
-        result = pipeline.run(sub_mesh, hooks=RunHooks(), seed_key=tuple(node.path))
-        node.seconds = round(time.perf_counter() - tick, 4)
-        node.k = result.k
-        if result.k <= 1:
+        """The node's split if it passes the rules, else None (and ``node.stop`` set)."""
+        node.seconds = round(seconds, 4)
+        node.k = k
+        if k <= 1:
             node.stop = "one_part"
             return None
         inside = np.full(len(mesh.faces), -1, dtype=np.int64)
-        inside[faces] = result.labels
+        inside[faces] = labels
         a, b = inside[self._pairs[:, 0]], inside[self._pairs[:, 1]]
         within = (a >= 0) & (b >= 0)
         node.contrast = round(cut_contrast(self._angular[within], a[within] != b[within]), 4)
         if not node.contrast >= self.min_contrast:
             node.stop = "low_contrast"
             return None
-        log.debug("node %d: %d faces -> %d parts", node.id, node.faces, result.k)
-        return result.labels
+        log.debug("node %d: %d faces -> %d parts", node.id, node.faces, k)
+        return labels
+
+
+#: Below this many faces the segments of a level are split in this process.
+PARALLEL_MIN_FACES = 50_000
+
+# What forked workers read: set just before the pool forks, so nothing big is pickled.
+_FORKED: dict[str, Any] = {}
+
+
+def segment_node(
+    mesh: trimesh.Trimesh,
+    pipeline: Pipeline,
+    spec: PipelineSpec,
+    base_seed: int,
+    path: list[int],
+    faces: np.ndarray,
+) -> tuple[np.ndarray, int, float]:
+    """Run the sub-pipeline on one segment (its faces of ``mesh``) as a mesh of its own.
+
+    The generator comes from ``base_seed`` and the node's ``path`` only, so the
+    result is the same whichever process runs it, and in whatever order.
+
+    Returns
+    -------
+    labels : (len(faces),) int64
+    k : int
+    seconds : float
+    """
+    tick = time.perf_counter()
+    sub_mesh = mesh.submesh([faces], append=True)
+    run = Pipeline(pipeline.stages, seed=base_seed, spec=spec)
+    result = run.run(sub_mesh, hooks=RunHooks(), seed_key=tuple(path))
+    return result.labels, result.k, time.perf_counter() - tick
+
+
+def _forked_segment(path: list[int], faces: np.ndarray) -> tuple[np.ndarray, int, float]:
+    f = _FORKED
+    return segment_node(f["mesh"], f["pipeline"], f["spec"], f["seed"], path, faces)
+
+
+def _segment_nodes(mesh, pipeline, spec, base_seed, work, jobs: int):
+    """:func:`segment_node` for every (path, faces) in ``work``, in up to ``jobs`` processes."""
+    can_fork = "fork" in multiprocessing.get_all_start_methods()
+    if jobs <= 1 or len(work) <= 1 or not can_fork or multiprocessing.current_process().daemon:
+        return [segment_node(mesh, pipeline, spec, base_seed, p, f) for p, f in work]
+    _FORKED.update(mesh=mesh, pipeline=pipeline, spec=spec, seed=base_seed)
+    try:
+        context = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=context) as pool:
+            futures = [pool.submit(_forked_segment, p, f) for p, f in work]
+            return [future.result() for future in futures]
+    finally:
+        _FORKED.clear()
 
 
 def format_tree(nodes: list[dict[str, Any]]) -> str:

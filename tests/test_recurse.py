@@ -193,3 +193,17 @@ def test_cli_writes_tree_and_levels(tmp_path: Path, jointed, capsys) -> None:
     printed = capsys.readouterr().out
     assert printed.startswith(f"mesh: {len(mesh.faces)} faces")
     assert main(["tree", str(out / "missing.tree.json")]) == 2
+
+
+def test_parallel_levels_give_the_same_tree(jointed, tree_result) -> None:
+    mesh, _, _ = jointed
+    serial = meshseg.segment(mesh, config(jobs=1))
+    forked = meshseg.segment(mesh, config(jobs=2))
+    np.testing.assert_array_equal(serial.labels, forked.labels)
+
+    def timeless(nodes):
+        return [{k: v for k, v in n.items() if k != "seconds"} for n in nodes]
+
+    assert timeless(forked.state.extras["recurse"]["tree"]) == timeless(
+        serial.state.extras["recurse"]["tree"]
+    )
