@@ -21,11 +21,12 @@ repeats (load only ever adds time). Peak memory is the run process's high-water 
 (VmHWM) and, separately, the largest forked worker's (their pages are
 mostly shared with the run process, so they are not added).
 
-Meshes: with ``MESHSEG_DATA`` set, horse (97k faces), igea (269k) and the
-800k-face armadillo from its ``meshes/`` folder (missing files are an
-error); without it, the synthetic ``body_with_limbs`` shape of
-``tests/shapes.py`` at 100k and 400k faces. The totals are checked against
-the targets: 800k faces under 10 s and 3 GB, 100k faces under 3 s.
+Meshes: those given with ``--mesh``; otherwise, with ``MESHSEG_DATA`` set,
+horse (97k faces), igea (269k) and the 800k-face armadillo from its
+``meshes/`` folder (missing files are an error); without it, the synthetic
+``body_with_limbs`` shape of ``tests/shapes.py`` at 100k and 400k faces.
+The totals are checked against the targets: 800k faces under 10 s and
+3 GB, 100k faces under 3 s.
 
     .venv/bin/python bench/bench_large.py
     MESHSEG_DATA=/work/shared/data .venv/bin/python bench/bench_large.py --repeat 3
@@ -160,8 +161,13 @@ def best(runs: list[dict]) -> dict:
     return out
 
 
-def meshes(workdir: Path) -> list[tuple[str, Path]]:
-    """(name, path) of the meshes to run: the shared ones, or synthetic ones written here."""
+def meshes(workdir: Path, chosen: list[Path]) -> list[tuple[str, Path]]:
+    """(name, path) of the meshes to run: ``chosen``, the shared ones, or synthetic ones."""
+    if chosen:
+        missing = [str(path) for path in chosen if not path.is_file()]
+        if missing:
+            raise SystemExit(f"no such mesh file: {', '.join(missing)}")
+        return [(path.name, path) for path in chosen]
     data = os.environ.get("MESHSEG_DATA")
     if data:
         folder = Path(data) / "meshes"
@@ -255,6 +261,9 @@ def main() -> None:
     parser.add_argument("-c", "--config", default="default", help="config to benchmark")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--working-faces", type=int, default=4000, help="the config's target")
+    parser.add_argument(
+        "--mesh", type=Path, action="append", default=[], help="run this mesh file instead"
+    )
     parser.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--outdir", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -265,7 +274,7 @@ def main() -> None:
     results: dict[str, dict[str, dict]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_large_meshes_") as tmp:
         workdir = Path(tmp)
-        for name, path in meshes(workdir):
+        for name, path in meshes(workdir, args.mesh):
             working = working_mesh_file(path, workdir, args.working_faces)
             plans = {
                 "refine": (path, args.overrides),

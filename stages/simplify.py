@@ -351,6 +351,8 @@ def _simplify_child(
         sender.send(("ok", tuple(np.asarray(a) for a in out)))
     except Exception as exc:  # reported; the parent reruns the call to raise it itself
         sender.send(("error", f"{type(exc).__name__}: {exc}"))
+    except KeyboardInterrupt:  # the parent got it too and reports it
+        pass
     finally:
         sender.close()
 
