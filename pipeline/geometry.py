@@ -116,7 +116,7 @@ def unfolded_centroid_distance(
     length = np.linalg.norm(ab, axis=1)
     safe = np.where(length > 0, length, 1.0)
     unit = ab / safe[:, None]
-    centroids = vertices[faces].mean(axis=1)
+    centroids = face_centroids(vertices, faces)
     c1 = centroids[pairs[:, 0]] - a
     c2 = centroids[pairs[:, 1]] - a
     x1 = np.einsum("ij,ij->i", c1, unit)
@@ -251,14 +251,23 @@ def unshared_vertex(faces: np.ndarray, pairs: np.ndarray, edges: np.ndarray) -> 
 
     -1 where a face does not have exactly one such vertex (degenerate faces),
     as :attr:`trimesh.Trimesh.face_adjacency_unshared`.
+
+    Parameters
+    ----------
+    faces : (n, 3) int
+    pairs : (m, 2) int
+        Adjacent faces.
+    edges : (m, 2) int
+        Their shared edge.
     """
-    out = np.full(pairs.shape, -1, dtype=np.int64)
-    for column in range(2):
-        tri = faces[pairs[:, column]]
-        off = (tri != edges[:, :1]) & (tri != edges[:, 1:])
-        ok = off.sum(axis=1) == 1
-        out[ok, column] = tri[ok][off[ok]]
-    return out
+    return np.stack([_off_edge(faces, pairs[:, 0], edges), _off_edge(faces, pairs[:, 1], edges)], 1)
+
+
+def _off_edge(faces: np.ndarray, which: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Vertex of face ``which[i]`` not on ``edges[i]``, or -1 unless there is exactly one."""
+    tri = np.asarray(faces, dtype=np.int64)[which]
+    off = (tri != edges[:, :1]) & (tri != edges[:, 1:])
+    return np.where(off.sum(axis=1) == 1, (tri * off).sum(axis=1), -1)
 
 
 def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
@@ -288,7 +297,7 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     cos_angle[~(has_normal[pairs[:, 0]] & has_normal[pairs[:, 1]])] = 1.0
     # convex as trimesh's face_adjacency_convex: the second face's far vertex
     # lies below the first face's plane (up to tol.merge)
-    other = unshared_vertex(faces, pairs, edges)[:, 1]
+    other = _off_edge(faces, pairs[:, 1], edges)
     projection = np.dot(
         (vertices[other] - vertices[edges[:, 0]]) * normals[pairs[:, 0]], [1.0, 1.0, 1.0]
     )
