@@ -492,6 +492,59 @@ def _attempts(backend: str, agg: float) -> list[tuple[str, float]]:
     return [("pymeshlab", agg), ("fast-simplification", min(agg, 5))]
 
 
+def _run_attempts(
+    attempts: list[tuple[str, float]],
+    unit: np.ndarray,
+    faces: np.ndarray,
+    tags: np.ndarray,
+    target: int,
+    comp_in: np.ndarray,
+    raw: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    frame: tuple[np.ndarray, float],
+    n_in: int,
+) -> tuple[trimesh.Trimesh | None, list[str]]:
+    """Try the backends in turn on a unit-scaled mesh; the first good result, or None.
+
+    ``frame`` (center, scale) maps the unit mesh back. A result that stopped
+    above the target is kept as a fallback when nothing reaches it. Returns
+    the result (None when every attempt broke a component) and one line per
+    failed attempt.
+    """
+    center, scale = frame
+    report: list[str] = []
+    fallback: tuple[trimesh.Trimesh, str] | None = None
+    for name, level in attempts:
+        t0 = time.perf_counter()
+        out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level, raw)
+        raw = None  # only the first attempt's first decimation was computed ahead
+        result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
+        label = name if name == "pymeshlab" else f"{name} agg={level:g}"
+        problems = component_problems(comp_in, result, origin, target)
+        seconds = time.perf_counter() - t0
+        if problems:
+            report.append(f"{label}: {len(problems)} problem(s): {_summary(problems)}")
+            logger.warning("simplify: %s, retrying", report[-1])
+            continue
+        if len(out_f) > TARGET_SLACK * target:
+            report.append(f"{label}: stopped at {len(out_f)} faces")
+            logger.warning("simplify: %s stopped at %d faces, retrying", label, len(out_f))
+            if fallback is None or len(out_f) < len(fallback[0].faces):
+                fallback = (result, label)
+            continue
+        logger.info("simplify: %d -> %d faces with %s in %.2f s", n_in, len(out_f), label, seconds)
+        return result, report
+    if fallback is not None:
+        result, label = fallback
+        logger.warning(
+            "simplify: no backend reached %d faces; using %s with %d faces",
+            target,
+            label,
+            len(result.faces),
+        )
+        return result, report
+    return None, report
+
+
 def simplify_mesh(
     mesh: trimesh.Trimesh,
     target_faces: int,
@@ -500,6 +553,7 @@ def simplify_mesh(
     rng: np.random.Generator | None = None,
     *,
     beside: Callable[[], None] | None = None,
+    prestep: float | None = None,
 ) -> trimesh.Trimesh:
     """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
 
@@ -525,6 +579,15 @@ def simplify_mesh(
         first, fast-simplification runs in a forked worker and ``beside()``
         (and the input's components) here. Not called when no worker can be
         forked or the mesh is smaller. The result is the same either way.
+    prestep : float, optional
+        Off by default. With a factor ``f > 1``, a mesh of more than
+        ``f * target_faces`` faces is first decimated (and cleaned) to
+        ``f * target_faces`` faces, and the target, with any retry, is
+        reached from there; if that fails, from the input as usual. On the
+        0.8M-face armadillo cleaning removes 9 % of a direct decimation, so
+        it is redone from the input (two 3 s decimations); with ``f = 5``
+        one full-size decimation and two of 20k faces (0.05 s) suffice. The
+        working mesh differs slightly from the direct one.
 
     Returns
     -------
@@ -546,6 +609,8 @@ def simplify_mesh(
             f"simplify: target_faces={target_faces!r} is too small; a closed mesh needs at "
             "least 4 faces (use a few thousand for segmentation)"
         )
+    if prestep is not None and not (np.isfinite(prestep) and prestep > 1):
+        raise StageError(f"simplify: prestep={prestep!r} must be a factor above 1, or None")
     target = int(target_faces)
     n_in = len(mesh.faces)
     if n_in <= target:
@@ -559,6 +624,8 @@ def simplify_mesh(
     scale = float(np.linalg.norm(hi - lo)) or 1.0
     unit = (vertices - center) / scale
     attempts = _attempts(backend, agg)
+    middle = int(prestep * target) if prestep is not None and n_in > prestep * target else None
+    first_target = target if middle is None else middle
     comp_in = None
     raw = None
     if n_in >= OVERLAP_MIN_FACES and attempts[0][0] == "fast-simplification":
@@ -569,47 +636,33 @@ def simplify_mesh(
             if beside is not None:
                 beside()
 
-        raw = _simplify_beside(unit, faces, target, attempts[0][1], work)
+        raw = _simplify_beside(unit, faces, first_target, attempts[0][1], work)
     if comp_in is None:
         comp_in = face_components(mesh)
     tags = np.zeros(len(vertices), dtype=np.int64)
     tags[faces.reshape(-1)] = np.repeat(comp_in, 3)
+    frame = (center, scale)
     report: list[str] = []
-    fallback: tuple[trimesh.Trimesh, str] | None = None
-    for name, level in attempts:
-        t0 = time.perf_counter()
-        out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level, raw)
-        raw = None  # only the first attempt's first decimation was computed ahead
-        result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
-        label = name if name == "pymeshlab" else f"{name} agg={level:g}"
-        problems = component_problems(comp_in, result, origin, target)
-        seconds = time.perf_counter() - t0
-        if problems:
-            report.append(f"{label}: {len(problems)} problem(s): {_summary(problems)}")
-            logger.warning("simplify: %s, retrying", report[-1])
-            continue
-        if len(out_f) > TARGET_SLACK * target:
-            report.append(f"{label}: stopped at {len(out_f)} faces")
-            logger.warning("simplify: %s stopped at %d faces, retrying", label, len(out_f))
-            if fallback is None or len(out_f) < len(fallback[0].faces):
-                fallback = (result, label)
-            continue
-        logger.info("simplify: %d -> %d faces with %s in %.2f s", n_in, len(out_f), label, seconds)
-        return result
-    if fallback is not None:
-        result, label = fallback
-        logger.warning(
-            "simplify: no backend reached %d faces; using %s with %d faces",
-            target,
-            label,
-            len(result.faces),
+    if middle is not None:
+        name, level = attempts[0]
+        if raw is None:
+            step = _decimate(unit, faces, tags, middle, name, level)
+        else:
+            step = _carry_tags(unit, faces, tags, raw)
+        raw = None
+        step_v, step_f, index = clean_faces(step[0], step[1], return_index=True)
+        logger.info("simplify: first step %d -> %d faces", n_in, len(step_f))
+        result, report = _run_attempts(
+            attempts, step_v, step_f, step[2][index], target, comp_in, None, frame, n_in
         )
-        logger.info(
-            "simplify: %d -> %d faces in %.2f s",
-            n_in,
-            len(result.faces),
-            time.perf_counter() - start,
-        )
+        if result is not None:
+            logger.info("simplify: done in %.2f s", time.perf_counter() - start)
+            return result
+        logger.warning("simplify: decimating in two steps failed; decimating from the input")
+    result, more = _run_attempts(attempts, unit, faces, tags, target, comp_in, raw, frame, n_in)
+    report += more
+    if result is not None:
+        logger.info("simplify: done in %.2f s", time.perf_counter() - start)
         return result
     raise StageError(
         f"simplify: decimating {n_in} faces to {target} breaks the mesh's connected "

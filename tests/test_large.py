@@ -17,7 +17,8 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 import meshseg.stages.simplify as simplify_module
-from meshseg.geometry import face_adjacency, face_centroids
+from meshseg.errors import StageError
+from meshseg.geometry import face_adjacency, face_centroids, face_components
 from meshseg.refine import prepare_refinement, refine_boundaries
 from meshseg.stages.project import PREPARED_NAMESPACE, ProjectStage, nearest_face_labels
 from meshseg.stages.simplify import SimplifyStage, simplify_mesh
@@ -141,3 +142,23 @@ def test_prepared_data_is_checked_against_the_mesh(run: Run) -> None:
     prepared = prepare_refinement(other)
     with pytest.raises(Exception, match="another mesh"):
         refine_boundaries(run.mesh, run.coarse, 0.04, 0.15, prepared=prepared)
+
+
+def test_two_step_decimation_reaches_the_target_and_keeps_the_parts(run: Run) -> None:
+    working = simplify_mesh(run.mesh, WORKING_FACES, prestep=5.0)
+    assert abs(len(working.faces) - WORKING_FACES) <= 0.05 * WORKING_FACES
+    assert working.is_watertight
+    assert int(face_components(working).max()) == 0
+    # not the direct result, but as good a working mesh: refinement recovers the parts
+    assert not np.array_equal(working.vertices, run.working.vertices)
+    tree = cKDTree(face_centroids(run.mesh.vertices, run.mesh.faces))
+    labels = run.truth[tree.query(face_centroids(working.vertices, working.faces))[1]]
+    coarse = nearest_face_labels(working, labels, run.mesh)
+    refined = refine_boundaries(run.mesh, coarse, 0.04, 0.15)
+    assert np.mean(refined == run.truth) >= np.mean(coarse == run.truth)
+    assert np.mean(refined == run.truth) > 0.998
+
+
+def test_prestep_must_be_a_factor_above_one(run: Run) -> None:
+    with pytest.raises(StageError, match="prestep"):
+        simplify_mesh(run.mesh, WORKING_FACES, prestep=0.5)
