@@ -57,6 +57,7 @@ import numpy as np
 
 from .api import k_override, resolve_config
 from .atomic import write_files_atomic
+from .cli_options import add_override_options
 from .config import PipelineSpec
 from .errors import MeshsegError
 from .mesh_io import json_text, load_mesh, package_versions, seg_text
@@ -1312,15 +1313,7 @@ def add_benchmark_parser(sub: Any) -> None:
         "--render", action="store_true", help="also write contact_sheet.png (ours | human)"
     )
     parser.add_argument("--ids", default=None, help="only these mesh ids, e.g. 1,21,40-42")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="STAGE.PARAM=VALUE",
-        help="override a config value for every run (repeatable)",
-    )
-    parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    add_override_options(parser, " for every run")
     parser.set_defaults(func=cmd_benchmark)
 
 

@@ -19,6 +19,7 @@ from . import __version__
 from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
 from .atomic import write_files_atomic
 from .benchmark import add_benchmark_parser
+from .cli_options import add_override_options
 from .errors import MeshsegError, PluginError
 from .mesh_io import (
     colored_ply,
@@ -67,15 +68,7 @@ def _add_config_args(parser: argparse.ArgumentParser) -> None:
         help=f"YAML config file or shipped config name ({', '.join(shipped_configs())}); "
         "default: default",
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="STAGE.PARAM=VALUE",
-        help="override a config value, e.g. --set embed.k=6 (repeatable)",
-    )
-    parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    add_override_options(parser)
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
@@ -306,8 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     val = sub.add_parser("validate", help="check a config", description=cmd_validate.__doc__)
     val.add_argument("config", help="YAML config file or shipped config name")
-    val.add_argument("--set", dest="overrides", action="append", default=[])
-    val.add_argument("--seed", type=int, default=None)
+    add_override_options(val)
     val.set_defaults(func=cmd_validate)
 
     stg = sub.add_parser("stages", help="list registered stages", description=cmd_stages.__doc__)

@@ -187,9 +187,9 @@ class RecurseStage(Stage):
         top = renumber(state.labels)
         root.k = int(top.max()) + 1
         graph = dual_graph(mesh)  # once: node contrasts are measured on the full mesh
-        self._pairs, self._angular = graph.pairs, graph.angular(self.eta)
-        cut = top[self._pairs[:, 0]] != top[self._pairs[:, 1]]
-        root.contrast = round(cut_contrast(self._angular, cut), 4) if root.k > 1 else None
+        pairs, angular = graph.pairs, graph.angular(self.eta)
+        cut = top[pairs[:, 0]] != top[pairs[:, 1]]
+        root.contrast = round(cut_contrast(angular, cut), 4) if root.k > 1 else None
         frontier = self._add_children(nodes, root, np.arange(len(mesh.faces)), top, face_area)
         for node_id, faces in frontier:
             leaf_of_face[faces] = node_id
@@ -209,7 +209,7 @@ class RecurseStage(Stage):
             next_frontier = []
             for (node_id, faces), (labels, k, seconds) in zip(todo, results, strict=True):
                 node = nodes[node_id]
-                children = self._accept(node, mesh, faces, labels, k, seconds)
+                children = self._accept(node, mesh, (pairs, angular), faces, labels, k, seconds)
                 if children is None:
                     continue
                 for child_id, child_faces in self._add_children(
@@ -277,12 +277,17 @@ class RecurseStage(Stage):
         self,
         node: Node,
         mesh: trimesh.Trimesh,
+        edges: tuple[np.ndarray, np.ndarray],
         faces: np.ndarray,
         labels: np.ndarray,
         k: int,
         seconds: float,
     ) -> np.ndarray | None:
-        """The node's split if it passes the rules, else None (and ``node.stop`` set)."""
+        """The node's split if it passes the rules, else None (and ``node.stop`` set).
+
+        ``edges`` holds the full mesh's dual-edge pairs (m, 2) and angular distances (m,).
+        """
+        pairs, angular = edges
         node.seconds = round(seconds, 4)
         node.k = k
         if k <= 1:
@@ -290,9 +295,9 @@ class RecurseStage(Stage):
             return None
         inside = np.full(len(mesh.faces), -1, dtype=np.int64)
         inside[faces] = labels
-        a, b = inside[self._pairs[:, 0]], inside[self._pairs[:, 1]]
+        a, b = inside[pairs[:, 0]], inside[pairs[:, 1]]
         within = (a >= 0) & (b >= 0)
-        node.contrast = round(cut_contrast(self._angular[within], a[within] != b[within]), 4)
+        node.contrast = round(cut_contrast(angular[within], a[within] != b[within]), 4)
         if not node.contrast >= self.min_contrast:
             node.stop = "low_contrast"
             return None
