@@ -61,8 +61,13 @@ def resolve_config(
 
 
 def k_override(k: int | None) -> list[str]:
-    """The ``--set`` override that a ``k`` argument stands for."""
-    return [] if k is None else [f"embed.k={int(k)}"]
+    """The ``--set`` override that a ``k`` argument stands for.
+
+    ``k=N`` sets the number of segments on whichever stage decides it
+    (:func:`meshseg.config.segment_count_target`): ``embed.k`` in the paper's
+    pipeline, ``merge.k`` in one that merges an over-segmentation.
+    """
+    return [] if k is None else [f"k={int(k)}"]
 
 
 def segment(
@@ -85,7 +90,7 @@ def segment(
         ``"fixed-k"``), a config as a dict, or an already checked spec.
         Default: the shipped ``default`` config.
     k : int, optional
-        Number of segments (sets ``embed.k``); default from the config.
+        Number of segments (``--set k=``); default from the config.
     seed : int, optional
         Overrides the config's ``seed``.
     overrides : sequence of str

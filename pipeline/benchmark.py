@@ -30,7 +30,8 @@ The number of segments comes from ``k_from``:
 an integer
     that k for every mesh.
 
-k reaches the pipeline as the ``embed.k`` override (:func:`meshseg.api.k_override`).
+k reaches the pipeline as the ``k`` override (:func:`meshseg.api.k_override`): the
+k of the stage that decides the number of segments (``embed``, or ``merge``).
 Meshes run one after another or, with ``jobs > 1``, in worker processes; a
 mesh that fails is reported with its error and the run goes on.
 """
@@ -1221,7 +1222,7 @@ def run_benchmark(
         "config_source": _config_label(config, spec),
         "config": spec.data,
         "seed": spec.seed,
-        "k_override": "embed.k=<k> per run" if mode != "auto" else None,
+        "k_override": "k=<k> per run" if mode != "auto" else None,
         "versions": package_versions(),
         "started": started,
         "wall_seconds": round(wall, 3),

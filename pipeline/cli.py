@@ -291,7 +291,12 @@ def build_parser() -> argparse.ArgumentParser:
     seg.add_argument("mesh", nargs="?", help="mesh file (OFF, OBJ, PLY, STL, GLB)")
     seg.add_argument("--example", action="store_true", help="segment the mesh shipped with meshseg")
     seg.add_argument("-o", "--outdir", help="output folder (default: beside the mesh)")
-    seg.add_argument("--k", type=int, default=None, help="number of segments (sets embed.k)")
+    seg.add_argument(
+        "--k",
+        type=int,
+        default=None,
+        help="number of segments (the k of embed, or of merge in a config that merges)",
+    )
     seg.add_argument("--render", action="store_true", help="also write <stem>.png")
     seg.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _add_config_args(seg)

@@ -36,6 +36,10 @@ from .state import INITIAL_FIELDS
 
 TOP_LEVEL_KEYS = ("seed", "stages", "description")
 
+#: The override key for the number of segments (``--set k=6``, ``--k 6``): it sets the
+#: parameter named by ``segment_count_param`` of the last top-level stage that has one.
+SEGMENT_COUNT_KEY = "k"
+
 #: (source, line) of every YAML path, e.g. marks["stages[3].k"] = ("a.yaml", 12).
 Marks = dict[str, tuple[str, int | None]]
 
@@ -181,13 +185,40 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
+def segment_count_target(stages: list[Any], registry: Registry) -> tuple[int, str] | None:
+    """Where the number of segments is set: (stage index, parameter), or None.
+
+    That is the last top-level stage whose class names a ``segment_count_param``
+    (``embed``'s ``k``, or ``merge``'s when the pipeline merges an
+    over-segmentation). Stages named by ``module:Class`` are not imported here.
+    """
+    found = None
+    for index, entry in enumerate(stages):
+        name, _ = _stage_entry(entry)
+        if name is None or ":" in name:
+            continue
+        try:
+            cls = registry.get(name)
+        except PluginError:
+            continue
+        param = getattr(cls, "segment_count_param", None)
+        if param:
+            found = (index, param)
+    return found
+
+
 def apply_overrides(
-    data: dict[str, Any], marks: Marks, overrides: Iterable[str]
+    data: dict[str, Any],
+    marks: Marks,
+    overrides: Iterable[str],
+    registry: Registry | None = None,
 ) -> list[ConfigProblem]:
     """Apply ``--set`` overrides to ``data`` in place.
 
-    Keys are ``seed``, ``<stage name>.<param>`` (the stage must appear once) or
-    ``stages[i].<param>``. Values are checked later with the rest of the config.
+    Keys are ``seed``, ``k`` (the number of segments, see
+    :func:`segment_count_target`), ``<stage name>.<param>`` (the stage must
+    appear once) or ``stages[i].<param>``. Values are checked later with the
+    rest of the config.
     """
     problems: list[ConfigProblem] = []
     stages = data.get("stages") if isinstance(data.get("stages"), list) else []
@@ -198,6 +229,22 @@ def apply_overrides(
         except ConfigError as exc:
             problems.extend(exc.problems)
             continue
+        if key == SEGMENT_COUNT_KEY:
+            target = segment_count_target(stages, registry or default_registry)
+            if target is None:
+                problems.append(
+                    ConfigProblem(
+                        source,
+                        None,
+                        key,
+                        "no stage of this config sets the number of segments "
+                        "(embed or merge); set a stage parameter with stage.param=value",
+                    )
+                )
+                continue
+            index, param = target
+            source = f"--set {text} (sets {_stage_entry(stages[index])[0]}.{param})"
+            key = f"stages[{index}].{param}"
         if "." not in key:
             if key not in TOP_LEVEL_KEYS or key == "stages":
                 problems.append(
@@ -205,7 +252,7 @@ def apply_overrides(
                         source,
                         None,
                         key,
-                        f"unknown top-level key{suggest(key, ['seed'])}; "
+                        f"unknown top-level key{suggest(key, ['seed', 'k'])}; "
                         "write stage.param=value to set a stage parameter",
                     )
                 )
@@ -509,7 +556,7 @@ def config_from_data(
     overrides = list(overrides)
     if overrides:
         if isinstance(data, dict):
-            problems = apply_overrides(data, marks, overrides)
+            problems = apply_overrides(data, marks, overrides, registry)
     try:
         spec = check_config(data, marks, source, registry, base_dir)
     except ConfigError as exc:

@@ -72,6 +72,9 @@ class Stage:
         :class:`~meshseg.config.PipelineSpec`.
     nested_initial_fields : frozenset of str
         State fields a sub-pipeline starts with.
+    segment_count_param : str or None
+        The parameter that sets the number of segments, if this stage decides
+        it; ``--k N`` (``--set k=N``) sets it on the last such stage.
     """
 
     name: ClassVar[str] = ""
@@ -83,6 +86,7 @@ class Stage:
     restores_mesh: ClassVar[bool] = False
     nested_pipelines: ClassVar[tuple[str, ...]] = ()
     nested_initial_fields: ClassVar[frozenset[str]] = INITIAL_FIELDS
+    segment_count_param: ClassVar[str | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -200,6 +200,7 @@ class EmbedStage(Stage):
     scope = COMPONENT_SCOPE
     requires = ("affinity",)
     provides = ("embedding", "eigenvalues", "k")
+    segment_count_param = "k"
     params = {
         "k": Param(
             int,

@@ -1,0 +1,262 @@
+"""Merge an over-segmentation into parts along the minima rule.
+
+Spectral clustering cuts a smooth body into slabs as readily as it cuts a leg
+off at its joint. People cut along concave creases (the minima rule) and
+where the thickness changes. So the pipeline clusters into more segments
+than needed and then repeatedly merges the two adjacent pieces whose common
+boundary is least *salient*:
+
+``salience(a, b) = concavity(a, b) / mean concavity + thickness_weight * |T_a - T_b|``
+
+- ``concavity(a, b)`` is the length-weighted mean concave dihedral angle
+  along the boundary of ``a`` and ``b`` (convex edges count as 0), and the
+  mean concavity is the same over every edge of the mesh, so the ratio says
+  how much sharper than usual for this mesh the crease is (the mean is
+  floored at :data:`MIN_MEAN_CONCAVITY`);
+- ``T`` is a piece's area-weighted mean log shape diameter
+  (:mod:`meshseg.thickness`), so ``|T_a - T_b|`` is the log of the two
+  pieces' thickness ratio: a leg and a torso differ, two slabs of a torso
+  do not.
+
+Pieces smaller than ``min_area`` of the surface are merged first, each into
+the neighbour it has the least salient boundary with. The merges down to one
+piece per connected component form a :class:`MergeTree`; a threshold on the
+salience (the parts a person would draw), or a fixed count, picks a level.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from .errors import StageError
+from .geometry import DualGraph
+
+#: Score recorded for the forced merge of a piece under ``min_area``.
+FORCED = -np.inf
+
+#: Floor of the mean concavity that creases are measured against (radians, 0.5 degrees):
+#: the Princeton meshes' means run from 0.5 to 6.4 degrees; a convex shape (a capsule)
+#: has only rounding-noise concavity, which must not count as a crease.
+MIN_MEAN_CONCAVITY = np.deg2rad(0.5)
+
+
+@dataclass(frozen=True)
+class MergeTree:
+    """The merges of an over-segmentation, in order.
+
+    Attributes
+    ----------
+    pieces : (n,) int64
+        Connected starting piece of every face, ``0 .. m-1``.
+    merges : (s, 2) int64
+        ``(kept, absorbed)`` piece ids of each merge; the absorbed piece's
+        faces join the kept one.
+    scores : (s,) float64
+        Salience of the boundary each merge removed (:data:`FORCED` for the
+        merge of a piece under the area floor).
+    """
+
+    pieces: np.ndarray
+    merges: np.ndarray
+    scores: np.ndarray
+
+    @property
+    def n_pieces(self) -> int:
+        """Number of starting pieces."""
+        return int(self.pieces.max()) + 1 if len(self.pieces) else 0
+
+    @property
+    def min_count(self) -> int:
+        """Fewest parts reachable (one per group of pieces that touch)."""
+        return self.n_pieces - len(self.merges)
+
+    def labels(self, count: int) -> np.ndarray:
+        """Labels ``0 .. count-1`` after merging down to ``count`` parts, shape (n,).
+
+        ``count`` is clipped to ``[min_count, n_pieces]``.
+        """
+        count = int(np.clip(count, self.min_count, self.n_pieces))
+        parent = np.arange(self.n_pieces)
+        for kept, absorbed in self.merges[: self.n_pieces - count]:
+            parent[absorbed] = kept
+        while True:
+            nxt = parent[parent]
+            if np.array_equal(nxt, parent):
+                break
+            parent = nxt
+        _, compact = np.unique(parent[self.pieces], return_inverse=True)
+        return compact.astype(np.int64)
+
+    def count_at(self, threshold: float, k_min: int = 1, k_max: int | None = None) -> int:
+        """Parts left when merging stops at the first boundary more salient than ``threshold``.
+
+        Forced merges never stop it. The count is then kept within
+        ``[k_min, k_max]`` (as far as the tree reaches).
+        """
+        count = self.n_pieces
+        for score in self.scores:
+            if score > threshold:
+                break
+            count -= 1
+        if k_max is not None:
+            count = min(count, k_max)
+        count = max(count, k_min)
+        return int(np.clip(count, self.min_count, self.n_pieces))
+
+
+def connected_pieces(pairs: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Split every label into its connected pieces over the face adjacency.
+
+    Parameters
+    ----------
+    pairs : (m, 2) int
+        Adjacent face pairs.
+    labels : (n,) int
+
+    Returns
+    -------
+    (n,) int64
+        Piece of every face, ``0 .. p-1``, numbered by their smallest face.
+    """
+    n = len(labels)
+    same = labels[pairs[:, 0]] == labels[pairs[:, 1]]
+    kept = pairs[same]
+    graph = sp.coo_matrix((np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(n, n))
+    _, pieces = csgraph.connected_components(graph, directed=False)
+    _, first = np.unique(pieces, return_index=True)
+    order = np.argsort(np.argsort(first))
+    return order[pieces].astype(np.int64)
+
+
+def concavity(graph: DualGraph) -> np.ndarray:
+    """Concave dihedral angle of every dual edge in radians, 0 on convex edges, shape (m,)."""
+    angle = np.arccos(np.clip(graph.cos_angle, -1.0, 1.0))
+    return np.where(graph.convex, 0.0, angle)
+
+
+def merge_tree(
+    graph: DualGraph,
+    face_area: np.ndarray,
+    labels: np.ndarray,
+    thickness: np.ndarray | None = None,
+    *,
+    thickness_weight: float = 0.0,
+    min_area: float = 0.01,
+) -> MergeTree:
+    """Merge the pieces of ``labels`` greedily, least salient boundary first.
+
+    Parameters
+    ----------
+    graph : DualGraph
+        The mesh's dual graph (:func:`meshseg.geometry.dual_graph`).
+    face_area : (n,) float
+        Area of every face.
+    labels : (n,) int
+        The over-segmentation; each label's connected pieces start apart.
+    thickness : (n,) float, optional
+        Shape diameter of every face (positive); needed when
+        ``thickness_weight`` is not 0.
+    thickness_weight : float
+        Weight of the log thickness ratio in the salience.
+    min_area : float
+        Pieces under this fraction of the total area are merged first,
+        smallest first.
+
+    Returns
+    -------
+    MergeTree
+    """
+    n = graph.n_faces
+    labels = np.asarray(labels)
+    if labels.shape != (n,):
+        raise StageError(f"merge: {labels.shape} labels for a mesh of {n} faces")
+    if thickness_weight and thickness is None:
+        raise StageError("merge: a thickness weight needs the faces' thickness")
+    pairs = graph.pairs
+    pieces = connected_pieces(pairs, labels)
+    m = int(pieces.max()) + 1 if n else 0
+    area = np.bincount(pieces, np.asarray(face_area, dtype=np.float64), m)
+    total = float(area.sum())
+    log_thick = np.zeros(m)
+    if thickness_weight:
+        t = np.log(np.maximum(np.asarray(thickness, dtype=np.float64), 1e-300))
+        log_thick = np.bincount(pieces, face_area * t, m)  # area-weighted sums
+    kappa = concavity(graph)
+    length = graph.edge_length
+    mean_kappa = float((kappa * length).sum() / max(length.sum(), 1e-300))
+    mean_kappa = max(mean_kappa, MIN_MEAN_CONCAVITY)
+
+    # boundary length and length-weighted concavity between adjacent pieces
+    a, b = pieces[pairs[:, 0]], pieces[pairs[:, 1]]
+    cross = a != b
+    lo, hi = np.minimum(a, b)[cross], np.maximum(a, b)[cross]
+    keys, inverse = np.unique(lo * max(m, 1) + hi, return_inverse=True)
+    bound_len = np.bincount(inverse, length[cross], len(keys))
+    bound_kappa = np.bincount(inverse, (length * kappa)[cross], len(keys))
+    neighbours: list[dict[int, list[float]]] = [{} for _ in range(m)]
+    rows = zip(keys.tolist(), bound_len.tolist(), bound_kappa.tolist(), strict=True)
+    for key, blen, bkap in rows:
+        i, j = divmod(key, max(m, 1))
+        entry = [blen, bkap]
+        neighbours[i][j] = entry
+        neighbours[j][i] = entry
+
+    def salience(i: int, j: int) -> float:
+        blen, bkap = neighbours[i][j]
+        score = (bkap / max(blen, 1e-300)) / mean_kappa
+        if thickness_weight:
+            score += thickness_weight * abs(log_thick[i] / area[i] - log_thick[j] / area[j])
+        return score
+
+    alive = [i for i in range(m) if neighbours[i]]
+    alive_set = set(alive)
+    merges: list[tuple[int, int]] = []
+    scores: list[float] = []
+    floor = min_area * total
+    while True:
+        small = [i for i in alive_set if area[i] < floor and neighbours[i]]
+        if small:
+            i = min(small, key=lambda x: (area[x], x))
+            j = min(neighbours[i], key=lambda x: (salience(i, x), x))
+            score = FORCED
+        else:
+            best = None
+            for i in sorted(alive_set):
+                for j in neighbours[i]:
+                    if i < j:
+                        s = salience(i, j)
+                        if best is None or s < best[0]:
+                            best = (s, i, j)
+            if best is None:
+                break
+            score, i, j = best
+        kept, gone = (i, j) if area[i] >= area[j] else (j, i)
+        for x, entry in neighbours[gone].items():
+            if x == kept:
+                continue
+            if x in neighbours[kept]:
+                merged = neighbours[kept][x]
+                merged[0] += entry[0]
+                merged[1] += entry[1]
+            else:
+                neighbours[kept][x] = entry
+                neighbours[x][kept] = entry
+            del neighbours[x][gone]
+        del neighbours[kept][gone]
+        neighbours[gone] = {}
+        area[kept] += area[gone]
+        log_thick[kept] += log_thick[gone]
+        alive_set.discard(gone)
+        if not neighbours[kept]:
+            alive_set.discard(kept)
+        merges.append((kept, gone))
+        scores.append(float(score))
+    return MergeTree(
+        pieces=pieces,
+        merges=np.asarray(merges, dtype=np.int64).reshape(-1, 2),
+        scores=np.asarray(scores, dtype=np.float64),
+    )

@@ -1,0 +1,103 @@
+"""Merge stage: over-segment, then merge pieces along concave creases and thickness changes.
+
+Runs after ``kmeans`` on the working mesh. ``embed`` clusters into more
+segments than anyone would draw (``embed: {k: 20}``); this stage merges the
+adjacent pair with the least salient boundary (:mod:`meshseg.parts`) until
+``k`` parts remain, or, with ``k: auto``, until the next merge would remove
+a boundary more salient than ``threshold``: a real crease, or a change of
+thickness. The salience of every merge is reported, so the run shows how
+clear-cut each part was.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from meshseg.geometry import dual_graph
+from meshseg.params import Param
+from meshseg.parts import FORCED, merge_tree
+from meshseg.stage import Stage
+from meshseg.state import State
+from meshseg.thickness import DEFAULT_CONE, DEFAULT_RAYS, shape_diameter
+
+
+class MergeStage(Stage):
+    """Merge an over-segmentation into parts, least salient boundary first (minima rule)."""
+
+    requires = ("labels",)
+    provides = ("labels", "k")
+    segment_count_param = "k"
+    params = {
+        "k": Param(
+            int,
+            "auto",
+            "number of parts to merge down to; 'auto': stop at the first boundary more "
+            "salient than threshold",
+            low=1,
+            high=1000,
+            literals=("auto",),
+        ),
+        "threshold": Param(
+            float,
+            5.0,
+            "automatic k: merging stops before removing a boundary this salient (boundary "
+            "concavity over the mesh's mean, plus the weighted log thickness ratio)",
+            low=0.0,
+        ),
+        "thickness": Param(
+            float,
+            2.0,
+            "weight of the two pieces' log thickness ratio (shape diameter) in the salience; "
+            "0 leaves thickness out (and casts no rays)",
+            low=0.0,
+        ),
+        "min_area": Param(
+            float,
+            0.01,
+            "pieces under this fraction of the surface area are merged first, whatever "
+            "their boundary",
+            low=0.0,
+            high=1.0,
+        ),
+        "k_min": Param(int, 1, "automatic k: fewest parts", low=1, high=1000),
+        "k_max": Param(int, 1000, "automatic k: most parts", low=1, high=1000),
+        "rays": Param(int, DEFAULT_RAYS, "thickness: rays cast per face", low=1, high=256),
+        "cone": Param(
+            float,
+            DEFAULT_CONE,
+            "thickness: full opening angle of the cone of rays, in degrees",
+            low=1.0,
+            high=179.0,
+        ),
+    }
+
+    @classmethod
+    def check_values(cls, values) -> list[tuple[str, str]]:
+        if values["k_min"] > values["k_max"]:
+            return [("k_min", f"must not exceed k_max ({values['k_max']})")]
+        return []
+
+    def run(self, state: State) -> State:
+        mesh = state.mesh
+        graph = dual_graph(mesh)
+        thickness = None
+        if self.thickness > 0:
+            thickness = shape_diameter(mesh, self.rays, self.cone, rng=state.rng)
+        tree = merge_tree(
+            graph,
+            np.asarray(mesh.area_faces, dtype=np.float64),
+            state.labels,
+            thickness,
+            thickness_weight=self.thickness,
+            min_area=self.min_area,
+        )
+        if self.k == "auto":
+            count = tree.count_at(self.threshold, self.k_min, self.k_max)
+        else:
+            count = int(self.k)
+        state.labels = tree.labels(count)
+        state.k = int(state.labels.max()) + 1 if len(state.labels) else 0
+        state.notes["pieces"] = tree.n_pieces
+        state.notes["k"] = state.k
+        state.notes["salience"] = [None if s == FORCED else round(float(s), 4) for s in tree.scores]
+        return state
