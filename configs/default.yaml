@@ -1,31 +1,41 @@
-# meshseg default pipeline: Liu & Zhang (2004) spectral segmentation with the
-# paper's parameters and an automatically chosen number of segments.
+# meshseg default pipeline: Liu & Zhang's spectral clustering into more segments
+# than anyone would draw, then merged along the minima rule into the parts a
+# person sees, with the number of parts chosen automatically.
 #
-# The dense matrices of the method grow as faces^2, so a mesh above a few
-# thousand faces is segmented on a simplified copy and the labels are carried
-# back to every face of the full mesh by the final `project` stage.
+# Every value below was chosen by 2-fold cross-validation on 152 meshes of the
+# Princeton Segmentation Benchmark (README: "Quality"); `configs/paper.yaml` is
+# the paper's method as published.
 seed: 0                      # controls every random choice of the run
 stages:
-  # Quadric edge-collapse decimation; a mesh already under the target passes
-  # through untouched. 4000 working faces take about a second end to end.
+  # The dense matrices of the method grow as faces^2: a mesh above 4000 faces
+  # is segmented on a simplified copy and `project` carries the labels back.
   - simplify: {target_faces: 4000}
-  # Katz & Tal's face distance on the dual graph: delta balances geodesic
-  # against angular distance (paper: 0.01-0.05); eta < 1 discounts convex
-  # creases so concave ones separate parts (paper: 0.1-0.2).
-  - distance: {delta: 0.03, eta: 0.15}
-  # W = kernel(distance), sigma = the mean distance. The paper prints
-  # exp(-d / (2 sigma^2)) ("literal"); that kernel depends on the scale of the
-  # distances and is nearly flat on real meshes (W in [0.96, 1] when the mean
-  # distance is ~30). Measured on the Princeton subset (38 meshes, k from the
-  # model, 4000 working faces), 1 - Rand index: laplace exp(-d / sigma) 0.187,
-  # gaussian exp(-d^2 / (2 sigma^2)) 0.188, literal 0.196. Laplace also seeds
-  # the synthetic test shapes correctly where gaussian's short tails do not.
+  # Katz & Tal's face distance on the dual graph. delta weighs geodesic
+  # against angular distance; eta 0.02 (paper: 0.1-0.2) lets only concave
+  # creases separate faces, so sharp convex rims do not cut parts in two.
+  - distance: {delta: 0.03, eta: 0.02}
+  # W = exp(-d / sigma), sigma = the mean distance (the paper prints
+  # exp(-d / (2 sigma^2)), which is nearly flat on real meshes).
   - affinity: {kernel: laplace, sigma: mean}
-  # Leading eigenvectors of D^-1/2 W D^-1/2, rows normalized to unit length.
-  # k: auto picks the number of segments by the paper's min-max heuristic.
-  - embed: {k: auto, k_max: 10, jump: 3.0}
+  # 30 leading eigenvectors of D^-1/2 W D^-1/2, rows on the unit sphere:
+  # an over-segmentation whose boundaries include the true part boundaries.
+  - embed: {k: 30}
   # Min-max seeds on the association matrix, then K-means from them.
   - seed
   - kmeans
-  # Give every face of the full mesh the label of its nearest working face.
+  # Merge adjacent pieces, least salient boundary first: salience is the
+  # boundary's concavity over the mesh's mean, plus the log thickness ratio
+  # of the two pieces (x4), plus how much the smaller piece hangs on a short
+  # cut (x2), lowered for pieces under 5% of the area. Merging stops at the
+  # first boundary more salient than 4 (k: auto); `--k N` merges to N parts.
+  - merge:
+      k: auto
+      threshold: 4.0
+      thickness: 4.0
+      cut: 2.0
+      size_area: 0.05
+      size_power: 0.5
+      min_area: 0.005
+  # Every face of the full mesh takes the label of its nearest working face,
+  # then each boundary settles on the cheapest cut nearby (minimum cut).
   - project

@@ -170,12 +170,24 @@ class Dataset:
         k "from model" by id, from :data:`MODEL_K_FILE` when the folder has it.
     model_k_file : Path, optional
         That file.
+    roots : list of Path
+        Every folder of the data set (``root`` first).
     """
 
     root: Path
     meshes: list[MeshEntry]
     model_k: dict[int, int] | None = None
     model_k_file: Path | None = None
+    roots: list[Path] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.roots:
+            object.__setattr__(self, "roots", [self.root])
+
+    @property
+    def where(self) -> str:
+        """The folders, comma separated."""
+        return ", ".join(str(r) for r in self.roots)
 
 
 def _not_princeton(root: Path, missing: str) -> MeshsegError:
@@ -211,21 +223,70 @@ def read_model_k(path: str | Path) -> dict[int, int]:
     return out
 
 
-def scan_dataset(data_dir: str | Path, ids: Iterable[int] | None = None) -> Dataset:
-    """Find the meshes and human segmentations of a Princeton-style folder.
+def scan_dataset(
+    data_dir: str | Path | Sequence[str | Path], ids: Iterable[int] | None = None
+) -> Dataset:
+    """Find the meshes and human segmentations of one or more Princeton-style folders.
+
+    Several folders (``psb`` and ``psb-extra``) make one data set; an id may
+    appear in only one of them, and the k "from model" tables of the folders
+    that have one are merged.
 
     Parameters
     ----------
-    data_dir : path-like
+    data_dir : path-like, or a sequence of them
     ids : iterable of int, optional
-        Only these meshes (each must have ``off/<id>.off``).
+        Only these meshes (each must have ``off/<id>.off`` in some folder).
 
     Raises
     ------
     MeshsegError
-        The folder, ``off/``, its ``<id>.off`` files or ``seg/Benchmark/`` is
-        missing, or an id of ``ids`` has no mesh file.
+        A folder, ``off/``, its ``<id>.off`` files or ``seg/Benchmark/`` is
+        missing, an id is in two folders, or an id of ``ids`` has no mesh file.
     """
+    if isinstance(data_dir, str | Path):
+        return _scan_folder(data_dir, ids)
+    folders = [Path(d) for d in data_dir]
+    if not folders:
+        raise MeshsegError("benchmark: give at least one data folder")
+    if len(folders) == 1:
+        return _scan_folder(folders[0], ids)
+    wanted = None if ids is None else set(int(i) for i in ids)
+    parts = [_scan_folder(folder, None) for folder in folders]
+    owner: dict[int, Path] = {}
+    meshes: list[MeshEntry] = []
+    model: dict[int, int] = {}
+    for part in parts:
+        for entry in part.meshes:
+            if entry.id in owner:
+                raise MeshsegError(
+                    f"benchmark: mesh id {entry.id} is in both {owner[entry.id]} and "
+                    f"{part.root}; give folders with distinct ids"
+                )
+            owner[entry.id] = part.root
+            if wanted is None or entry.id in wanted:
+                meshes.append(entry)
+        model.update(part.model_k or {})
+    if wanted is not None:
+        absent = sorted(wanted - set(owner))
+        if absent:
+            shown = ", ".join(map(str, absent[:10]))
+            raise MeshsegError(
+                f"--ids: no mesh file off/<id>.off in {', '.join(map(str, folders))} for "
+                f"id(s) {shown}"
+            )
+    files = [p.model_k_file for p in parts if p.model_k_file is not None]
+    return Dataset(
+        parts[0].root,
+        sorted(meshes, key=lambda e: e.id),
+        model or None,
+        files[0] if files else None,
+        roots=[p.root for p in parts],
+    )
+
+
+def _scan_folder(data_dir: str | Path, ids: Iterable[int] | None = None) -> Dataset:
+    """:func:`scan_dataset` of a single folder."""
     root = Path(data_dir)
     if not root.is_dir():
         raise MeshsegError(f"benchmark data folder {str(root)!r} not found; give a folder")
@@ -448,6 +509,7 @@ ROW_FIELDS: tuple[str, ...] = (
     "k",
     "k_source",
     "segments",
+    "human_k",
     "status",
     "error",
     *METRIC_KEYS,
@@ -483,6 +545,7 @@ def empty_row(entry: MeshEntry) -> dict[str, Any]:
         "k": "",
         "k_source": "",
         "segments": "",
+        "human_k": None,
         "status": FAILED,
         "error": "",
         **_nan_scores(),
@@ -532,6 +595,7 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
     gts = [read_seg(p, n, mesh_name=entry.off.name) for p in entry.segs]
     row["load_seconds"] = time.perf_counter() - tick
     counts = [segment_count(g) for g in gts]
+    row["human_k"] = task.meta_k if task.meta_k is not None else model_k(counts)
     ks, source = plan_ks(counts, task.k_from, task.meta_k)
     runs = list(dict.fromkeys(sorted(ks, key=lambda k: -1 if k is None else k)))
     row["k"] = _ks_text(runs)
@@ -647,6 +711,10 @@ def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "failed": sum(1 for r in rows if r["status"] == FAILED),
         "scored": len(scored),
         "faces": _nanmean(float(r["faces"]) for r in scored),
+        "segments": _nanmean(_first_count(r["segments"]) for r in scored),
+        "human_segments": _nanmean(
+            float("nan") if r.get("human_k") is None else float(r["human_k"]) for r in scored
+        ),
     }
     for source, _ in SOURCES:
         prefix = "" if source == "meshseg" else f"{source}_"
@@ -671,6 +739,22 @@ def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return group
 
 
+def _first_count(text: Any) -> float:
+    """Our segment count of a row (its first run), NaN when there is none."""
+    head = str(text or "").split(";")[0]
+    return float(head) if head.isdigit() else float("nan")
+
+
+def fold_of(mesh_id: int, ids: Sequence[int]) -> str:
+    """``"A"`` for the lower half of ``ids`` (the ids of one category), ``"B"`` for the rest.
+
+    With 8 meshes per category, fold A holds each category's 4 lowest ids: the
+    two folds of the cross-validation that chose meshseg's parameters.
+    """
+    ordered = sorted(ids)
+    return "A" if ordered.index(mesh_id) < len(ordered) // 2 else "B"
+
+
 def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Per-category and overall means of per-mesh rows.
 
@@ -688,8 +772,11 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``{"categories": {name: group}, "overall": group}``, categories in
-        benchmark order; a group has ``meshes``, ``ok``, ``partial``,
+        ``{"categories": {name: group}, "folds": {"A": group, "B": group},
+        "overall": group}``, categories in benchmark order; the folds (see
+        :func:`fold_of`) only when every category has two meshes or more. A
+        group has ``meshes``, ``ok``, ``partial``, ``segments`` (our mean
+        count), ``human_segments`` (mean of the humans' most common count),
         ``failed``, ``scored``, ``faces`` (mean), ``meshseg``, ``human`` and
         ``one_segment`` (metric key to mean), ``seconds_per_mesh``,
         ``seconds_total`` and ``stage_seconds_per_mesh``.
@@ -699,8 +786,15 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     for r in rows:
         by_category.setdefault(r["category"], []).append(r)
     names = sorted(by_category, key=lambda c: (order.get(c, len(order)), c))
+    folds: dict[str, list[Mapping[str, Any]]] = {}
+    if by_category and all(len(group) >= 2 for group in by_category.values()):
+        for group in by_category.values():
+            ids = [int(r["id"]) for r in group]
+            for r in group:
+                folds.setdefault(fold_of(int(r["id"]), ids), []).append(r)
     return {
         "categories": {c: _group(c, by_category[c]) for c in names},
+        "folds": {f: _group(f"fold {f}", folds[f]) for f in sorted(folds)},
         "overall": _group("all", rows),
     }
 
@@ -740,16 +834,37 @@ def category_table(
     mine = source == "meshseg"
     header = ["category", "meshes", *(KEY_TITLES.get(k, k) for k in keys)]
     if mine:
-        header.append("seconds/mesh")
+        header += ["segments", "human segments", "seconds/mesh"]
     rows = [header]
     groups = [*summary["categories"].values(), summary["overall"]]
     for g in groups:
         meshes = str(g["scored"]) if g["scored"] == g["meshes"] else f"{g['scored']}/{g['meshes']}"
         cells = [g["group"], meshes, *(_fmt(g[source][k]) for k in keys)]
         if mine:
-            cells.append(_fmt(g["seconds_per_mesh"], 2))
+            cells += [
+                _fmt(g.get("segments"), 1),
+                _fmt(g.get("human_segments"), 1),
+                _fmt(g["seconds_per_mesh"], 2),
+            ]
         rows.append(cells)
     return _md(rows, align_right_from=1)
+
+
+def fold_table(summary: Mapping[str, Any], keys: Sequence[str] = TABLE_KEYS) -> str:
+    """Markdown table of the two cross-validation folds and the whole set (ours)."""
+    header = ["", "meshes", "segments", "human segments", *(KEY_TITLES.get(k, k) for k in keys)]
+    rows = [header]
+    for g in [*summary["folds"].values(), summary["overall"]]:
+        rows.append(
+            [
+                g["group"],
+                str(g["scored"]),
+                _fmt(g["segments"], 1),
+                _fmt(g["human_segments"], 1),
+                *(_fmt(g["meshseg"][k]) for k in keys),
+            ]
+        )
+    return _md(rows)
 
 
 def timing_table(summary: Mapping[str, Any]) -> str:
@@ -797,6 +912,16 @@ def summary_markdown(summary: Mapping[str, Any], info: Mapping[str, Any]) -> str
         markdown_table(summary).rstrip("\n"),
         "",
     ]
+    if summary.get("folds"):
+        lines += [
+            "## Folds",
+            "",
+            "Fold A holds the lower half of each category's ids, fold B the rest; "
+            "*human segments*: the mean of the humans' most common segment count.",
+            "",
+            fold_table(summary).rstrip("\n"),
+            "",
+        ]
     if overall.get("levels"):
         lines += ["## Hierarchy levels", "", levels_table(summary).rstrip("\n"), ""]
     for source, title in SOURCES:
@@ -1173,7 +1298,7 @@ def run_benchmark(
         how = f"fixed: k = {mode}"
     total = len(dataset.meshes)
     emit(
-        f"meshseg benchmark: {total} meshes from {dataset.root}; k from {how}; "
+        f"meshseg benchmark: {total} meshes from {dataset.where}; k from {how}; "
         f"{jobs} job{'s' if jobs > 1 else ''}"
         + (f"; {', '.join(forced)} inside workers" if forced else "")
     )
@@ -1208,7 +1333,7 @@ def run_benchmark(
     wall = time.perf_counter() - start
     info: dict[str, Any] = {
         "command": command or _python_command(data_dir, config, outdir, k_from, jobs, render),
-        "data_dir": str(dataset.root),
+        "data_dir": dataset.where,
         "ids": [e.id for e in dataset.meshes],
         "k_from": mode,
         "k_from_text": how,
@@ -1297,7 +1422,12 @@ def add_benchmark_parser(sub: Any) -> None:
         "seg/Benchmark/<id>/<id>_<j>.seg) with a config and score it against the human "
         "segmentations; writes per_mesh.csv, summary.md, summary.csv, run.json and seg/.",
     )
-    parser.add_argument("data_dir", metavar="DATA_DIR", help="Princeton-style data folder")
+    parser.add_argument(
+        "data_dir",
+        metavar="DATA_DIR",
+        nargs="+",
+        help="Princeton-style data folder; several make one data set (e.g. psb psb-extra)",
+    )
     parser.add_argument(
         "-c", "--config", default="default", help="YAML config file or shipped config name"
     )
@@ -1321,7 +1451,7 @@ def add_benchmark_parser(sub: Any) -> None:
 def _command_line(args: Any) -> str:
     import shlex
 
-    parts = ["meshseg", "benchmark", str(args.data_dir), "-c", str(args.config)]
+    parts = ["meshseg", "benchmark", *map(str, args.data_dir), "-c", str(args.config)]
     parts += ["-o", str(args.outdir), "--k-from", str(args.k_from), "--jobs", str(args.jobs)]
     if args.render:
         parts.append("--render")
@@ -1342,7 +1472,7 @@ def cmd_benchmark(args: Any) -> int:
         sys.stderr.flush()
 
     result = run_benchmark(
-        args.data_dir,
+        args.data_dir[0] if len(args.data_dir) == 1 else args.data_dir,
         args.config,
         args.outdir,
         k_from=args.k_from,

@@ -6,7 +6,8 @@ where the thickness changes. So the pipeline clusters into more segments
 than needed and then repeatedly merges the two adjacent pieces whose common
 boundary is least *salient*:
 
-``salience(a, b) = concavity(a, b) / mean concavity + thickness_weight * |T_a - T_b|``
+``salience(a, b) = [concavity(a, b) / mean concavity + thickness_weight * |T_a - T_b|
++ cut_weight * log(sqrt(A_s) / L_ab)] * size(A_s)``
 
 - ``concavity(a, b)`` is the length-weighted mean concave dihedral angle
   along the boundary of ``a`` and ``b`` (convex edges count as 0), and the
@@ -16,7 +17,14 @@ boundary is least *salient*:
 - ``T`` is a piece's area-weighted mean log shape diameter
   (:mod:`meshseg.thickness`), so ``|T_a - T_b|`` is the log of the two
   pieces' thickness ratio: a leg and a torso differ, two slabs of a torso
-  do not.
+  do not;
+- ``A_s`` is the smaller piece's area and ``L_ab`` the boundary's length: a
+  part that hangs on a short cut (a leg, a finger) protrudes, while a slab
+  of a body is cut across its whole width (the paper's section 4 names the
+  cut length as what a concavity-only method misses);
+- ``size(A_s) = min(1, A_s / (size_area * total area)) ** size_power`` lowers
+  the salience of small pieces, so a part must be large or sharply creased
+  to stay apart.
 
 Pieces smaller than ``min_area`` of the surface are merged first, each into
 the neighbour it has the least salient boundary with. The merges down to one
@@ -146,6 +154,9 @@ def merge_tree(
     *,
     thickness_weight: float = 0.0,
     min_area: float = 0.01,
+    size_area: float = 0.0,
+    size_power: float = 1.0,
+    cut_weight: float = 0.0,
 ) -> MergeTree:
     """Merge the pieces of ``labels`` greedily, least salient boundary first.
 
@@ -165,6 +176,15 @@ def merge_tree(
     min_area : float
         Pieces under this fraction of the total area are merged first,
         smallest first.
+    size_area : float
+        With ``size_area > 0``, the salience of a boundary whose smaller
+        piece covers less than this fraction of the area is scaled by
+        ``(fraction / size_area) ** size_power``: small parts need sharper
+        creases to stay apart.
+    size_power : float
+        Exponent of that scaling.
+    cut_weight : float
+        Weight of ``log(sqrt(smaller area) / boundary length)``.
 
     Returns
     -------
@@ -210,6 +230,13 @@ def merge_tree(
         score = (bkap / max(blen, 1e-300)) / mean_kappa
         if thickness_weight:
             score += thickness_weight * abs(log_thick[i] / area[i] - log_thick[j] / area[j])
+        if cut_weight:
+            small = min(area[i], area[j])
+            score += cut_weight * np.log(max(np.sqrt(small), 1e-300) / max(blen, 1e-300))
+        if size_area > 0:
+            share = min(area[i], area[j]) / total
+            if share < size_area:
+                score *= (share / size_area) ** size_power
         return score
 
     alive = [i for i in range(m) if neighbours[i]]

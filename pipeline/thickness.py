@@ -27,6 +27,9 @@ DEFAULT_CONE = 60.0
 #: Faces whose rays decide which side of the surface is inside.
 PROBE_FACES = 256
 
+#: Rounds of neighbour averaging of the log thickness before it enters face distances.
+SMOOTHING_ROUNDS = 3
+
 
 def _cone_samples(rays: int, cone: float, rng: np.random.Generator) -> np.ndarray:
     """(rays, 3) unit vectors uniform over the cap of full angle ``cone`` around +z."""
@@ -156,3 +159,27 @@ def shape_diameter(
         med[rows] = np.nanmedian(lengths[rows], axis=1)
     med = np.where(med > 0, med, np.nan)
     return _fill_missing(mesh, med)
+
+
+def smoothed_log_thickness(
+    pairs: np.ndarray, thickness: np.ndarray, rounds: int = SMOOTHING_ROUNDS
+) -> np.ndarray:
+    """Log shape diameter averaged over each face and its neighbours ``rounds`` times, (n,).
+
+    Parameters
+    ----------
+    pairs : (m, 2) int
+        Adjacent face pairs.
+    thickness : (n,) float
+        Positive shape diameters (:func:`shape_diameter`).
+    rounds : int
+        Rounds of averaging; each spreads a face's value one ring further.
+    """
+    values = np.log(np.maximum(np.asarray(thickness, dtype=np.float64), 1e-300))
+    n = len(values)
+    adj = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
+    adj = adj + adj.T + sp.identity(n, format="csr")
+    degree = np.asarray(adj.sum(axis=1)).ravel()
+    for _ in range(rounds):
+        values = (adj @ values) / degree
+    return values

@@ -63,6 +63,7 @@ from meshseg.geometry import dual_graph
 from meshseg.params import Param
 from meshseg.stage import COMPONENT_SCOPE, Stage
 from meshseg.state import State
+from meshseg.thickness import shape_diameter, smoothed_log_thickness
 
 logger = logging.getLogger(__name__)
 
@@ -91,6 +92,8 @@ def face_distance_matrix(
     eta: float = 0.15,
     n_jobs: int | None = None,
     out: np.ndarray | None = None,
+    thickness: float = 0.0,
+    rng: np.random.Generator | None = None,
 ) -> np.ndarray:
     """Katz & Tal distance between every two faces of a connected mesh.
 
@@ -107,6 +110,14 @@ def face_distance_matrix(
         Worker processes; see :func:`all_pairs_shortest_paths`.
     out : (n, n) float32, optional
         C-contiguous array to write the result into.
+    thickness : float
+        Weight of the change of thickness between adjacent faces: with
+        ``thickness > 0`` every dual edge also costs ``thickness * t / mean(t)``,
+        where ``t`` is the difference of the faces' smoothed log shape
+        diameters (:mod:`meshseg.thickness`), so limbs that join a body
+        without a crease still lie far from it.
+    rng : numpy.random.Generator, optional
+        Draws the thickness rays.
 
     Returns
     -------
@@ -122,9 +133,16 @@ def face_distance_matrix(
         raise StageError(f"distance: delta={delta!r} must be between 0 and 1")
     if not 0.0 < eta <= 1.0:
         raise StageError(f"distance: eta={eta!r} must be in (0, 1]")
+    if thickness < 0:
+        raise StageError(f"distance: thickness={thickness!r} must not be negative")
     dual = dual_graph(mesh)
-    graph = dual.adjacency(dual.katz_tal_weights(delta, eta))
-    return all_pairs_shortest_paths(graph, n_jobs=n_jobs, out=out)
+    weights = dual.katz_tal_weights(delta, eta)
+    if thickness > 0 and len(dual.pairs):
+        log_t = smoothed_log_thickness(dual.pairs, shape_diameter(mesh, rng=rng))
+        change = np.abs(log_t[dual.pairs[:, 0]] - log_t[dual.pairs[:, 1]])
+        if change.mean() > 0:
+            weights = weights + thickness * change / change.mean()
+    return all_pairs_shortest_paths(dual.adjacency(weights), n_jobs=n_jobs, out=out)
 
 
 def all_pairs_shortest_paths(
@@ -917,12 +935,26 @@ class DistanceStage(Stage):
             "face budget of the dense path (memory grows as faces^2)",
             low=1,
         ),
+        "thickness": Param(
+            float,
+            0.0,
+            "weight of the change of thickness (shape diameter) between adjacent faces, "
+            "added to their distance; 0 is Katz & Tal's distance",
+            low=0.0,
+        ),
     }
 
     def run(self, state: State) -> State:
         n = len(state.mesh.faces)
         check_face_budget(n, self.max_faces)
         n_jobs = None if self.n_jobs == "auto" else int(self.n_jobs)
-        state.distances = face_distance_matrix(state.mesh, self.delta, self.eta, n_jobs=n_jobs)
+        state.distances = face_distance_matrix(
+            state.mesh,
+            self.delta,
+            self.eta,
+            n_jobs=n_jobs,
+            thickness=self.thickness,
+            rng=state.rng,
+        )
         state.notes["mean_distance"] = round(float(state.distances.mean(dtype=np.float64)), 6)
         return state

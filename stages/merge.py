@@ -51,6 +51,22 @@ class MergeStage(Stage):
             "0 leaves thickness out (and casts no rays)",
             low=0.0,
         ),
+        "cut": Param(
+            float,
+            2.0,
+            "weight of log(sqrt(smaller piece's area) / boundary length): parts that hang on "
+            "a short cut (limbs) stay apart, slabs cut across a body merge",
+            low=0.0,
+        ),
+        "size_area": Param(
+            float,
+            0.05,
+            "salience of a boundary whose smaller piece has less than this fraction of the "
+            "area is scaled by (fraction / size_area) ** size_power; 0 turns it off",
+            low=0.0,
+            high=1.0,
+        ),
+        "size_power": Param(float, 0.5, "exponent of that scaling", low=0.0),
         "min_area": Param(
             float,
             0.01,
@@ -90,6 +106,9 @@ class MergeStage(Stage):
             thickness,
             thickness_weight=self.thickness,
             min_area=self.min_area,
+            size_area=self.size_area,
+            size_power=self.size_power,
+            cut_weight=self.cut,
         )
         if self.k == "auto":
             count = tree.count_at(self.threshold, self.k_min, self.k_max)

@@ -1,0 +1,137 @@
+"""The merge stage and the default config on shapes whose parts are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+import meshseg
+from meshseg.config import config_from_data
+from meshseg.errors import ConfigError
+from meshseg.geometry import dual_graph
+from meshseg.metrics import rand_index_error
+
+from shapes import bead_chain, body_with_limbs, limbs_with_joints, t_shape
+
+
+def _merge_notes(result: meshseg.Result) -> dict:
+    return next(s for s in result.report["stages"] if s["stage"] == "merge")["notes"]
+
+
+@pytest.mark.parametrize(
+    ("name", "build"),
+    [
+        ("body with 4 limbs", lambda: body_with_limbs(4, 3000)),
+        ("body with 6 thin limbs", lambda: body_with_limbs(6, 3000, limb_radius=0.2)),
+        ("T", lambda: t_shape(3000)),
+        ("snowman", lambda: bead_chain(target_faces=3000)),
+    ],
+)
+def test_automatic_k_finds_the_true_parts(name: str, build) -> None:
+    mesh, truth = build()
+    result = meshseg.segment(mesh)  # the shipped default config, automatic k
+    assert result.k == len(np.unique(truth)), name
+    assert rand_index_error(result.labels, truth) < 0.01
+    notes = _merge_notes(result)
+    assert notes["pieces"] >= result.k
+
+
+@pytest.mark.parametrize(
+    "mesh",
+    [
+        trimesh.creation.capsule(height=2.0, radius=0.6, count=[48, 48]),
+        trimesh.creation.icosphere(subdivisions=4),
+        trimesh.creation.capsule(height=4.0, radius=0.5, count=[64, 64]),
+    ],
+    ids=["capsule", "sphere", "long capsule"],
+)
+def test_a_smooth_body_stays_one_part(mesh: trimesh.Trimesh) -> None:
+    result = meshseg.segment(mesh)
+    assert result.k == 1
+
+
+def test_boundaries_lie_on_the_creases() -> None:
+    mesh, truth = body_with_limbs(4, 12000)  # simplified to 4000, projected back, refined
+    result = meshseg.segment(mesh)
+    assert result.k == 5
+    graph = dual_graph(mesh)
+    ours = result.labels[graph.pairs[:, 0]] != result.labels[graph.pairs[:, 1]]
+    crease = truth[graph.pairs[:, 0]] != truth[graph.pairs[:, 1]]
+    length = graph.edge_length
+    # nearly all of our boundary length is on the true creases, and covers them
+    assert length[ours & crease].sum() / length[ours].sum() > 0.9
+    assert length[ours & crease].sum() / length[crease].sum() > 0.9
+
+
+def test_a_fixed_k_merges_down_to_exactly_k() -> None:
+    mesh, coarse, fine = limbs_with_joints(4, 3000)
+    for k in (5, 9):
+        result = meshseg.segment(mesh, k=k)
+        assert result.k == k
+        assert _merge_notes(result)["k"] == k
+    five = meshseg.segment(mesh, k=5)
+    assert rand_index_error(five.labels, coarse) < 0.02
+
+
+def test_k_sets_the_merge_stage_in_a_merging_config_and_embed_otherwise() -> None:
+    merging = config_from_data(
+        {"stages": ["distance", "affinity", {"embed": {"k": 12}}, "seed", "kmeans", "merge"]},
+        overrides=["k=4"],
+    )
+    assert merging.stages[2].values["k"] == 12
+    assert merging.stages[5].values["k"] == 4
+    plain = config_from_data(
+        {"stages": ["distance", "affinity", "embed", "seed", "kmeans"]}, overrides=["k=4"]
+    )
+    assert plain.stages[2].values["k"] == 4
+    with pytest.raises(ConfigError, match="no stage of this config sets the number"):
+        config_from_data({"stages": ["distance", "affinity"]}, overrides=["k=4"])
+    with pytest.raises(ConfigError, match=r"sets merge\.k"):
+        config_from_data(
+            {"stages": ["distance", "affinity", "embed", "seed", "kmeans", "merge"]},
+            overrides=["k=0"],
+        )
+
+
+def test_merge_parameters_are_checked() -> None:
+    with pytest.raises(ConfigError, match="k_min"):
+        config_from_data(
+            {
+                "stages": [
+                    "distance",
+                    "affinity",
+                    "embed",
+                    "seed",
+                    "kmeans",
+                    {"merge": {"k_min": 5, "k_max": 3}},
+                ]
+            }
+        )
+    with pytest.raises(ConfigError, match="threshold"):
+        config_from_data(
+            {
+                "stages": [
+                    "distance",
+                    "affinity",
+                    "embed",
+                    "seed",
+                    "kmeans",
+                    {"merge": {"threshold": -1}},
+                ]
+            }
+        )
+
+
+def test_the_merge_stage_is_reproducible_and_reports_its_salience() -> None:
+    mesh, _ = body_with_limbs(3, 2500)
+    a = meshseg.segment(mesh, seed=3)
+    b = meshseg.segment(mesh, seed=3)
+    assert np.array_equal(a.labels, b.labels)
+    notes = _merge_notes(a)
+    salience = [s for s in notes["salience"] if s is not None]
+    assert len(notes["salience"]) == notes["pieces"] - 1
+    # the merges that did not happen (limb from body) are the most salient ones
+    kept = a.k - 1
+    assert set(sorted(salience)[-kept:]) == set(salience[-kept:])
+    assert min(salience[-kept:]) > 4.0 > max(salience[:-kept])
