@@ -1,11 +1,16 @@
-# The paper's method with a fixed number of segments: set k here, or with
-# `meshseg segment MESH -c fixed-k --k 6` / `--set embed.k=6`.
+# The default pipeline with a fixed number of parts: set k here, or with
+# `meshseg segment MESH --k 6` (which sets merge.k in any merging config).
+# The over-segmentation is merged down to exactly k parts, least salient
+# boundary first; on the Princeton benchmark with each mesh's most common
+# human count this scores 1-RI 0.109, against 0.136 for the paper's K-means
+# at that k (`-c paper --k N`).
 seed: 0
 stages:
-  - simplify: {target_faces: 4000}      # segment large meshes on a simplified copy
-  - distance: {delta: 0.03, eta: 0.15}  # Katz & Tal distance, the paper's parameters
-  - affinity: {kernel: laplace}         # exp(-d / mean d): best measured kernel
-  - embed: {k: 6}                       # k eigenvectors = k segments
-  - seed                                # min-max seeds on the association matrix
+  - simplify: {target_faces: 4000}
+  - distance: {delta: 0.03, eta: 0.02}
+  - affinity: {kernel: laplace}
+  - embed: {k: 30}                       # over-segmentation
+  - seed
   - kmeans
-  - project                             # labels back onto the full mesh
+  - merge: {k: 6, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
+  - project

@@ -1,7 +1,8 @@
 # Hierarchical segmentation of large meshes (hundreds of thousands of faces):
 # simplify at the top level and again within every big segment, with the
 # boundaries refined on the full mesh's creases at each level.
-# eta 0.02: the value tuned on the benchmark (configs/tuned.yaml says why)
+# eta 0.02: a small eta lets only concave creases separate faces; it scored best on
+# the Princeton benchmark with K-means at the model's k (1-RI 0.141 vs 0.187 at the paper's 0.15)
 seed: 0
 stages:
   - simplify: {target_faces: 4000}

@@ -1,27 +1,33 @@
-# Hierarchical segmentation: the default pipeline, then every segment is
-# segmented again by the sub-pipeline under `recurse`, giving a segment tree.
+# Hierarchical segmentation: the default pipeline gives level 1 (the parts a
+# person draws, k chosen automatically); every part is then segmented again
+# as a mesh of its own by the sub-pipeline under `recurse`, which splits it
+# only at its own salient creases and changes of thickness, down to max_depth.
 # Outputs: <stem>.seg (leaves), <stem>.level<d>.seg/.ply per level and
 # <stem>.tree.json (browse it with `meshseg tree <stem>.tree.json`).
-# eta 0.02: the value tuned on the benchmark (configs/tuned.yaml says why)
 seed: 0
 stages:
   - simplify: {target_faces: 4000}
   - distance: {delta: 0.03, eta: 0.02}
   - affinity: {kernel: laplace}
-  - embed: {k: auto}
+  - embed: {k: 30}
   - seed
   - kmeans
+  - merge: {threshold: 4.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   - project
   - recurse:
-      max_depth: 2          # level 1 = the segments above, level 2 = their parts
-      min_faces: 200        # segments with fewer faces are leaves
+      max_depth: 3          # level 1 = the parts above, levels 2-3 = parts within parts
+      min_faces: 200        # parts with fewer faces are leaves
       min_area: 0.01        # ... and so are those under 1% of the surface
-      min_contrast: 1.5     # reject splits whose cut is not along sharper creases
-      stages:               # run on each segment as a mesh of its own
+      min_contrast: 0.0     # the merge stage's threshold decides whether a part splits
+      stages:               # run on each part as a mesh of its own
         - simplify: {target_faces: 2000}
         - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
-        - embed: {k: auto, k_min: 1, jump: 1.5}  # k_min 1: "one part" is a valid answer
+        - embed: {k: 10}
         - seed
         - kmeans
+        # within a part every piece is measured against that part (its mean
+        # concavity, its area), so the bar is higher than at the top level:
+        # threshold 6, and pieces under 5% of the part merge away first
+        - merge: {threshold: 6.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
         - project

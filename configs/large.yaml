@@ -6,7 +6,8 @@
 # memory grows as faces x landmarks; the boundaries are then refined on the
 # full mesh's own creases. See the README's "Large meshes" table for times and
 # scores against the default (simplify to 4000 + dense) path.
-# eta 0.02: the value tuned on the benchmark (configs/tuned.yaml says why)
+# eta 0.02: a small eta lets only concave creases separate faces; it scored best on
+# the Princeton benchmark with K-means at the model's k (1-RI 0.141 vs 0.187 at the paper's 0.15)
 seed: 0
 stages:
   # fast-simplification: ~2 s for 1M faces (pymeshlab is ~15x slower)

@@ -72,6 +72,8 @@ def test_a_fixed_k_merges_down_to_exactly_k() -> None:
         assert _merge_notes(result)["k"] == k
     five = meshseg.segment(mesh, k=5)
     assert rand_index_error(five.labels, coarse) < 0.02
+    nine = meshseg.segment(mesh, k=9)
+    assert rand_index_error(nine.labels, fine) < 0.02
 
 
 def test_k_sets_the_merge_stage_in_a_merging_config_and_embed_otherwise() -> None:

@@ -1,0 +1,194 @@
+"""Choose the merge stage's parameters by 2-fold cross-validation on the Princeton meshes.
+
+    MESHSEG_DATA=../shared/data python bench/tune_merge.py [--jobs 2] [--quick]
+
+For every mesh of ``psb/`` and ``psb-extra/`` the default pipeline runs up to
+``kmeans`` on the 4000-face working mesh once per over-segmentation size
+``K``; then, for every combination of merge parameters, the whole merge tree
+is built and every level of it is scored (1 - Rand index against each human
+segmentation, labels carried to the full mesh by the nearest working face,
+without the boundary refinement of ``project``). That makes the threshold
+sweep free: automatic k at threshold t is the level where the first merge
+more salient than t would happen.
+
+Folds (the issue's protocol): fold A holds the 4 lowest ids of each
+category, fold B the 4 highest. For each direction the (parameters,
+threshold) with the lowest mean 1-RI on the training fold, among those whose
+mean segment count is within 25 % of the humans' mean there, is scored on the
+other fold; the same for k from the model (each mesh's most common human
+count). The script prints both folds' held-in and held-out scores and every
+combination's score on the whole set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from meshseg.benchmark import category_of, fold_of, model_k, scan_dataset
+from meshseg.geometry import dual_graph
+from meshseg.mesh_io import load_mesh
+from meshseg.metrics import rand_index_error
+from meshseg.parts import merge_tree
+from meshseg.runner import Pipeline, RunHooks
+from meshseg.segfile import read_seg
+from meshseg.stages.project import nearest_face_labels
+from meshseg.stages.simplify import simplify_mesh
+from meshseg.thickness import shape_diameter
+
+#: Over-segmentation sizes, merge parameters and thresholds searched.
+GRID_K = (20, 30)
+GRID = {
+    "thickness_weight": (2.0, 4.0),
+    "cut_weight": (0.0, 1.0, 2.0, 3.0),
+    "size_area": (0.0, 0.05),
+    "min_area": (0.005, 0.01),
+}
+QUICK_K = (30,)
+QUICK = {
+    "thickness_weight": (4.0,),
+    "cut_weight": (0.0, 2.0),
+    "size_area": (0.05,),
+    "min_area": (0.005,),
+}
+THRESHOLDS = np.round(np.arange(0.0, 9.01, 0.25), 2)
+COUNT_SLACK = 0.25
+
+
+@dataclass
+class Prepared:
+    """What one mesh's scoring needs: the working mesh, its over-segmentations, the map."""
+
+    id: int
+    working: trimesh.Trimesh
+    face_map: np.ndarray
+    humans: list[np.ndarray]
+    over: dict[int, np.ndarray]
+    thickness: np.ndarray
+
+
+def prepare(args: tuple[Path, list[Path], tuple[int, ...]]) -> Prepared:
+    off, segs, ks = args
+    full = load_mesh(off)
+    humans = [read_seg(p, len(full.faces)) for p in segs]
+    simple = simplify_mesh(full, 4000)
+    working = trimesh.Trimesh(simple.vertices, simple.faces, process=False)
+    face_map = nearest_face_labels(working, np.arange(len(working.faces)), full)
+    over = {}
+    for k in ks:
+        stages = [
+            {"distance": {"delta": 0.03, "eta": 0.02}},
+            {"affinity": {"kernel": "laplace"}},
+            {"embed": {"k": k}},
+            "seed",
+            "kmeans",
+        ]
+        over[k] = Pipeline.from_dict({"seed": 0, "stages": stages}).run(working, RunHooks()).labels
+    return Prepared(int(off.stem), working, face_map, humans, over, shape_diameter(working))
+
+
+def level_scores(args: tuple[Prepared, int, dict]) -> tuple[int, np.ndarray, np.ndarray, int]:
+    """(id, 1-RI of every count 1..n_pieces, merge saliences, n_pieces) of one combination."""
+    mesh, k, params = args
+    graph = dual_graph(mesh.working)
+    tree = merge_tree(graph, mesh.working.area_faces, mesh.over[k], mesh.thickness, **params)
+    scores = np.full(tree.n_pieces + 1, np.nan)
+    for count in range(tree.min_count, tree.n_pieces + 1):
+        full = tree.labels(count)[mesh.face_map]
+        scores[count] = np.mean([rand_index_error(full, h) for h in mesh.humans])
+    scores[: tree.min_count] = scores[tree.min_count]
+    return mesh.id, scores, tree.scores, tree.n_pieces
+
+
+def auto_count(saliences: np.ndarray, n_pieces: int, threshold: float) -> int:
+    above = np.flatnonzero(saliences > threshold)
+    return n_pieces - (int(above[0]) if len(above) else len(saliences))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--quick", action="store_true", help="a 2-combination grid")
+    parser.add_argument("--ids", default=None, help="only these ids (comma separated)")
+    args = parser.parse_args(argv)
+    data = os.environ.get("MESHSEG_DATA")
+    if not data:
+        sys.exit("set MESHSEG_DATA to the folder holding psb/ and psb-extra/")
+    dataset = scan_dataset([Path(data) / "psb", Path(data) / "psb-extra"])
+    entries = dataset.meshes
+    if args.ids:
+        wanted = {int(i) for i in args.ids.split(",")}
+        entries = [e for e in entries if e.id in wanted]
+    ks, grid = (QUICK_K, QUICK) if args.quick else (GRID_K, GRID)
+    combos = [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    with ProcessPoolExecutor(args.jobs) as pool:
+        meshes = list(pool.map(prepare, [(e.off, list(e.segs), ks) for e in entries]))
+        humans_k = {m.id: model_k([int(h.max()) + 1 for h in m.humans]) for m in meshes}
+        table = {}
+        for k, params in itertools.product(ks, combos):
+            rows = pool.map(level_scores, [(m, k, params) for m in meshes])
+            table[(k, tuple(params.items()))] = {i: (s, sal, n) for i, s, sal, n in rows}
+    by_category: dict[str, list[int]] = {}
+    for m in meshes:
+        by_category.setdefault(category_of(m.id), []).append(m.id)
+    fold = {i: fold_of(i, ids) for ids in by_category.values() for i in ids}
+    folds = {f: [i for i in fold if fold[i] == f] for f in ("A", "B")}
+
+    def auto_stats(res, t, ids):
+        counts = [auto_count(res[i][1], res[i][2], t) for i in ids]
+        ri = [res[i][0][c] for i, c in zip(ids, counts, strict=True)]
+        human = float(np.mean([humans_k[i] for i in ids]))
+        return float(np.mean(ri)), float(np.mean(counts)), human
+
+    def model_stats(res, ids):
+        return float(np.mean([res[i][0][min(humans_k[i], res[i][2])] for i in ids]))
+
+    print("| direction | chosen | threshold | held-in 1-RI | held-out 1-RI | held-out segments |")
+    print("|---|---|---:|---:|---:|---:|")
+    for train, test in (("A", "B"), ("B", "A")):
+        best = None
+        for key, res in table.items():
+            for t in THRESHOLDS:
+                ri, count, human = auto_stats(res, t, folds[train])
+                if abs(count / human - 1) <= COUNT_SLACK and (best is None or ri < best[0]):
+                    best = (ri, key, t)
+        if best is None:
+            print(f"| {train}->{test} | no combination within the count slack | | | | |")
+            continue
+        ri_in, key, t = best
+        ri_out, count, human = auto_stats(table[key], t, folds[test])
+        print(
+            f"| auto, {train}->{test} | K={key[0]} {dict(key[1])} | {t} | {ri_in:.4f} | "
+            f"{ri_out:.4f} | {count:.1f} (humans {human:.1f}) |"
+        )
+    for train, test in (("A", "B"), ("B", "A")):
+        key = min(table, key=lambda c: model_stats(table[c], folds[train]))
+        print(
+            f"| model k, {train}->{test} | K={key[0]} {dict(key[1])} | | "
+            f"{model_stats(table[key], folds[train]):.4f} | "
+            f"{model_stats(table[key], folds[test]):.4f} | |"
+        )
+    print()
+    print("| K | parameters | best threshold (all) | 1-RI auto (all) | 1-RI model k (all) |")
+    print("|---:|---|---:|---:|---:|")
+    every = folds["A"] + folds["B"]
+    for key, res in table.items():
+        t = min(THRESHOLDS, key=lambda x: auto_stats(res, x, every)[0])
+        print(
+            f"| {key[0]} | {dict(key[1])} | {t} | {auto_stats(res, t, every)[0]:.4f} | "
+            f"{model_stats(res, every):.4f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
