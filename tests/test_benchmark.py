@@ -592,3 +592,31 @@ def test_hierarchical_config_scores_every_level(data: Path, tmp_path: Path) -> N
     text = (tmp_path / "tree" / "summary.md").read_text()
     assert "## Hierarchy levels" in text
     assert "| level 2 |" in text
+
+
+def test_several_folders_make_one_data_set_with_two_folds(tmp_path: Path) -> None:
+    body, gt = body_with_limbs(4, target_faces=400)
+    # two Human meshes in one folder, two more in the other: ids 1, 2 | 3, 4
+    for root, ids in ((tmp_path / "a", (1, 2)), (tmp_path / "b", (3, 4))):
+        for i in ids:
+            _write_mesh(root, i, body, [gt, _merged(gt, 4, 0)])
+    data = bm.scan_dataset([tmp_path / "a", tmp_path / "b"])
+    assert [e.id for e in data.meshes] == [1, 2, 3, 4]
+    assert data.roots == [tmp_path / "a", tmp_path / "b"]
+    assert [bm.fold_of(i, [1, 2, 3, 4]) for i in (1, 2, 3, 4)] == ["A", "A", "B", "B"]
+    result = bm.run_benchmark(
+        [tmp_path / "a", tmp_path / "b"], CONFIG, tmp_path / "out", k_from="model"
+    )
+    folds = result.summary["folds"]
+    assert sorted(folds) == ["A", "B"]
+    assert folds["A"]["scored"] == folds["B"]["scored"] == 2
+    # both human counts are 5 and 4; the model's k is the tie closest to the median (4)
+    assert folds["A"]["human_segments"] == 4.0
+    assert result.summary["overall"]["segments"] == 4.0
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "## Folds" in text and "| fold A | 2 |" in text
+    assert "| meshseg |" in text
+
+    (tmp_path / "b" / "off" / "1.off").write_text((tmp_path / "a" / "off" / "1.off").read_text())
+    with pytest.raises(MeshsegError, match="mesh id 1 is in both"):
+        bm.scan_dataset([tmp_path / "a", tmp_path / "b"])

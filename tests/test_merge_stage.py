@@ -137,3 +137,29 @@ def test_the_merge_stage_is_reproducible_and_reports_its_salience() -> None:
     kept = a.k - 1
     assert set(sorted(salience)[-kept:]) == set(salience[-kept:])
     assert min(salience[-kept:]) > 4.0 > max(salience[:-kept])
+
+
+def test_the_hierarchical_config_splits_parts_only_at_their_own_creases() -> None:
+    mesh, truth = body_with_limbs(4, 6000, limb_length=2.0)
+    result = meshseg.segment(mesh, "hierarchical")
+    levels = result.state.extras["recurse"]["levels"]
+    assert len(levels) == 3
+    # level 1 is the flat default's result: the body and its four limbs
+    flat = meshseg.segment(mesh)
+    assert np.array_equal(levels[0], flat.labels)
+    assert rand_index_error(levels[0], truth) < 0.01
+    # a smooth body and smooth capsule limbs have no creases of their own: no level splits them
+    for level in levels[1:]:
+        assert rand_index_error(level, truth) < 0.01
+    stops = [n["stop"] for n in result.state.extras["recurse"]["tree"] if n["depth"] == 1]
+    assert stops.count("one_part") == 5
+
+
+def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
+    mesh, coarse, fine = limbs_with_joints(4, 4000)
+    result = meshseg.segment(mesh, "hierarchical")
+    levels = result.state.extras["recurse"]["levels"]
+    # the joints' V-grooves are creases as sharp as the limbs' own, so level 1 finds them
+    # already, and the deeper levels keep what level 1 found
+    assert rand_index_error(levels[0], fine) < 0.01
+    assert all(rand_index_error(level, fine) < 0.01 for level in levels)
