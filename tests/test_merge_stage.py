@@ -156,7 +156,7 @@ def test_the_hierarchical_config_splits_parts_only_at_their_own_creases() -> Non
 
 
 def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
-    mesh, coarse, fine = limbs_with_joints(4, 4000)
+    mesh, _coarse, fine = limbs_with_joints(4, 4000)
     result = meshseg.segment(mesh, "hierarchical")
     levels = result.state.extras["recurse"]["levels"]
     # the joints' V-grooves are creases as sharp as the limbs' own, so level 1 finds them
