@@ -50,7 +50,7 @@ def test_segment_writes_seg_ply_json(capsys, mesh_file: Path, tmp_path: Path) ->
     assert report["versions"]["numpy"] == np.__version__
     assert {s["stage"] for s in report["stages"]} >= {"simplify", "distance", "kmeans", "project"}
     assert report["config"]["stages"][0] == {"simplify": {"target_faces": 1500}}
-    assert "[1/7] simplify" in err and "faces" in err and " s\n" in err
+    assert "[1/8] simplify" in err and "faces" in err and " s\n" in err
 
 
 def test_segment_k_and_render(capsys, mesh_file: Path, tmp_path: Path) -> None:

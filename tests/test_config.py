@@ -12,7 +12,17 @@ from meshseg.errors import ConfigError
 from meshseg.registry import Registry, default_registry
 from meshseg.runner import Pipeline
 
-BUILTIN = ("affinity", "distance", "embed", "kmeans", "project", "recurse", "seed", "simplify")
+BUILTIN = (
+    "affinity",
+    "distance",
+    "embed",
+    "kmeans",
+    "merge",
+    "project",
+    "recurse",
+    "seed",
+    "simplify",
+)
 
 
 def builtin_registry() -> Registry:
@@ -91,10 +101,11 @@ stages:
         f"{path}:2: stagse: unknown top-level key; did you mean 'stages'? "
         "(valid: seed, stages, description)",
         f"{path}:4: stages[0]: unknown stage 'simplfy'; did you mean 'simplify'? "
-        "(registered: affinity, distance, embed, kmeans, project, recurse, seed, simplify)",
+        "(registered: affinity, distance, embed, kmeans, merge, project, recurse, seed, "
+        "simplify)",
         f"{path}:5: stages[1].delta: must be a number in [0.0, 1.0]; got 2.0",
         f"{path}:5: stages[1].etta: unknown parameter; did you mean 'eta'? "
-        "(valid: delta, eta, max_faces, n_jobs)",
+        "(valid: delta, eta, max_faces, n_jobs, thickness)",
         f"{path}:6: stages[2].kernel: must be one of 'literal', 'gaussian', 'laplace'; "
         "got 'gausian'; did you mean 'gaussian'?",
         f"{path}:7: stages[3].k: must be an int in [1, 64] or 'auto'; got 0",
