@@ -135,7 +135,7 @@ def test_pipeline_without_labels_is_caught(tmp_path: Path) -> None:
     (message,) = problems_of(path)
     assert message == (
         f"{path}:3: stages[1]: the pipeline ends without labels; end it with a stage that "
-        "provides 'labels' (provided by: kmeans, project, recurse)"
+        "provides 'labels' (provided by: kmeans, merge, project, recurse)"
     )
 
 
