@@ -697,6 +697,15 @@ class SimplifyStage(Stage):
             low=0.0,
             high=10.0,
         ),
+        "prestep": Param(
+            float,
+            None,
+            "two-step decimation: an input above prestep_faces faces is first decimated to "
+            "prestep x target_faces (halves the time at 800k faces; null: off)",
+            low=1.0,
+            low_open=True,
+        ),
+        "prestep_faces": Param(int, 200_000, "inputs above this many faces get the prestep", low=1),
     }
 
     def run(self, state: State) -> State:
@@ -709,9 +718,11 @@ class SimplifyStage(Stage):
                 # the project stage's full-mesh arrays, built while the decimator runs
                 state.extras.ns(PREPARED_NAMESPACE)["prepared"] = prepare_refinement(full)
 
+        prestep = self.prestep if faces_in > self.prestep_faces else None
         state.mesh = simplify_mesh(
-            state.mesh, self.target_faces, self.backend, self.agg, beside=beside
+            state.mesh, self.target_faces, self.backend, self.agg, beside=beside, prestep=prestep
         )
+        state.notes["prestep"] = prestep
         state.notes["faces_out"] = len(state.mesh.faces)
         state.notes["simplified"] = len(state.mesh.faces) < faces_in
         return state

@@ -216,3 +216,25 @@ def test_real_meshes_keep_their_components(shared_data: Path) -> None:
     assert _n_components(ogre) == 44
     out = simplify_mesh(ogre, 8000)
     assert _n_components(out) == 44
+
+
+def test_the_stage_decimates_in_two_steps_only_above_prestep_faces() -> None:
+    from meshseg.runner import Pipeline
+
+    mesh, _ = body_with_limbs(4, 3000)
+
+    def simplify_notes(prestep_faces: int) -> dict:
+        stages = [
+            {"simplify": {"target_faces": 300, "prestep": 3.0, "prestep_faces": prestep_faces}},
+            {"embed": {"method": "nystrom", "k": 2, "landmarks": 20}},
+            "seed",
+            "kmeans",
+            {"project": {"refine": "none"}},
+        ]
+        result = Pipeline.from_dict({"seed": 0, "stages": stages}).run(mesh)
+        return next(s for s in result.report["stages"] if s["stage"] == "simplify")["notes"]
+
+    big = simplify_notes(1000)
+    small = simplify_notes(10_000)
+    assert big["prestep"] == 3.0 and small["prestep"] is None
+    assert abs(big["faces_out"] - 300) <= 30 and abs(small["faces_out"] - 300) <= 30
