@@ -14,6 +14,9 @@ from meshseg.metrics import rand_index_error
 
 from shapes import bead_chain, body_with_limbs, limbs_with_joints, t_shape
 
+#: The dense pipeline up to kmeans, for configs that end with a merge stage.
+SPECTRAL = ["distance", "affinity", "embed", "seed", "kmeans"]
+
 
 def _merge_notes(result: meshseg.Result) -> dict:
     return next(s for s in result.report["stages"] if s["stage"] == "merge")["notes"]
@@ -66,14 +69,11 @@ def test_boundaries_lie_on_the_creases() -> None:
 
 def test_a_fixed_k_merges_down_to_exactly_k() -> None:
     mesh, coarse, fine = limbs_with_joints(4, 3000)
-    for k in (5, 9):
+    for k, truth in ((5, coarse), (9, fine)):
         result = meshseg.segment(mesh, k=k)
         assert result.k == k
         assert _merge_notes(result)["k"] == k
-    five = meshseg.segment(mesh, k=5)
-    assert rand_index_error(five.labels, coarse) < 0.02
-    nine = meshseg.segment(mesh, k=9)
-    assert rand_index_error(nine.labels, fine) < 0.02
+        assert rand_index_error(result.labels, truth) < 0.02
 
 
 def test_k_sets_the_merge_stage_in_a_merging_config_and_embed_otherwise() -> None:
@@ -83,46 +83,21 @@ def test_k_sets_the_merge_stage_in_a_merging_config_and_embed_otherwise() -> Non
     )
     assert merging.stages[2].values["k"] == 12
     assert merging.stages[5].values["k"] == 4
-    plain = config_from_data(
-        {"stages": ["distance", "affinity", "embed", "seed", "kmeans"]}, overrides=["k=4"]
-    )
+    plain = config_from_data({"stages": SPECTRAL}, overrides=["k=4"])
     assert plain.stages[2].values["k"] == 4
     with pytest.raises(ConfigError, match="no stage of this config sets the number"):
         config_from_data({"stages": ["distance", "affinity"]}, overrides=["k=4"])
     with pytest.raises(ConfigError, match=r"sets merge\.k"):
-        config_from_data(
-            {"stages": ["distance", "affinity", "embed", "seed", "kmeans", "merge"]},
-            overrides=["k=0"],
-        )
+        config_from_data({"stages": [*SPECTRAL, "merge"]}, overrides=["k=0"])
 
 
-def test_merge_parameters_are_checked() -> None:
-    with pytest.raises(ConfigError, match="k_min"):
-        config_from_data(
-            {
-                "stages": [
-                    "distance",
-                    "affinity",
-                    "embed",
-                    "seed",
-                    "kmeans",
-                    {"merge": {"k_min": 5, "k_max": 3}},
-                ]
-            }
-        )
-    with pytest.raises(ConfigError, match="threshold"):
-        config_from_data(
-            {
-                "stages": [
-                    "distance",
-                    "affinity",
-                    "embed",
-                    "seed",
-                    "kmeans",
-                    {"merge": {"threshold": -1}},
-                ]
-            }
-        )
+@pytest.mark.parametrize(
+    ("merge", "problem"),
+    [({"k_min": 5, "k_max": 3}, "k_min"), ({"threshold": -1}, "threshold"), ({"k": 0}, "k")],
+)
+def test_merge_parameters_are_checked(merge: dict, problem: str) -> None:
+    with pytest.raises(ConfigError, match=problem):
+        config_from_data({"stages": [*SPECTRAL, {"merge": merge}]})
 
 
 def test_the_merge_stage_is_reproducible_and_reports_its_salience() -> None:
