@@ -49,7 +49,7 @@ def test_segment_writes_seg_ply_json(capsys, mesh_file: Path, tmp_path: Path) ->
     assert report["seed"] == 0 and report["k"] == labels.max() + 1
     assert report["versions"]["numpy"] == np.__version__
     assert {s["stage"] for s in report["stages"]} >= {"simplify", "distance", "kmeans", "project"}
-    assert report["config"]["stages"][0] == {"simplify": {"target_faces": 1500}}
+    assert report["config"]["stages"][0]["simplify"]["target_faces"] == 1500
     assert "[1/8] simplify" in err and "faces" in err and " s\n" in err
 
 
