@@ -261,34 +261,35 @@ def _body_with_limbs_at(
     edge: float,
     directions: np.ndarray,
     body_radius: float,
-    limb_radius: float,
+    limb_radius: float | Sequence[float],
     limb_length: float,
     limb_labels: Sequence[Sequence[int]],
     joint_depth: float,
     joint_width: float,
 ) -> tuple[trimesh.Trimesh, np.ndarray]:
-    theta = np.arcsin(limb_radius / body_radius)
+    radii = np.broadcast_to(np.asarray(limb_radius, dtype=np.float64), (len(directions),))
+    theta = np.arcsin(radii / body_radius)
     base_z = body_radius * np.cos(theta)
     cos_sep = directions @ directions.T
     np.fill_diagonal(cos_sep, -1.0)
     margin = 1.5 * edge / body_radius
-    if np.max(cos_sep) > np.cos(2 * theta + margin):
+    if np.any(cos_sep > np.cos(theta[:, None] + theta[None, :] + margin)):
         raise ValueError("limbs overlap: use fewer limbs, a thinner limb_radius or a bigger body")
     frames = [_frame(d) for d in directions]
     # hole circles first, so their vertex ids are known
     circles = []
     circle_pts = []
     offset = 0
-    for frame in frames:
-        size = _ring_size(limb_radius, edge)
-        pts, az = _ring_points(frame, base_z, limb_radius, size, offset=0.0)
+    for frame, radius, z in zip(frames, radii, base_z, strict=True):
+        size = _ring_size(radius, edge)
+        pts, az = _ring_points(frame, z, radius, size, offset=0.0)
         circles.append((np.arange(offset, offset + size), az))
         circle_pts.append(pts)
         offset += size
     n_fib = max(32, round(4 * np.pi * body_radius**2 / (edge * edge * _ROW)))
     fib = _fibonacci_sphere(n_fib)
     # keep Fibonacci points clear of every cap and of its rim
-    keep = np.all(fib @ directions.T < np.cos(theta + 0.5 * edge / body_radius), axis=1)
+    keep = np.all(fib @ directions.T < np.cos(theta + 0.5 * edge / body_radius)[None, :], axis=1)
     sphere_pts = np.concatenate([*circle_pts, body_radius * fib[keep]])
     hull = ConvexHull(sphere_pts)
     tri = np.asarray(hull.simplices, dtype=np.int64)
@@ -308,8 +309,10 @@ def _body_with_limbs_at(
     all_faces = [tri]
     all_labels = [np.zeros(len(tri), dtype=np.int64)]
     next_id = len(sphere_pts)
-    for frame, circle, labels in zip(frames, circles, limb_labels, strict=True):
-        pieces = _limb_pieces(base_z, limb_length, limb_radius, labels, joint_depth, joint_width)
+    for frame, circle, labels, radius, z in zip(
+        frames, circles, limb_labels, radii, base_z, strict=True
+    ):
+        pieces = _limb_pieces(z, limb_length, radius, labels, joint_depth, joint_width)
         v, f, lab = _revolve(
             pieces, frame, np.zeros(3), edge, first_ring=circle, vertex_offset=next_id
         )
@@ -355,7 +358,7 @@ def body_with_limbs(
     edge_length: float | None = None,
     directions: np.ndarray | None = None,
     body_radius: float = 1.0,
-    limb_radius: float = 0.3,
+    limb_radius: float | Sequence[float] = 0.3,
     limb_length: float = 1.2,
 ) -> tuple[trimesh.Trimesh, np.ndarray]:
     """A sphere body with ``n_limbs`` capsule limbs attached at concave creases.
@@ -372,7 +375,8 @@ def body_with_limbs(
     directions : (n_limbs, 3) float, optional
         Limb axes; default a well-spread set.
     body_radius, limb_radius, limb_length : float
-        Limb length is measured from the body surface to the start of the cap.
+        Limb length is measured from the body surface to the start of the cap;
+        ``limb_radius`` may also give one radius per limb.
 
     Returns
     -------

@@ -11,6 +11,7 @@ from meshseg.config import config_from_data
 from meshseg.errors import ConfigError
 from meshseg.geometry import dual_graph
 from meshseg.metrics import rand_index_error
+from meshseg.thickness import shape_diameter
 
 from shapes import bead_chain, body_with_limbs, limbs_with_joints, t_shape
 
@@ -38,6 +39,17 @@ def test_automatic_k_finds_the_true_parts(name: str, build) -> None:
     assert rand_index_error(result.labels, truth) < 0.01
     notes = _merge_notes(result)
     assert notes["pieces"] >= result.k
+
+
+def test_limbs_of_differing_thickness_are_each_one_part() -> None:
+    mesh, truth = body_with_limbs(4, 4000, limb_radius=[0.15, 0.25, 0.35, 0.45])
+    # the limbs really are of four thicknesses, thinner than the body
+    sdf = shape_diameter(mesh)
+    medians = [float(np.median(sdf[truth == part])) for part in range(5)]
+    assert medians[1] < medians[2] < medians[3] < medians[4] < medians[0]
+    result = meshseg.segment(mesh)
+    assert result.k == 5
+    assert rand_index_error(result.labels, truth) < 0.01
 
 
 @pytest.mark.parametrize(
