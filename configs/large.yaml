@@ -1,22 +1,25 @@
-# Large meshes (hundreds of thousands to millions of faces) at full quality.
+# Large meshes (hundreds of thousands to millions of faces), when parts are too
+# small to survive simplification to a few thousand faces (fingers on a whole
+# body, thin handles).
 #
 # The dense path holds several faces x faces matrices (17k faces = 2.3 GB
 # each), so it runs on at most a few thousand faces. Here the working mesh is
-# larger and the embedding comes from Nystrom's landmark approximation, whose
-# memory grows as faces x landmarks; the boundaries are then refined on the
-# full mesh's own creases. See the README's "Large meshes" table for times and
-# scores against the default (simplify to 4000 + dense) path.
-# eta 0.02: a small eta lets only concave creases separate faces; it scored best on
-# the Princeton benchmark with K-means at the model's k (1-RI 0.141 vs 0.187 at the paper's 0.15)
+# 20000 faces and the embedding comes from Nystrom's landmark approximation,
+# whose memory grows as faces x landmarks. The over-segmentation is merged into
+# parts as in the default config, and the boundaries are refined on the full
+# mesh's own creases. The README's "Large meshes" section compares the paths.
 seed: 0
 stages:
-  # fast-simplification: ~2 s for 1M faces (pymeshlab is ~15x slower)
-  - simplify: {target_faces: 20000}
+  # fast-simplification; inputs above 200k faces in two steps (to 100k, then 20k)
+  - simplify: {target_faces: 20000, prestep: 5.0}
   # Nystrom: distances from 400 landmark faces only, eigenvectors extended to
-  # all faces; delta/eta/kernel as in the dense path's distance and affinity.
-  - embed: {method: nystrom, landmarks: 400, k: auto, delta: 0.03, eta: 0.02, kernel: laplace}
+  # all faces; 30 of them for the over-segmentation. delta/eta/kernel as in the
+  # default's distance and affinity stages.
+  - embed: {method: nystrom, landmarks: 400, k: 30, delta: 0.03, eta: 0.02, kernel: laplace}
   - seed
   - kmeans
+  # the default config's merge (chosen by cross-validation on the dense path)
+  - merge: {threshold: 4.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   # nearest-face labels on the full mesh, then a minimum cut in a band around
   # each boundary on the full mesh's angular distance (Katz & Tal's fuzzy cut)
   - project: {refine: mincut}
