@@ -1,27 +1,29 @@
 # Hierarchical segmentation of large meshes (hundreds of thousands of faces):
-# simplify at the top level and again within every big segment, with the
-# boundaries refined on the full mesh's creases at each level.
-# eta 0.02: a small eta lets only concave creases separate faces; it scored best on
-# the Princeton benchmark with K-means at the model's k (1-RI 0.141 vs 0.187 at the paper's 0.15)
+# the default pipeline at the top level, then every big part simplified again
+# and split with the merge stage, with the boundaries refined on the full
+# mesh's creases at each level (as configs/hierarchical.yaml, with the floors
+# of large meshes: parts under 2000 faces or 2% of the area are leaves).
 seed: 0
 stages:
-  - simplify: {target_faces: 4000}
+  - simplify: {target_faces: 4000, prestep: 5.0}
   - distance: {delta: 0.03, eta: 0.02}
   - affinity: {kernel: laplace}
-  - embed: {k: auto}
+  - embed: {k: 30}
   - seed
   - kmeans
+  - merge: {threshold: 4.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   - project: {refine: mincut}
   - recurse:
       max_depth: 3
-      min_faces: 2000       # large meshes: small segments are not worth splitting
+      min_faces: 2000       # large meshes: small parts are not worth splitting
       min_area: 0.02
-      min_contrast: 1.5
+      min_contrast: 0.0     # the merge stage's threshold decides
       stages:
-        - simplify: {target_faces: 3000}   # each segment re-simplified when large
+        - simplify: {target_faces: 3000, prestep: 5.0}   # each part re-simplified when large
         - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
-        - embed: {k: auto, k_min: 1, jump: 1.5}
+        - embed: {k: 10}
         - seed
         - kmeans
+        - merge: {threshold: 6.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
         - project: {refine: mincut}
