@@ -17,7 +17,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 import meshseg.stages.simplify as simplify_module
-from meshseg.errors import StageError
+from meshseg.errors import MeshsegError, StageError
 from meshseg.geometry import face_adjacency, face_centroids, face_components
 from meshseg.refine import prepare_refinement, refine_boundaries
 from meshseg.stages.project import PREPARED_NAMESPACE, ProjectStage, nearest_face_labels
@@ -117,8 +117,10 @@ def test_refinement_data_was_prepared_while_decimating(run: Run) -> None:
     if not simplify_module._can_fork_worker():
         pytest.skip("no fork here: the decimation cannot run beside other work")
     assert run.prepared_ahead
-    # and it changes nothing: refinement from scratch gives the same labels
-    again = refine_boundaries(run.mesh, run.coarse, 0.04, 0.15)
+    # and it changes nothing: the project stage's own refinement (its band width and
+    # eta) from scratch, without the prepared data, gives the same labels
+    stage = ProjectStage()
+    again = refine_boundaries(run.mesh, run.coarse, stage.band_width, stage.eta)
     assert np.array_equal(again, run.refined)
 
 
@@ -140,7 +142,7 @@ def test_forked_decimation_gives_the_in_process_result(
 def test_prepared_data_is_checked_against_the_mesh(run: Run) -> None:
     other = trimesh.Trimesh(run.mesh.vertices.copy(), run.mesh.faces.copy(), process=False)
     prepared = prepare_refinement(other)
-    with pytest.raises(Exception, match="another mesh"):
+    with pytest.raises(MeshsegError, match="another mesh"):
         refine_boundaries(run.mesh, run.coarse, 0.04, 0.15, prepared=prepared)
 
 
