@@ -1,33 +1,62 @@
 """The README's quality figures hold: the default config on the shared Princeton meshes.
 
-These run only with ``MESHSEG_DATA`` (see ``conftest.py``); the thresholds sit a little
-above the figures the README reports, so a real regression fails and platform noise does not.
+These run only with ``MESHSEG_DATA`` (see ``conftest.py``). The floors are read from the
+README's own table (the ``default`` row under "38 meshes of `psb/`"), so the figures there and
+the test cannot drift apart: a run may score at most :data:`SLACK` above them.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import meshseg
 import meshseg.benchmark as bm
 from meshseg.mesh_io import load_mesh
 
+README = Path(__file__).resolve().parents[1] / "README.md"
 
-def test_the_default_config_with_automatic_k_scores_as_the_readme_says(
-    shared_data: Path, tmp_path: Path
+#: How far above the README's figure a run may score before the test fails.
+SLACK = 0.01
+
+
+def readme_figures() -> dict[str, float]:
+    """The README's ``default`` row on the 38 meshes: automatic-k and model-k 1-RI."""
+    text = README.read_text()
+    table = text.split("| 38 meshes of `psb/` |", 1)[1]
+    row = re.search(r"^\| `default` \| ([0-9.]+) \| ([0-9.]+) \| ([0-9.]+) \|$", table, re.M)
+    assert row, "README lost the default row of its 38-mesh table"
+    return {
+        "auto": float(row.group(1)),
+        "segments": float(row.group(2)),
+        "model": float(row.group(3)),
+    }
+
+
+def test_the_readme_table_is_read() -> None:
+    figures = readme_figures()
+    assert 0 < figures["auto"] < 0.5 and 0 < figures["model"] < 0.5 and figures["segments"] > 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["auto", "model"])
+def test_the_default_config_scores_as_the_readme_says(
+    shared_data: Path, tmp_path: Path, mode: str
 ) -> None:
-    result = bm.run_benchmark(
-        shared_data / "psb", "default", tmp_path / "out", k_from="auto", jobs=2
-    )
+    figures = readme_figures()
+    result = bm.run_benchmark(shared_data / "psb", "default", tmp_path, k_from=mode, jobs=2)
     overall = result.summary["overall"]
     assert result.succeeded == len(result.rows) == 38
-    # README: 1-RI 0.109 with 8.3 segments where people draw 7.6 (paper's method: 0.29, 3.2)
-    assert overall["meshseg"]["RI"] < 0.12
-    assert abs(overall["segments"] / overall["human_segments"] - 1) <= 0.25
+    assert overall["meshseg"]["RI"] <= figures[mode] + SLACK
     worst = max(g["meshseg"]["RI"] for g in result.summary["categories"].values())
     assert worst < 0.35
+    if mode == "auto":
+        # within 25 % of the humans' count, and near the README's
+        assert abs(overall["segments"] / overall["human_segments"] - 1) <= 0.25
+        assert abs(overall["segments"] - figures["segments"]) <= 1.0
 
 
 def test_the_cow_comes_apart_into_its_parts(shared_data: Path) -> None:
