@@ -8,6 +8,9 @@ kmeans through meshseg's own pipeline and prints, side by side:
 - the paper's Table 1 (affinity, eigen, clustering, total; 2.8 GHz Xeon, 2004),
 - the ratio paper / ours.
 
+Each row names both face counts, the paper's and that of our mesh (the synthetic
+shape is built within a few per cent of it; ``--mesh`` simplifies to it).
+
     .venv/bin/python bench/bench_table1.py
     .venv/bin/python bench/bench_table1.py --mesh $MESHSEG_DATA/meshes/horse.off
 """
@@ -59,7 +62,8 @@ def main() -> None:
     source = load_mesh(args.mesh) if args.mesh else None
     print(f"load average before: {os.getloadavg()[0]:.2f}; best of {args.repeat} runs")
     header = (
-        f"{'faces':>6} | {'dist':>6} {'affin':>6} {'eigen':>6} {'seed+km':>7} {'total':>6} | "
+        f"{'paper':>6} {'ours':>6} | "
+        f"{'dist':>6} {'affin':>6} {'eigen':>6} {'seed+km':>7} {'total':>6} | "
         f"{'paper aff':>9} {'eigen':>6} {'clust':>6} {'total':>6} | {'aff x':>6} {'eig x':>6} "
         f"{'clu x':>6} {'total x':>7}"
     )
@@ -76,7 +80,8 @@ def main() -> None:
         clu = s["seed"] + s["kmeans"]
         tot = aff + eig + clu
         print(
-            f"{len(mesh.faces):>6} | {s['distance']:6.3f} {s['affinity']:6.3f} {eig:6.3f} "
+            f"{faces:>6} {len(mesh.faces):>6} | "
+            f"{s['distance']:6.3f} {s['affinity']:6.3f} {eig:6.3f} "
             f"{clu:7.3f} {tot:6.3f} | {p_aff:9.2f} {p_eig:6.2f} {p_clu:6.2f} {p_tot:6.2f} | "
             f"{p_aff / aff:6.1f} {p_eig / eig:6.1f} {p_clu / max(clu, 1e-4):6.1f} "
             f"{p_tot / tot:7.1f}"

@@ -564,6 +564,8 @@ def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
         for key, value in ref["one_segment_baseline_mean"].items():
             assert abs(row[f"one_segment_{key}"] - value) < 1e-3, key
         assert row["RI"] < row["one_segment_RI"]
+        # near the humans' own agreement (README: 0.068 and 0.014 against 0.073 and 0.011)
+        assert row["RI"] < row["human_RI"] + 0.03
     assert (tmp_path / "contact_sheet.png").stat().st_size > 10_000
     md = (tmp_path / "summary.md").read_text()
     assert "| Human | 1 |" in md and "| Ant | 1 |" in md

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from meshseg.api import EXAMPLE_MESH
 from meshseg.cli import main
+from meshseg.mesh_io import load_mesh
 from meshseg.metrics import score_many
 from meshseg.segfile import read_seg, write_seg
 
@@ -78,7 +80,13 @@ def test_example_mesh_segments(capsys, tmp_path: Path) -> None:
     code, _, _ = run(capsys, "segment", "--example", "-o", str(tmp_path), "-q")
     assert code == 0
     report = json.loads((tmp_path / "example.json").read_text())
-    assert report["k"] >= 2
+    # the shipped example is a body with four limbs, each pinched at a joint: 9 parts
+    # (the README's picture), each of them a real part and not a speck
+    assert report["k"] == 9
+    labels = read_seg(tmp_path / "example.seg")
+    mesh = load_mesh(EXAMPLE_MESH)
+    shares = np.bincount(labels, mesh.area_faces) / mesh.area
+    assert shares.min() > 0.03 and shares.max() > 0.2
 
 
 @pytest.mark.parametrize(
@@ -157,7 +165,19 @@ def test_render_command(capsys, mesh_file: Path, tmp_path: Path) -> None:
     png = tmp_path / "pic.png"
     truth = mesh_file.parent / "truth.seg"
     code, _, _ = run(capsys, "render", str(mesh_file), str(truth), "-o", str(png), "--view", "iso")
-    assert code == 0 and png.stat().st_size > 1000
+    assert code == 0
+    from PIL import Image
+
+    image = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    height, width, _ = image.shape
+    assert width == height  # one view
+    drawn = (image < 250).any(axis=2)
+    assert 0.05 < drawn.mean() < 0.95  # the mesh fills the view, with a margin
+    # each of the three true parts shows in its own color: the drawn pixels' dominant
+    # channels fall into at least three groups
+    dominant = np.argmax(image[drawn], axis=1) * 3 + np.argmin(image[drawn], axis=1)
+    counts = np.bincount(dominant, minlength=9)
+    assert (counts > 0.02 * drawn.sum()).sum() >= 3
 
 
 def test_outputs_get_normal_permissions(capsys, tmp_path: Path) -> None:
