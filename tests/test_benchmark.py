@@ -539,6 +539,7 @@ def test_cli_errors(data: Path, tmp_path: Path, capsys) -> None:
 # --------------------------------------------------------------------------- real data
 
 
+@pytest.mark.slow
 def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
     psb = shared_data / "psb"
     result = bm.run_benchmark(psb, "default", tmp_path, ids=[1, 81], jobs=2, render=True)

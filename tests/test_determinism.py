@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import trimesh
 
 import meshseg
@@ -36,6 +37,7 @@ def _cli(mesh: Path, out: Path, *extra: str) -> None:
     )
 
 
+@pytest.mark.slow
 def test_two_cli_runs_write_identical_files(tmp_path: Path) -> None:
     mesh, _ = body_with_limbs(4, 6000)  # simplified, merged, projected and refined
     path = tmp_path / "limbs.ply"

@@ -204,6 +204,7 @@ def test_unknown_backend_is_an_error(mesh20k: trimesh.Trimesh) -> None:
         simplify_mesh(mesh20k, 1000, backend="open3d")
 
 
+@pytest.mark.slow
 def test_real_meshes_keep_their_components(shared_data: Path) -> None:
     horse = trimesh.load(shared_data / "meshes" / "horse.ply")
     # agg=7 leaves fins on the horse; cleaning must cancel them
