@@ -11,6 +11,11 @@ without the boundary refinement of ``project``). That makes the threshold
 sweep free: automatic k at threshold t is the level where the first merge
 more salient than t would happen.
 
+The default grid is the neighbourhood of the shipped choice (18 combinations,
+about 12 minutes on 2 cores); the wider exploration behind it (over-segmentation
+sizes 16-40, size factors, thickness inside the distance) is summarized in the
+README.
+
 Folds (the issue's protocol): fold A holds the 4 lowest ids of each
 category, fold B the 4 highest. For each direction the (parameters,
 threshold) with the lowest mean 1-RI on the training fold, among those whose
@@ -45,11 +50,11 @@ from meshseg.stages.simplify import simplify_mesh
 from meshseg.thickness import shape_diameter
 
 #: Over-segmentation sizes, merge parameters and thresholds searched.
-GRID_K = (20, 30)
+GRID_K = (30,)
 GRID = {
-    "thickness_weight": (2.0, 4.0),
-    "cut_weight": (0.0, 1.0, 2.0, 3.0),
-    "size_area": (0.0, 0.05),
+    "thickness_weight": (2.0, 4.0, 6.0),
+    "cut_weight": (1.0, 2.0, 3.0),
+    "size_area": (0.05,),
     "min_area": (0.005, 0.01),
 }
 QUICK_K = (30,)
