@@ -27,14 +27,14 @@ stages:
   - kmeans
   # Merge adjacent pieces, least salient boundary first: salience is the
   # boundary's concavity over the mesh's mean, plus the log thickness ratio
-  # of the two pieces (x4), plus how much the smaller piece hangs on a short
-  # cut (x2), lowered for pieces under 5% of the area. Merging stops at the
+  # of the two pieces (x6), plus how much the smaller piece hangs on a short
+  # cut (x3), lowered for pieces under 5% of the area. Merging stops at the
   # first boundary more salient than 4 (k: auto); `--k N` merges to N parts.
   - merge:
       k: auto
       threshold: 4.0
-      thickness: 4.0
-      cut: 2.0
+      thickness: 6.0
+      cut: 3.0
       size_area: 0.05
       size_power: 0.5
       min_area: 0.005

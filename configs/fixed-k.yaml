@@ -12,5 +12,5 @@ stages:
   - embed: {k: 30}                       # over-segmentation
   - seed
   - kmeans
-  - merge: {k: 6, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
+  - merge: {k: 6, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   - project

@@ -11,7 +11,7 @@ stages:
   - embed: {k: 30}
   - seed
   - kmeans
-  - merge: {threshold: 4.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
+  - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   - project: {refine: mincut}
   - recurse:
       max_depth: 3
@@ -25,5 +25,5 @@ stages:
         - embed: {k: 10}
         - seed
         - kmeans
-        - merge: {threshold: 6.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
+        - merge: {threshold: 6.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
         - project: {refine: mincut}

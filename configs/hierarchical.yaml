@@ -12,7 +12,7 @@ stages:
   - embed: {k: 30}
   - seed
   - kmeans
-  - merge: {threshold: 4.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
+  - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   - project
   - recurse:
       max_depth: 3          # level 1 = the parts above, levels 2-3 = parts within parts
@@ -29,5 +29,5 @@ stages:
         # within a part every piece is measured against that part (its mean
         # concavity, its area), so the bar is higher than at the top level:
         # threshold 6, and pieces under 5% of the part merge away first
-        - merge: {threshold: 6.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
+        - merge: {threshold: 6.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
         - project

@@ -19,7 +19,7 @@ stages:
   - seed
   - kmeans
   # the default config's merge (chosen by cross-validation on the dense path)
-  - merge: {threshold: 4.0, thickness: 4.0, cut: 2.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
+  - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   # nearest-face labels on the full mesh, then a minimum cut in a band around
   # each boundary on the full mesh's angular distance (Katz & Tal's fuzzy cut)
   - project: {refine: mincut}

@@ -39,21 +39,21 @@ class MergeStage(Stage):
         ),
         "threshold": Param(
             float,
-            5.0,
+            4.0,
             "automatic k: merging stops before removing a boundary this salient (boundary "
             "concavity over the mesh's mean, plus the weighted log thickness ratio)",
             low=0.0,
         ),
         "thickness": Param(
             float,
-            2.0,
+            6.0,
             "weight of the two pieces' log thickness ratio (shape diameter) in the salience; "
             "0 leaves thickness out (and casts no rays)",
             low=0.0,
         ),
         "cut": Param(
             float,
-            2.0,
+            3.0,
             "weight of log(sqrt(smaller piece's area) / boundary length): parts that hang on "
             "a short cut (limbs) stay apart, slabs cut across a body merge",
             low=0.0,
@@ -69,7 +69,7 @@ class MergeStage(Stage):
         "size_power": Param(float, 0.5, "exponent of that scaling", low=0.0),
         "min_area": Param(
             float,
-            0.01,
+            0.005,
             "pieces under this fraction of the surface area are merged first, whatever "
             "their boundary",
             low=0.0,
