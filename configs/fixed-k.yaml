@@ -2,8 +2,8 @@
 # `meshseg segment MESH --k 6` (which sets merge.k in any merging config).
 # The over-segmentation is merged down to exactly k parts, least salient
 # boundary first; on the Princeton benchmark with each mesh's most common
-# human count this scores 1-RI 0.109, against 0.136 for the paper's K-means
-# at that k (`-c paper --k N`).
+# human count this scores 1-RI 0.109, against 0.195 for the paper's method at
+# that k (`-c paper --k N`) and 0.134 for its K-means with eta 0.02.
 seed: 0
 stages:
   - simplify: {target_faces: 4000, prestep: 5.0}    # two-step decimation above 200k faces
