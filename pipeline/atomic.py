@@ -14,6 +14,8 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO
 
+from .errors import MeshsegError
+
 
 def _file_mode() -> int:
     mask = os.umask(0)
@@ -50,6 +52,41 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def check_output_dir(folder: str | os.PathLike[str], option: str = "-o") -> Path:
+    """Check, before any work, that outputs can be written into ``folder``.
+
+    The folder may not exist yet (it is made when the outputs are written),
+    but no part of its path may be a file, and the nearest folder that exists
+    must take a new file: one is created and removed again to find out.
+
+    Raises
+    ------
+    MeshsegError
+        Naming the folder, the part of the path in the way, and what to do.
+    """
+    target = Path(folder)
+    existing = target
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        where = "is a file" if existing == target else f"has a file in its path: {existing}"
+        raise MeshsegError(
+            f"cannot write outputs to {str(target)!r}: it {where}; give a folder with {option}"
+        )
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".meshseg-probe.", dir=existing)
+    except OSError as exc:
+        raise MeshsegError(
+            f"cannot write outputs to {str(target)!r}: {existing} does not take new files "
+            f"({exc.strerror}); give a writable folder with {option}"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+    return target
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from .api import k_override, resolve_config
-from .atomic import write_files_atomic
+from .atomic import check_output_dir, write_files_atomic
 from .cli_options import add_override_options
 from .config import PipelineSpec
 from .errors import MeshsegError
@@ -1269,9 +1269,7 @@ def run_benchmark(
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise MeshsegError(f"--jobs: {jobs!r}; give a number of processes of at least 1")
     dataset = scan_dataset(data_dir, ids)
-    outdir = Path(outdir)
-    if outdir.exists() and not outdir.is_dir():
-        raise MeshsegError(f"output folder {str(outdir)!r} is a file; give a folder with -o")
+    outdir = check_output_dir(outdir)
 
     base = [*overrides, *([] if seed is None else [f"seed={int(seed)}"])]
     spec = resolve_config(config, base)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
-from .atomic import write_files_atomic
+from .atomic import check_output_dir, write_files_atomic
 from .benchmark import add_benchmark_parser
 from .cli_options import add_override_options
 from .errors import MeshsegError, PluginError
@@ -88,12 +88,10 @@ def cmd_segment(args: argparse.Namespace) -> int:
         raise MeshsegError("give a MESH file to segment, or --example for the shipped mesh")
     mesh_path = EXAMPLE_MESH if args.example else Path(args.mesh)
     spec = resolve_config(args.config, _overrides(args))
+    outdir = check_output_dir(Path(args.outdir) if args.outdir else mesh_path.parent)
     start = time.perf_counter()
     mesh = load_mesh(mesh_path)
     read_seconds = time.perf_counter() - start
-    outdir = Path(args.outdir) if args.outdir else mesh_path.parent
-    if outdir.exists() and not outdir.is_dir():
-        raise MeshsegError(f"output folder {str(outdir)!r} is a file; give a folder with -o")
     if not args.quiet:
         sys.stderr.write(f"meshseg: {mesh_path.name}: {len(mesh.faces)} faces\n")
     pipeline = Pipeline.from_spec(spec)

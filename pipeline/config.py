@@ -532,10 +532,24 @@ def load_config(
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(
             [ConfigProblem(str(path), None, "", f"cannot read config: {exc.strerror}")]
+        ) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            [
+                ConfigProblem(
+                    str(path),
+                    line,
+                    "",
+                    f"the config is not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8",
+                )
+            ]
         ) from None
     data, marks = load_yaml(text, str(path))
     return config_from_data(data, marks, str(path), overrides, registry, path.parent)

@@ -191,3 +191,35 @@ def test_outputs_get_normal_permissions(capsys, tmp_path: Path) -> None:
     for path in tmp_path.iterdir():
         assert path.stat().st_mode & 0o777 == 0o644, path.name
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_an_output_folder_under_a_file_stops_before_any_work(capsys, tmp_path: Path) -> None:
+    notes = tmp_path / "notes.txt"
+    notes.write_text("keep me")
+    code, _, err = run(capsys, "segment", "--example", "-o", str(notes / "out"))
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"has a file in its path: {notes}" in err and "give a folder with -o" in err
+    assert "segments in" not in err  # it stopped before segmenting
+    assert notes.read_text() == "keep me"
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (Linux)")
+def test_an_output_folder_that_takes_no_files_is_refused_up_front(capsys) -> None:
+    # /proc takes no new files, not even from root
+    code, _, err = run(capsys, "segment", "--example", "-o", "/proc/meshseg-out")
+    assert code == 2 and "Traceback" not in err
+    assert "does not take new files" in err and "give a writable folder with -o" in err
+
+
+def test_a_config_that_is_not_utf8_gets_one_line(capsys, tmp_path: Path) -> None:
+    config = tmp_path / "latin1.yaml"
+    config.write_bytes("seed: 0\n# r\xe9glages\nstages: [distance]\n".encode("latin-1"))
+    code, _, err = run(capsys, "validate", str(config))
+    assert code == 2 and "Traceback" not in err
+    assert f"{config}:2:" in err and "not UTF-8 text (byte 0xe9)" in err
+    # a UTF-8 byte order mark is fine
+    bom = tmp_path / "bom.yaml"
+    bom.write_bytes(b"\xef\xbb\xbfseed: 0\nstages: [distance, affinity, embed, seed, kmeans]\n")
+    code, _, err = run(capsys, "validate", str(bom))
+    assert code == 0, err
