@@ -155,10 +155,52 @@ def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
     try:
         mesh = _read_mesh(path)
     except Exception as exc:  # any reader failure means a bad file
-        raise MeshError(f"cannot read {path} as a mesh: {type(exc).__name__}: {exc}") from None
+        mesh = _read_off_polygons(path) if path.suffix.lower() == ".off" else None
+        if mesh is None:
+            raise MeshError(f"cannot read {path} as a mesh: {type(exc).__name__}: {exc}") from None
     if not isinstance(mesh, trimesh.Trimesh):
         raise MeshError(f"{path}: the file holds no triangle mesh")
     return validate_mesh(mesh, str(path))
+
+
+def _read_off_polygons(path: Path) -> trimesh.Trimesh | None:
+    """Read an OFF file whose faces may be polygons, fan-triangulating each, or None.
+
+    trimesh's OFF reader fails on faces of mixed sizes; here a face of ``m``
+    vertices becomes ``m - 2`` triangles ``(v0, v_i, v_i+1)`` in file order,
+    so the labels refer to those triangles. Returns None when the file is not
+    plain ASCII OFF as described, so the caller reports the first error.
+    """
+    try:
+        lines = [
+            line.split("#", 1)[0].split()
+            for line in path.read_text(encoding="ascii", errors="strict").splitlines()
+        ]
+    except (OSError, UnicodeDecodeError):
+        return None
+    rows = [row for row in lines if row]
+    if not rows or rows[0][0] != "OFF":
+        return None
+    head = rows[0][1:] or (rows[1] if len(rows) > 1 else [])
+    body = rows[1:] if rows[0][1:] else rows[2:]
+    try:
+        n_vertices, n_faces = int(head[0]), int(head[1])
+        vertices = np.array([[float(x) for x in row[:3]] for row in body[:n_vertices]])
+        triangles = []
+        for row in body[n_vertices : n_vertices + n_faces]:
+            size = int(row[0])
+            ids = [int(x) for x in row[1 : 1 + size]]
+            if size < 3 or len(ids) != size:
+                return None
+            triangles.extend((ids[0], ids[i], ids[i + 1]) for i in range(1, size - 1))
+    except (ValueError, IndexError):
+        return None
+    if len(vertices) != n_vertices or not triangles:
+        return None
+    faces = np.asarray(triangles, dtype=np.int64)
+    if faces.min() < 0 or faces.max() >= n_vertices:
+        return None
+    return trimesh.Trimesh(vertices, faces, process=False)
 
 
 def _read_mesh(path: Path) -> trimesh.Geometry:

@@ -112,3 +112,24 @@ def test_every_advertised_format_loads_and_segments(tmp_path: Path, suffix: str,
     assert result.k == 5
     # STL stores no shared vertices; every format must give back the same surface
     assert np.isclose(loaded.area, mesh.area)
+
+
+def test_off_polygons_of_any_size_are_triangulated(tmp_path: Path) -> None:
+    # a closed pentagonal prism: two pentagons and five quads, no triangle at all
+    angles = np.linspace(0, 2 * np.pi, 6)[:-1]
+    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    vertices = np.vstack([np.c_[ring, np.zeros(5)], np.c_[ring, np.ones(5)]])
+    polygons = [[4, 3, 2, 1, 0], [5, 6, 7, 8, 9]]
+    polygons += [[i, (i + 1) % 5, (i + 1) % 5 + 5, i + 5] for i in range(5)]
+    lines = ["OFF", f"{len(vertices)} {len(polygons)} 0"]
+    lines += [" ".join(f"{x:.6f}" for x in v) for v in vertices]
+    lines += [" ".join(map(str, [len(p), *p])) for p in polygons]
+    path = tmp_path / "prism.off"
+    path.write_text("\n".join(lines) + "\n")
+    mesh = load_mesh(path)
+    assert len(mesh.faces) == 2 * 3 + 5 * 2  # an m-gon becomes m - 2 triangles
+    pentagon = 5 / 2 * np.sin(2 * np.pi / 5)
+    assert np.isclose(mesh.area, 2 * pentagon + 5 * np.linalg.norm(ring[1] - ring[0]))
+    assert mesh.is_watertight
+    result = meshseg.segment(path)
+    assert result.labels.shape == (16,)
