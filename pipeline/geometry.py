@@ -315,14 +315,12 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     )
 
 
-def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
-    """Connected component of every face over the dual graph, shape (n,) int64.
+def pair_components(n: int, pairs: np.ndarray) -> np.ndarray:
+    """Connected component of each of ``n`` faces joined by ``pairs`` (m, 2), shape (n,) int64.
 
     Components are numbered by their smallest face index, so the numbering
-    does not depend on anything but the mesh.
+    depends on nothing but the faces and pairs.
     """
-    n = len(mesh.faces)
-    pairs, _ = face_adjacency(mesh.faces)
     graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, raw = csgraph.connected_components(graph, directed=False)
     # renumber by first appearance so component 0 holds face 0
@@ -330,3 +328,13 @@ def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))
     return rank[raw]
+
+
+def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Connected component of every face over the dual graph, shape (n,) int64.
+
+    Components are numbered by their smallest face index, so the numbering
+    does not depend on anything but the mesh.
+    """
+    pairs, _ = face_adjacency(mesh.faces)
+    return pair_components(len(mesh.faces), pairs)

@@ -37,11 +37,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
 
 from .errors import StageError
-from .geometry import DualGraph
+from .geometry import DualGraph, pair_components
 
 #: Score recorded for the forced merge of a piece under ``min_area``.
 FORCED = -np.inf
@@ -130,14 +128,8 @@ def connected_pieces(pairs: np.ndarray, labels: np.ndarray) -> np.ndarray:
     (n,) int64
         Piece of every face, ``0 .. p-1``, numbered by their smallest face.
     """
-    n = len(labels)
     same = labels[pairs[:, 0]] == labels[pairs[:, 1]]
-    kept = pairs[same]
-    graph = sp.coo_matrix((np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(n, n))
-    _, pieces = csgraph.connected_components(graph, directed=False)
-    _, first = np.unique(pieces, return_index=True)
-    order = np.argsort(np.argsort(first))
-    return order[pieces].astype(np.int64)
+    return pair_components(len(labels), pairs[same])
 
 
 def concavity(graph: DualGraph) -> np.ndarray:
@@ -239,8 +231,7 @@ def merge_tree(
                 score *= (share / size_area) ** size_power
         return score
 
-    alive = [i for i in range(m) if neighbours[i]]
-    alive_set = set(alive)
+    alive_set = {i for i in range(m) if neighbours[i]}
     merges: list[tuple[int, int]] = []
     scores: list[float] = []
     floor = min_area * total

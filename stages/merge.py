@@ -1,7 +1,7 @@
 """Merge stage: over-segment, then merge pieces along concave creases and thickness changes.
 
 Runs after ``kmeans`` on the working mesh. ``embed`` clusters into more
-segments than anyone would draw (``embed: {k: 20}``); this stage merges the
+segments than anyone would draw (``embed: {k: 30}``); this stage merges the
 adjacent pair with the least salient boundary (:mod:`meshseg.parts`) until
 ``k`` parts remain, or, with ``k: auto``, until the next merge would remove
 a boundary more salient than ``threshold``: a real crease, or a change of
@@ -40,8 +40,9 @@ class MergeStage(Stage):
         "threshold": Param(
             float,
             4.0,
-            "automatic k: merging stops before removing a boundary this salient (boundary "
-            "concavity over the mesh's mean, plus the weighted log thickness ratio)",
+            "automatic k: merging stops before removing a boundary this salient (see "
+            "meshseg.parts: concavity over the mesh's mean, thickness ratio and cut terms, "
+            "scaled down for small pieces)",
             low=0.0,
         ),
         "thickness": Param(
