@@ -1,20 +1,70 @@
-"""Atomic file output: write to a temporary file beside the target, then rename.
+"""Atomic file output: stage to temporary files beside the targets, then rename.
 
 A reader never sees a half-written file, and a failure leaves the previous
 file (if any) untouched. Files get the usual permissions (0666 less the
 umask), not the private 0600 of a bare temporary file.
+
+Sets of outputs (:func:`write_output_set`) go further: every file of the set
+is staged first; then, holding a lock on the folder and with SIGINT and
+SIGTERM held back, the previous set's manifest is removed, the files are
+renamed into place, files of the previous set that the new one lacks are
+removed, and the new manifest is renamed into place last. The manifest names
+every file of its set with its size and SHA-256, so a folder holds either the
+complete set its manifest describes, or (only after the process was killed
+with SIGKILL or the machine stopped during the rename phase) no manifest.
+
+A full disk (``ENOSPC``, ``EDQUOT``) or a file-size limit (``EFBIG``) while
+staging is a :class:`~meshseg.errors.MeshsegError` naming the file; the
+temporary files are removed and the previous outputs are left as they were.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import glob
+import hashlib
+import json
+import logging
 import os
+import signal
 import tempfile
-from collections.abc import Iterator, Mapping
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator, Mapping
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from .errors import MeshsegError
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: commits are not serialized between processes
+    fcntl = None  # type: ignore[assignment]
+
+log = logging.getLogger(__name__)
+
+#: errno values that mean "no room for this file": reported as such, with advice
+DISK_FULL = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
+#: the signals held back while files are renamed into place
+DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: temporary files of a dead process older than this (seconds) are removed by the next commit
+STALE_TEMP_SECONDS = 600.0
+
+# Files renamed into place since reset_committed(): what an interrupted command did write.
+_COMMITTED: list[Path] = []
+
+
+def committed_files() -> list[Path]:
+    """Files this process renamed into place since :func:`reset_committed`, in order."""
+    return list(_COMMITTED)
+
+
+def reset_committed() -> None:
+    """Forget the files recorded by :func:`committed_files` (the command line does, per command)."""
+    _COMMITTED.clear()
 
 
 def _file_mode() -> int:
@@ -24,13 +74,128 @@ def _file_mode() -> int:
 
 
 def _temp_beside(target: Path) -> tuple[int, str]:
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    """A new temporary file ``.<name>.<pid>.<random>.tmp`` in the target's folder."""
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=target.parent
+    )
     os.fchmod(fd, _file_mode())
     return fd, tmp
 
 
+def _write_error(target: Path, exc: OSError, option: str) -> MeshsegError:
+    """The one-line error for a file that could not be written."""
+    if exc.errno in DISK_FULL:
+        why = {
+            errno.ENOSPC: "the disk is full",
+            errno.EFBIG: "the file is larger than this system allows (file size limit)",
+        }.get(exc.errno, "the disk quota is used up")
+        advice = f"free some space or choose another folder with {option}"
+    else:
+        why = exc.strerror or str(exc)
+        advice = f"check the folder or choose another with {option}"
+    return MeshsegError(
+        f"cannot write {target}: {why}; {advice} (nothing was changed: previous outputs are intact)"
+    )
+
+
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
+def deferred_signals(signals: tuple[int, ...] = DEFERRED_SIGNALS) -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back for the duration of the block; deliver them after it.
+
+    In the main thread the handlers are replaced by ones that only take note,
+    and the signals are blocked for this thread (``pthread_sigmask``); a
+    signal that arrived is then handed to the previous handler when the block
+    ends (so Ctrl-C raises :class:`KeyboardInterrupt` right after it, and a
+    default action such as termination happens then). In other threads, where
+    Python runs no signal handlers anyway, the signals are only blocked.
+    """
+    in_main = threading.current_thread() is threading.main_thread()
+    arrived: list[int] = []
+    previous: dict[int, Any] = {}
+    if in_main:
+        for signum in signals:
+            handler = signal.getsignal(signum)
+            if handler is None:  # set outside Python: cannot be restored, leave it
+                continue
+            previous[signum] = signal.signal(signum, lambda s, f: arrived.append(s))
+    blocked = hasattr(signal, "pthread_sigmask")
+    if blocked:
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)  # pending ones are noted now
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if arrived:
+            signum = signal.SIGTERM if signal.SIGTERM in arrived else arrived[0]
+            handler = previous.get(signum)
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def _folder_lock(folder: Path) -> Iterator[int | None]:
+    """Hold an exclusive ``flock`` on ``folder`` (one commit at a time in it); yield its fd.
+
+    The folder itself is locked, so no lock file is left among the user's
+    files; where a folder cannot be locked (some network file systems) a
+    hidden ``.meshseg.lock`` file in it is locked instead.
+    """
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        fd = None
+    extra = None
+    try:
+        if fcntl is not None and fd is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:
+                extra = os.open(folder / ".meshseg.lock", os.O_RDWR | os.O_CREAT, _file_mode())
+                fcntl.flock(extra, fcntl.LOCK_EX)
+        yield fd
+    finally:
+        for handle in (extra, fd):
+            if handle is not None:
+                os.close(handle)  # releases the lock
+
+
+def _stage(target: Path, data: bytes, staged: list[tuple[str, Path]], option: str) -> None:
+    """Write ``data`` to a new temporary file beside ``target``; append (tmp, target)."""
+    try:
+        fd, tmp = _temp_beside(target)
+    except OSError as exc:
+        raise _write_error(target, exc, option) from None
+    staged.append((tmp, target))
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+    except OSError as exc:
+        raise _write_error(target, exc, option) from None
+
+
+def _discard(staged: list[tuple[str, Path]]) -> None:
+    """Remove the temporary files that were not renamed (safe from a second Ctrl-C)."""
+    with deferred_signals():
+        for tmp, _ in staged:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+
+
+def _fsync_dir(fd: int | None) -> None:
+    if fd is not None:
+        with contextlib.suppress(OSError):
+            os.fsync(fd)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "w", option: str = "-o") -> Iterator[IO]:
     """Open a temporary file next to ``path``; rename it onto ``path`` on success.
 
     Parameters
@@ -39,18 +204,33 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]:
         Final destination. Its directory must exist.
     mode : {"w", "wb"}
         Text or binary mode.
+    option : str
+        The option that chose the destination, for the advice in errors.
+
+    Raises
+    ------
+    MeshsegError
+        The file could not be written (a full disk, a size limit, no
+        permission); the temporary file is removed and ``path`` is untouched.
     """
     target = Path(path)
-    fd, tmp = _temp_beside(target)
     try:
-        with os.fdopen(fd, mode) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, target)
+        fd, tmp = _temp_beside(target)
+    except OSError as exc:
+        raise _write_error(target, exc, option) from None
+    try:
+        try:
+            with os.fdopen(fd, mode) as handle:
+                yield handle
+                handle.flush()
+                os.fsync(handle.fileno())
+        except OSError as exc:
+            raise _write_error(target, exc, option) from None
+        with deferred_signals():
+            os.replace(tmp, target)
+            _COMMITTED.append(target)
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        _discard([(tmp, target)])
         raise
 
 
@@ -101,33 +281,284 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
         handle.write(data)
 
 
-def write_files_atomic(files: Mapping[Path, bytes | str]) -> list[Path]:
+def _as_bytes(content: bytes | str) -> bytes:
+    return content.encode() if isinstance(content, str) else bytes(content)
+
+
+def _make_dirs(folder: Path, option: str) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _write_error(folder, exc, option) from None
+
+
+def write_files_atomic(files: Mapping[Path, bytes | str], option: str = "-o") -> list[Path]:
     """Write several files so that either all appear complete or none changes.
 
     Every file is first written to a temporary name in its directory; the
-    renames happen only after all writes succeeded.
+    renames happen only after all writes succeeded, with SIGINT and SIGTERM
+    held back until the last one is done.
+
+    Parameters
+    ----------
+    files : mapping of Path to bytes or str
+        Destinations and contents (str is written as UTF-8).
+    option : str
+        The option that chose the destinations, for the advice in errors.
 
     Returns
     -------
     list of Path
         The files written, in the order given.
+
+    Raises
+    ------
+    MeshsegError
+        A file could not be written (a full disk, a size limit, no
+        permission): no destination was changed and no temporary file is left.
     """
     staged: list[tuple[str, Path]] = []
     try:
         for target, content in files.items():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            data = content.encode() if isinstance(content, str) else content
-            fd, tmp = _temp_beside(target)
-            staged.append((tmp, target))
-            with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
-                handle.flush()
-                os.fsync(handle.fileno())
-        for tmp, target in staged:
-            os.replace(tmp, target)
+            target = Path(target)
+            _make_dirs(target.parent, option)
+            _stage(target, _as_bytes(content), staged, option)
+        with deferred_signals():
+            for tmp, target in staged:
+                os.replace(tmp, target)
+                _COMMITTED.append(target)
     except BaseException:
-        for tmp, _ in staged:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
+        _discard(staged)
         raise
     return [target for _, target in staged]
+
+
+# ---------------------------------------------------------------------------
+# Sets of outputs with a manifest
+
+
+def _plain_name(name: str) -> bool:
+    return bool(name) and name not in (".", "..") and "/" not in name and os.sep not in name
+
+
+def _default_manifest(outputs: Mapping[str, Any]) -> str:
+    return json.dumps({"outputs": outputs}, indent=2) + "\n"
+
+
+def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The ``outputs`` record of a manifest written by :func:`write_output_set`, or None.
+
+    None when the file is missing, is not JSON, or holds no well-formed
+    ``outputs`` record (``run_id`` and ``files``, each file a plain ``name``
+    with ``bytes`` and ``sha256``): such a file is not treated as a manifest.
+    """
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    outputs = data.get("outputs") if isinstance(data, dict) else None
+    if not isinstance(outputs, dict) or not isinstance(outputs.get("files"), list):
+        return None
+    for entry in outputs["files"]:
+        if not (
+            isinstance(entry, dict)
+            and isinstance(entry.get("name"), str)
+            and _plain_name(entry["name"])
+            and isinstance(entry.get("bytes"), int)
+            and isinstance(entry.get("sha256"), str)
+        ):
+            return None
+    return outputs
+
+
+def _sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def check_output_set(folder: str | os.PathLike[str], manifest_name: str) -> list[str]:
+    """Check a folder's set of outputs against its manifest; return the problems (none: complete).
+
+    Parameters
+    ----------
+    folder : path-like
+    manifest_name : str
+        File name of the manifest in ``folder`` (for ``meshseg segment``:
+        ``<stem>.json``).
+    """
+    folder = Path(folder)
+    outputs = read_manifest(folder / manifest_name)
+    if outputs is None:
+        return [f"{folder / manifest_name}: missing or not a manifest"]
+    problems = []
+    for entry in outputs["files"]:
+        path = folder / entry["name"]
+        if not path.is_file():
+            problems.append(f"{path}: missing")
+        elif path.stat().st_size != entry["bytes"] or _sha256_file(path) != entry["sha256"]:
+            problems.append(f"{path}: not the file of run {outputs.get('run_id')}")
+    return problems
+
+
+def _matches(path: Path, entry: Mapping[str, Any]) -> bool:
+    """Whether ``path`` is still the file a manifest entry describes."""
+    try:
+        if path.is_symlink() or not path.is_file() or path.stat().st_size != entry["bytes"]:
+            return False
+        return _sha256_file(path) == entry["sha256"]
+    except OSError:
+        return False
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def _remove_stale_temps(folder: Path, names: list[str]) -> None:
+    """Remove temporary files of these names left by processes that died long ago."""
+    now = time.time()
+    for name in names:
+        for tmp in folder.glob(glob.escape(f".{name}.") + "*.tmp"):
+            parts = tmp.name[len(name) + 2 :].split(".")
+            if len(parts) != 3 or not parts[0].isdigit():
+                continue
+            pid = int(parts[0])
+            try:
+                old = now - tmp.stat().st_mtime > STALE_TEMP_SECONDS
+            except OSError:
+                continue
+            if pid != os.getpid() and old and not _pid_alive(pid):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+                    log.info("removed %s, left by an interrupted run", tmp)
+
+
+def write_output_set(
+    folder: str | os.PathLike[str],
+    files: Mapping[str | os.PathLike[str], bytes | str],
+    manifest_name: str,
+    manifest: Callable[[dict[str, Any]], bytes | str] | None = None,
+    *,
+    option: str = "-o",
+    run_id: str | None = None,
+) -> list[Path]:
+    """Write a set of outputs that appears complete or not at all, replacing the previous set.
+
+    Parameters
+    ----------
+    folder : path-like
+        Where the set goes (made if missing). Other files in it are left alone.
+    files : mapping of name (or path in ``folder``) to bytes or str
+        The files of the set, except the manifest.
+    manifest_name : str
+        File name of the manifest, renamed into place last.
+    manifest : callable, optional
+        Gets the ``outputs`` record (``run_id``, ``written``, and ``files``: name,
+        bytes and sha256 of each file) and returns the manifest's content, a JSON
+        object holding that record under the key ``"outputs"``. Default: just
+        that object. (``meshseg segment`` puts it in its ``<stem>.json`` report.)
+    option : str
+        The option that chose the folder, for the advice in errors.
+    run_id : str, optional
+        Identifies this run in the manifest (default: a random UUID).
+
+    Returns
+    -------
+    list of Path
+        The files written, the manifest last.
+
+    Raises
+    ------
+    MeshsegError
+        A file could not be staged (a full disk, a size limit, no permission):
+        the previous set is untouched and no temporary file is left. Or a
+        rename failed half-way (rare: the folder changed under the run); the
+        message says the folder then holds no complete set.
+
+    Notes
+    -----
+    The commit, under an exclusive lock on the folder so that concurrent runs
+    commit one after the other (the later one's set wins whole), with SIGINT
+    and SIGTERM held back (:func:`deferred_signals`): remove the old manifest,
+    rename every staged file into place, remove the files the old manifest
+    lists that the new set lacks (only those still as the old run wrote them),
+    rename the manifest into place, fsync the folder.
+    """
+    folder = Path(folder)
+    names: dict[str, bytes] = {}
+    for key, content in files.items():
+        path = Path(key)
+        if path.is_absolute() or len(path.parts) > 1:
+            if path.parent.resolve() != folder.resolve():
+                raise ValueError(f"{path} is not a file in {folder}")
+        name = path.name
+        if not _plain_name(name) or name == manifest_name:
+            raise ValueError(f"bad output name {name!r}")
+        names[name] = _as_bytes(content)
+    if not _plain_name(manifest_name):
+        raise ValueError(f"bad manifest name {manifest_name!r}")
+    outputs: dict[str, Any] = {
+        "run_id": run_id or uuid.uuid4().hex,
+        "written": datetime.now(UTC).isoformat(timespec="seconds"),
+        "files": [
+            {"name": name, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+            for name, data in names.items()
+        ],
+    }
+    manifest_data = _as_bytes((manifest or _default_manifest)(outputs))
+
+    _make_dirs(folder, option)
+    staged: list[tuple[str, Path]] = []
+    try:
+        for name, data in names.items():
+            _stage(folder / name, data, staged, option)
+        _stage(folder / manifest_name, manifest_data, staged, option)
+        with _folder_lock(folder) as dir_fd, deferred_signals():
+            _commit(folder, staged, manifest_name, set(names))
+            _fsync_dir(dir_fd)
+    except BaseException:
+        _discard(staged)
+        raise
+    return [target for _, target in staged]
+
+
+def _commit(folder: Path, staged: list[tuple[str, Path]], manifest_name: str, new: set) -> None:
+    """The rename phase of :func:`write_output_set` (lock held, signals deferred)."""
+    manifest_path = folder / manifest_name
+    old = read_manifest(manifest_path)
+    _remove_stale_temps(folder, [*new, manifest_name])
+    current = manifest_name
+    try:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(manifest_path)
+        for tmp, target in staged[:-1]:
+            current = target.name
+            os.replace(tmp, target)
+            _COMMITTED.append(target)
+        for entry in (old or {}).get("files", []):
+            name = entry["name"]
+            if name in new or name == manifest_name:
+                continue
+            path = folder / name
+            if _matches(path, entry):
+                current = name
+                path.unlink()
+            elif path.exists():
+                log.warning("kept %s: listed by the previous run but changed since", path)
+        current = manifest_name
+        os.replace(staged[-1][0], manifest_path)
+        _COMMITTED.append(manifest_path)
+    except OSError as exc:
+        raise MeshsegError(
+            f"writing the outputs in {folder} failed at {current} ({exc.strerror or exc}); "
+            f"the folder holds no complete set of them now (no {manifest_name}); run again"
+        ) from None
