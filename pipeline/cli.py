@@ -17,7 +17,14 @@ from pathlib import Path
 
 from . import __version__
 from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
-from .atomic import check_output_dir, write_files_atomic
+from .atomic import (
+    check_output_dir,
+    committed_files,
+    deferred_signals,
+    reset_committed,
+    write_files_atomic,
+    write_output_set,
+)
 from .benchmark import add_benchmark_parser
 from .cli_options import add_override_options
 from .errors import MeshsegError, PluginError
@@ -31,6 +38,7 @@ from .mesh_io import (
 from .registry import default_registry
 from .render import encode_png
 from .runner import Pipeline, RunHooks
+from .workers import Terminated, sigterm_raises, stop_children
 
 log = logging.getLogger("meshseg")
 
@@ -114,8 +122,11 @@ def cmd_segment(args: argparse.Namespace) -> int:
     files.update(_tree_files(outdir, stem, mesh, result, args.render))
     report["write_seconds"] = round(time.perf_counter() - tick, 4)
     report["total_seconds"] = round(time.perf_counter() - start, 4)
-    files[outdir / f"{stem}.json"] = json_text(report)
-    written = write_files_atomic(files)
+    # <stem>.json is the set's manifest: renamed into place last, it names every
+    # file of the run with its size and SHA-256 (see meshseg.atomic.write_output_set)
+    written = write_output_set(
+        outdir, files, f"{stem}.json", lambda outputs: json_text({**report, "outputs": outputs})
+    )
     if not args.quiet:
         names = ", ".join(p.name for p in written)
         sys.stderr.write(
@@ -345,17 +356,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    reset_committed()
     try:
-        return int(args.func(args) or 0)
+        with sigterm_raises():  # a `kill` unwinds the run like Ctrl-C: temp files go, workers stop
+            return int(args.func(args) or 0)
     except MeshsegError as exc:
         sys.stderr.write(f"meshseg: error: {exc}\n")
         return 2
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
-    except KeyboardInterrupt:
-        sys.stderr.write("meshseg: interrupted; no output was written\n")
-        return 130
+    except KeyboardInterrupt as exc:
+        with deferred_signals():  # a second Ctrl-C does not interrupt the report
+            stop_children()
+            terminated = isinstance(exc, Terminated)
+            sys.stderr.write(_interrupted_message(terminated))
+        return 143 if terminated else 130
+
+
+def _interrupted_message(terminated: bool) -> str:
+    """What an interrupted command wrote (files are only ever renamed into place whole)."""
+    what = "terminated (SIGTERM)" if terminated else "interrupted"
+    done = committed_files()
+    if not done:
+        return f"meshseg: {what}; no output was written\n"
+    names = [p.name for p in done[:4]] + ([f"and {len(done) - 4} more"] if len(done) > 4 else [])
+    folders = sorted({str(p.parent) for p in done})
+    where = folders[0] if len(folders) == 1 else f"{len(folders)} folders"
+    return (
+        f"meshseg: {what} after writing {', '.join(names)} to {where} (each file complete); "
+        "nothing else was written\n"
+    )
 
 
 if __name__ == "__main__":
