@@ -45,6 +45,7 @@ import io
 import logging
 import math
 import multiprocessing
+import os
 import re
 import sys
 import time
@@ -66,6 +67,7 @@ from .metrics import METRIC_KEYS, MeshScorer, mean_scores
 from .render import encode_png
 from .runner import Pipeline, RunHooks
 from .segfile import read_seg
+from .workers import terminate_pool, worker_setup
 
 log = logging.getLogger("meshseg")
 
@@ -1152,7 +1154,9 @@ def set_blas_threads(threads: int | Mapping[str, int]) -> dict[str, int]:
     return previous
 
 
-def _worker_init(threads: int | None) -> None:
+def _worker_init(threads: int | None, parent: int | None = None) -> None:
+    if parent is not None:
+        worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
     if threads is not None:
         changed = set_blas_threads(threads)
         log.debug("benchmark worker: BLAS threads %d in %s", threads, list(changed))
@@ -1183,7 +1187,7 @@ def _run_tasks(
         max_workers=min(jobs, len(tasks)),
         mp_context=_context(mp_context),
         initializer=_worker_init,
-        initargs=(blas_threads,),
+        initargs=(blas_threads, os.getpid()),
     )
     try:
         futures = {pool.submit(run_mesh, task): task for task in tasks}
@@ -1195,8 +1199,8 @@ def _run_tasks(
                 row["error"] = f"worker process failed: {_error_text(exc)}"
                 outcome = MeshOutcome(row)
             done(outcome)
-    except BaseException:  # interrupted: don't wait for the meshes still queued
-        pool.shutdown(wait=False, cancel_futures=True)
+    except BaseException:  # interrupted: stop the workers, the meshes still running too
+        terminate_pool(pool)
         raise
     pool.shutdown()
 

@@ -64,6 +64,7 @@ from meshseg.params import Param
 from meshseg.stage import COMPONENT_SCOPE, Stage
 from meshseg.state import State
 from meshseg.thickness import shape_diameter, smoothed_log_thickness
+from meshseg.workers import stop_process, worker_setup
 
 logger = logging.getLogger(__name__)
 
@@ -800,7 +801,9 @@ def _run_forked(phases: list[Callable[[int], None]], jobs: int) -> None:
         for w in range(1, jobs):
             parent_end, child_end = ctx.Pipe()
             proc = ctx.Process(
-                target=_worker_main, args=(phases, w, child_end), name=f"meshseg-apsp-{w}"
+                target=_worker_main,
+                args=(phases, w, child_end, os.getpid()),
+                name=f"meshseg-apsp-{w}",
             )
             proc.daemon = True
             try:
@@ -819,11 +822,9 @@ def _run_forked(phases: list[Callable[[int], None]], jobs: int) -> None:
                     link.send("go")
         for proc in procs:
             proc.join()
-    finally:
+    finally:  # on an error or an interrupt the workers are stopped at once
         for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
-            proc.join()
+            stop_process(proc)
         for link in links:
             link.close()
 
@@ -856,9 +857,10 @@ def _wait_for_workers(links: list, procs: list, phase: int) -> None:
             )
 
 
-def _worker_main(phases: list[Callable[[int], None]], w: int, link) -> None:
+def _worker_main(phases: list[Callable[[int], None]], w: int, link, parent: int) -> None:
     """Body of a forked worker: run each phase, report, wait for the go-ahead."""
     try:
+        worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
         for k, phase in enumerate(phases):
             phase(w)
             link.send(("done", k))

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -28,6 +29,7 @@ from meshseg.params import Param
 from meshseg.runner import Pipeline, RunHooks, renumber
 from meshseg.stage import Stage
 from meshseg.state import State
+from meshseg.workers import terminate_pool, worker_setup
 
 from .distance import available_cpus
 
@@ -350,10 +352,20 @@ def _segment_nodes(mesh, pipeline, spec, base_seed, work, jobs: int):
         return [segment_node(mesh, pipeline, spec, base_seed, p, f) for p, f in work]
     _FORKED.update(mesh=mesh, pipeline=pipeline, spec=spec, seed=base_seed)
     try:
-        context = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=context) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=min(jobs, len(work)),
+            mp_context=multiprocessing.get_context("fork"),
+            initializer=worker_setup,  # workers die with this process
+            initargs=(os.getpid(),),
+        )
+        try:
             futures = [pool.submit(_forked_segment, p, f) for p, f in work]
-            return [future.result() for future in futures]
+            results = [future.result() for future in futures]
+        except BaseException:  # a failure, Ctrl-C, SIGTERM: stop the workers, running ones too
+            terminate_pool(pool)
+            raise
+        pool.shutdown()
+        return results
     finally:
         _FORKED.clear()
 

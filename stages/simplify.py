@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import time
 from collections.abc import Callable
 
@@ -46,6 +47,7 @@ from meshseg.refine import prepare_refinement
 from meshseg.stage import Stage
 from meshseg.stages.project import PREPARED_NAMESPACE
 from meshseg.state import State
+from meshseg.workers import stop_process, worker_setup
 
 logger = logging.getLogger(__name__)
 
@@ -339,10 +341,11 @@ def _can_fork_worker() -> bool:
 
 
 def _simplify_child(
-    points: np.ndarray, triangles: np.ndarray, target: int, agg: float, sender
+    points: np.ndarray, triangles: np.ndarray, target: int, agg: float, sender, parent: int
 ) -> None:
     """Body of the forked worker: one fast-simplification run, sent back whole."""
     try:
+        worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
         import fast_simplification
 
         out = fast_simplification.simplify(
@@ -384,7 +387,7 @@ def _simplify_beside(
     receiver, sender = ctx.Pipe(duplex=False)
     proc = ctx.Process(
         target=_simplify_child,
-        args=(points, triangles, target, agg, sender),
+        args=(points, triangles, target, agg, sender, os.getpid()),
         name="meshseg-simplify",
         daemon=True,
     )
@@ -396,6 +399,7 @@ def _simplify_beside(
         sender.close()
         return None
     sender.close()
+    answered = False
     try:
         work()
         try:
@@ -403,17 +407,16 @@ def _simplify_beside(
         except EOFError:
             logger.warning("simplify: the decimation worker died; decimating in this process")
             return None
+        answered = True
         if status != "ok":
             logger.info("simplify: the decimation worker failed (%s)", payload)
             return None
         return payload
     finally:
         receiver.close()
-        if proc.is_alive() and proc.exitcode is None:
+        if answered:  # the worker is done and exits on its own
             proc.join(timeout=5.0)
-        if proc.is_alive():
-            proc.terminate()
-        proc.join()
+        stop_process(proc)  # interrupted or failed: stop it now
 
 
 def component_problems(
