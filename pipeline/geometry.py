@@ -129,8 +129,35 @@ def unfolded_centroid_distance(
     return np.hypot(x1 - cross, y1) + np.hypot(x2 - cross, y2)
 
 
-def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs of faces sharing an edge, as :attr:`trimesh.Trimesh.face_adjacency` (same order).
+@dataclass(frozen=True)
+class EdgeStructure:
+    """How the faces of a mesh meet along its edges.
+
+    Attributes
+    ----------
+    pairs : (m, 2) int64
+        Faces sharing a manifold edge, ``pairs[:, 0] < pairs[:, 1]``
+        (:func:`face_adjacency`).
+    edges : (m, 2) int64
+        The shared edge of each pair, ``edges[:, 0] < edges[:, 1]``.
+    agree : (m,) bool
+        True where the two faces run along their edge in opposite
+        directions, as consistently oriented faces do.
+    boundary_edges : int
+        Edges of one face.
+    non_manifold_edges : int
+        Edges of three or more faces.
+    """
+
+    pairs: np.ndarray
+    edges: np.ndarray
+    agree: np.ndarray
+    boundary_edges: int
+    non_manifold_edges: int
+
+
+def edge_structure(faces: np.ndarray) -> EdgeStructure:
+    """Adjacent faces, their relative winding and the edge counts, from one sort.
 
     An edge used by exactly two faces gives one pair; edges of one face or
     of three or more faces (non-manifold) give none, and neither does an
@@ -144,15 +171,12 @@ def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    pairs : (m, 2) int64
-        Adjacent faces, ``pairs[:, 0] < pairs[:, 1]``.
-    edges : (m, 2) int64
-        The shared mesh edge of each pair, ``edges[:, 0] < edges[:, 1]``.
+    EdgeStructure
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0:
         empty = np.zeros((0, 2), dtype=np.int64)
-        return empty, empty.copy()
+        return EdgeStructure(empty, empty.copy(), np.zeros(0, dtype=bool), 0, 0)
     # half-edge 3 f + j runs from corner j to corner j + 1 of face f
     start = faces.reshape(-1)
     end = faces[:, [1, 2, 0]].reshape(-1)
@@ -170,15 +194,42 @@ def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ordered = key[order]
     first_of_run = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
     run_length = np.diff(np.r_[first_of_run, len(ordered)])
+    proper = lo[order[first_of_run]] != hi[order[first_of_run]]
     twice = first_of_run[run_length == 2]
     first, second = order[twice], order[twice + 1]
     f0, f1 = first // 3, second // 3
     keep = f0 != f1
-    first = first[keep]
+    first, second = first[keep], second[keep]
     pairs = np.stack([f0[keep], f1[keep]], axis=1)
     pairs.sort(axis=1)
     edges = np.stack([lo[first], hi[first]], axis=1)
-    return pairs, edges
+    return EdgeStructure(
+        pairs,
+        edges,
+        start[first] != start[second],
+        int(((run_length == 1) & proper).sum()),
+        int(((run_length > 2) & proper).sum()),
+    )
+
+
+def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of faces sharing an edge, as :attr:`trimesh.Trimesh.face_adjacency` (same order).
+
+    See :func:`edge_structure`, which also gives the faces' relative winding.
+
+    Parameters
+    ----------
+    faces : (n, 3) int
+
+    Returns
+    -------
+    pairs : (m, 2) int64
+        Adjacent faces, ``pairs[:, 0] < pairs[:, 1]``.
+    edges : (m, 2) int64
+        The shared mesh edge of each pair, ``edges[:, 0] < edges[:, 1]``.
+    """
+    structure = edge_structure(faces)
+    return structure.pairs, structure.edges
 
 
 def face_normals_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
@@ -313,6 +364,38 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
         convex=convex,
         edge_length=edge_length,
     )
+
+
+def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Identical rows of an (r, 3) int64 array, numbered by first appearance.
+
+    Returns ``first`` (g,), the index of each group's first row (ascending),
+    and ``group`` (r,), the group of every row. Rows are sorted by a 64-bit
+    hash; equal hashes are checked to hold equal rows, and on a collision
+    the rows are sorted exactly instead.
+    """
+    mixed = rows.astype(np.uint64)
+    key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    key ^= mixed[:, 2]
+    order = np.argsort(key, kind="stable")
+    ordered = key[order]
+    same = ordered[1:] == ordered[:-1]
+    if same.any():
+        sorted_rows = rows[order]
+        if not (sorted_rows[1:][same] == sorted_rows[:-1][same]).all():  # hash collision
+            order = np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))
+            sorted_rows = rows[order]
+            same = (sorted_rows[1:] == sorted_rows[:-1]).all(axis=1)
+    # stable sorts keep each group's rows in input order: its first is the first row
+    starts = np.flatnonzero(np.r_[True, ~same])
+    first = order[starts]
+    rank = np.empty(len(first), dtype=np.int64)
+    by_first = np.argsort(first)
+    rank[by_first] = np.arange(len(first))
+    group = np.empty(len(rows), dtype=np.int64)
+    group[order] = rank[np.cumsum(np.r_[True, ~same]) - 1]
+    return first[by_first], group
 
 
 def pair_components(n: int, pairs: np.ndarray) -> np.ndarray:

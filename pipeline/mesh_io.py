@@ -21,6 +21,7 @@ import numpy as np
 import trimesh
 
 from .errors import MeshError
+from .geometry import group_rows
 
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
 
@@ -63,38 +64,6 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trim
     return mesh
 
 
-def _group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Identical rows of an (r, 3) int64 array, numbered by first appearance.
-
-    Returns ``first`` (g,), the index of each group's first row (ascending),
-    and ``group`` (r,), the group of every row. Rows are sorted by a 64-bit
-    hash; equal hashes are checked to hold equal rows, and on a collision
-    the rows are sorted exactly instead.
-    """
-    mixed = rows.astype(np.uint64)
-    key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
-    key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
-    key ^= mixed[:, 2]
-    order = np.argsort(key, kind="stable")
-    ordered = key[order]
-    same = ordered[1:] == ordered[:-1]
-    if same.any():
-        sorted_rows = rows[order]
-        if not (sorted_rows[1:][same] == sorted_rows[:-1][same]).all():  # hash collision
-            order = np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))
-            sorted_rows = rows[order]
-            same = (sorted_rows[1:] == sorted_rows[:-1]).all(axis=1)
-    # stable sorts keep each group's rows in input order: its first is the first row
-    starts = np.flatnonzero(np.r_[True, ~same])
-    first = order[starts]
-    rank = np.empty(len(first), dtype=np.int64)
-    by_first = np.argsort(first)
-    rank[by_first] = np.arange(len(first))
-    group = np.empty(len(rows), dtype=np.int64)
-    group[order] = rank[np.cumsum(np.r_[True, ~same]) - 1]
-    return first[by_first], group
-
-
 def merge_vertices(mesh: trimesh.Trimesh) -> None:
     """Merge vertices at the same position, in place, exactly as trimesh does.
 
@@ -112,7 +81,7 @@ def merge_vertices(mesh: trimesh.Trimesh) -> None:
     referenced = np.zeros(len(vertices), dtype=bool)
     referenced[faces] = True
     rows = (vertices[referenced] * 10**digits).round().astype(np.int64)
-    first, group = _group_rows(rows)
+    first, group = group_rows(rows)
     if len(first) == len(vertices):
         return  # every vertex used and distinct: merging changes nothing
     inverse = np.zeros(len(vertices), dtype=np.int64)

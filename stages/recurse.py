@@ -134,7 +134,7 @@ class RecurseStage(Stage):
     """Split every segment again with a sub-pipeline, building a segment tree."""
 
     requires = ("labels",)
-    provides = ("labels",)
+    provides = ("labels", "k")
     nested_pipelines = ("stages",)
     params = {
         "max_depth": Param(int, 2, "deepest level of the tree (1 = no recursion)", low=1, high=10),
@@ -225,6 +225,7 @@ class RecurseStage(Stage):
         # one labelling per level down to max_depth; below a leaf the leaf itself
         levels = [level_labels(leaf_of_face, nodes, d) for d in range(1, self.max_depth + 1)]
         state.labels = renumber(leaf_of_face)
+        state.k = int(state.labels.max()) + 1
         store = state.extras.ns("recurse")
         store["tree"] = [asdict(n) for n in nodes]
         store["base_seed"] = base_seed
