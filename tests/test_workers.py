@@ -1,0 +1,193 @@
+"""Worker processes never outlive the run: real signals to real ``meshseg segment`` processes.
+
+Each run starts in a session of its own, so its process group holds the
+command and every worker it forks. Once workers exist the run gets a signal
+(Ctrl-C to the whole group as a terminal sends it, SIGTERM to the command
+only, or SIGKILL to the command, which then cannot clean up); afterwards no
+process of the group may remain.
+
+A driver keeps the workers busy where needed: it wraps ``worker_setup`` (as
+the stage module sees it) so a worker, once set up, sleeps, and it lowers
+thresholds so a small mesh has the workers of one place only.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import trimesh
+
+from shapes import body_with_limbs
+
+TIMEOUT = 120
+
+DRIVER = r"""
+import importlib, json, os, sys, time
+
+spec = json.loads(sys.argv[1])
+import meshseg.stages.distance as distance
+import meshseg.stages.simplify as simplify
+
+distance.PARALLEL_MIN_FACES = spec.get("distance_min", distance.PARALLEL_MIN_FACES)
+simplify.OVERLAP_MIN_FACES = spec.get("simplify_min", simplify.OVERLAP_MIN_FACES)
+module = importlib.import_module(spec["module"])
+real_setup = module.worker_setup
+
+def sleepy_setup(parent):
+    real_setup(parent)
+    time.sleep(60)  # a busy worker, long after the test's deadline
+
+module.worker_setup = sleepy_setup
+from meshseg.cli import main
+sys.exit(main(spec["argv"]))
+"""
+
+# where the workers are: the stage module, thresholds, extra command-line arguments, workers
+PLACES = {
+    "simplify": (
+        "meshseg.stages.simplify",
+        {"simplify_min": 1000, "distance_min": 10**9},
+        ["--set", "simplify.target_faces=1000"],
+        1,
+    ),
+    "distance": ("meshseg.stages.distance", {}, ["--set", "distance.n_jobs=2"], 1),
+    "recurse": (
+        "meshseg.stages.recurse",
+        {"distance_min": 10**9},
+        ["-c", "hierarchical", "--set", "recurse.jobs=2", "--set", "recurse.max_depth=2"],
+        2,
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def mesh_file(tmp_path_factory) -> Path:
+    mesh, _ = body_with_limbs(4, 3000)
+    path = tmp_path_factory.mktemp("mesh") / "limbs.off"
+    path.write_text(trimesh.exchange.off.export_off(mesh))
+    return path
+
+
+def group_members(pgid: int) -> list[int]:
+    """Processes of the process group ``pgid`` (zombies included), from /proc."""
+    members = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if int(fields[2]) == pgid:
+            members.append(int(entry))
+    return members
+
+
+def _ignores_sigint(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    ignored = next(line for line in status.splitlines() if line.startswith("SigIgn:"))
+    return bool(int(ignored.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+
+
+def wait_for_workers(proc: subprocess.Popen, count: int, deadline: float = 60.0) -> None:
+    """Wait until ``count`` workers run and are set up (they ignore SIGINT then)."""
+    end = time.monotonic() + deadline
+    while True:
+        workers = [pid for pid in group_members(proc.pid) if pid != proc.pid]
+        if len(workers) >= count and all(_ignores_sigint(pid) for pid in workers):
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended (exit {proc.returncode}) before its workers started")
+        if time.monotonic() > end:
+            pytest.fail("no workers appeared")
+        time.sleep(0.02)
+
+
+def assert_group_gone(pgid: int, within: float = 5.0) -> None:
+    end = time.monotonic() + within
+    while True:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        if time.monotonic() > end:
+            left = group_members(pgid)
+            for pid in left:  # don't leave them to the next test
+                os.kill(pid, signal.SIGKILL)
+            pytest.fail(f"worker processes outlived the run: {left}")
+        time.sleep(0.05)
+
+
+def start(argv: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+
+
+@needs_proc
+@pytest.mark.parametrize("place", list(PLACES))
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "sigkill"])
+def test_workers_end_with_the_run(place: str, how: str, mesh_file: Path, tmp_path: Path) -> None:
+    module, limits, extra, workers = PLACES[place]
+    argv = ["segment", str(mesh_file), "-o", str(tmp_path), "-q", *extra]
+    spec = {"module": module, "argv": argv, **limits}
+    proc = start([sys.executable, "-c", DRIVER, json.dumps(spec)])
+    try:
+        wait_for_workers(proc, workers)
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # what a terminal does: the whole group
+        elif how == "sigterm":
+            os.kill(proc.pid, signal.SIGTERM)
+        else:
+            os.kill(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=TIMEOUT)
+    expected = {"ctrl-c": 130, "sigterm": 143, "sigkill": -signal.SIGKILL}[how]
+    assert proc.returncode == expected, err
+    if how != "sigkill":
+        word = "interrupted" if how == "ctrl-c" else "terminated (SIGTERM)"
+        assert err == f"meshseg: {word}; no output was written\n"
+    assert_group_gone(proc.pid)
+    assert not list(tmp_path.iterdir())
+
+
+@needs_proc
+def test_a_real_hierarchical_run_stopped_by_sigterm_leaves_no_worker(
+    mesh_file: Path, tmp_path: Path
+) -> None:
+    """No driver: the recurse pool of a real `meshseg segment` run, stopped mid-level."""
+    mesh, _ = body_with_limbs(4, 12000)
+    big = tmp_path / "big.off"
+    big.write_text(trimesh.exchange.off.export_off(mesh))
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "meshseg.cli", "segment", str(big), "-o", str(out), "-q"]
+    proc = start([*argv, "-c", "hierarchical", "--set", "recurse.jobs=2"])
+    try:
+        wait_for_workers(proc, 2)  # the pool's two workers
+        os.kill(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=TIMEOUT)
+    assert proc.returncode == 143, err
+    assert err == "meshseg: terminated (SIGTERM); no output was written\n"
+    assert_group_gone(proc.pid)
+    assert not out.exists() or not list(out.iterdir())
