@@ -30,7 +30,7 @@ import yaml
 
 from .errors import ConfigError, ConfigProblem, PluginError
 from .params import check_params, suggest
-from .registry import Registry, default_registry
+from .registry import Registry, StageSource, default_registry
 from .stage import COMPONENT_SCOPE, Stage
 from .state import INITIAL_FIELDS
 
@@ -59,6 +59,15 @@ class StageSpec:
         YAML path of the entry, e.g. ``stages[2]``.
     nested : dict of str to PipelineSpec
         Checked sub-pipelines of parameters listed in ``cls.nested_pipelines``.
+    source : str
+        File the entry is written in (``<python>`` for configs given as data).
+    line : int or None
+        Line of the entry in ``source``, when known.
+    package : str
+        Distribution the stage comes from (``meshseg`` for built-ins,
+        ``<registered in code>``, ``<module:Class in a config>``).
+    target : str
+        The stage's ``module:Class``.
     """
 
     name: str
@@ -66,6 +75,17 @@ class StageSpec:
     values: dict[str, Any]
     path: str
     nested: dict[str, PipelineSpec] = field(default_factory=dict)
+    source: str = "<python>"
+    line: int | None = None
+    package: str = ""
+    target: str = ""
+
+    def location(self, name: bool = True) -> str:
+        """Where the entry is written, ``file:line: stages[i] (name)`` (as much as is known)."""
+        where = f"{self.path} ({self.name})" if name else self.path
+        if self.source.startswith("<"):
+            return where
+        return f"{self.source}:{self.line}: {where}" if self.line else f"{self.source}: {where}"
 
     def build(self) -> Stage:
         """Instantiate the stage (nested sub-pipelines are passed as PipelineSpec)."""
@@ -88,37 +108,110 @@ class PipelineSpec:
         File name, or ``<python>`` for configs given as dicts.
     data : dict
         The config as run (overrides applied), for the run report.
+    allow_code : bool
+        It was checked with ``allow_code=True`` (``module:Class`` references
+        imported); re-checking it with overrides keeps that permission.
+    base_dir : Path or None
+        Folder relative sub-pipeline paths are read from.
     """
 
     seed: int
     stages: list[StageSpec]
     source: str
     data: dict[str, Any]
+    allow_code: bool = False
+    base_dir: Path | None = None
+
+
+#: Most values (mappings, lists and scalars) a config may expand to; YAML aliases can
+#: make a short file expand to billions ("billion laughs"), which is refused.
+MAX_CONFIG_NODES = 100_000
 
 
 def _line(node: yaml.Node) -> int:
     return node.start_mark.line + 1
 
 
+def _yaml_problem(source: str, node: yaml.Node, path: str, message: str) -> ConfigProblem:
+    mark = node.start_mark
+    return ConfigProblem(source, mark.line + 1, path, message, mark.column + 1)
+
+
 def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
     """Parse YAML text, recording the line of every path.
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+    source : str
+        File name used in messages.
+
+    Returns
+    -------
+    data : Any
+        The parsed document (None for an empty one).
+    marks : Marks
+        ``(source, line)`` of every YAML path.
 
     Raises
     ------
     ConfigError
-        On a YAML syntax error or a duplicated key, with the line.
+        On a YAML syntax error (with line and column), a duplicated or
+        unhashable key, an alias that contains itself, a document nested too
+        deeply, or one that expands to more than :data:`MAX_CONFIG_NODES` values.
     """
     loader = yaml.SafeLoader(text)
     marks: Marks = {}
     problems: list[ConfigProblem] = []
+    built = 0
     try:
         root = loader.get_single_node()
+        open_nodes: set[int] = set()
 
         def build(node: yaml.Node, path: str) -> Any:
+            nonlocal built
+            built += 1
+            if built > MAX_CONFIG_NODES:
+                raise ConfigError(
+                    [
+                        _yaml_problem(
+                            source,
+                            node,
+                            path,
+                            f"the config expands to more than {MAX_CONFIG_NODES} values "
+                            "(YAML aliases repeating aliases?); write the config out plainly",
+                        )
+                    ]
+                )
             marks[path] = (source, _line(node))
+            if id(node) in open_nodes:
+                raise ConfigError(
+                    [
+                        _yaml_problem(
+                            source,
+                            node,
+                            path,
+                            "a YAML alias contains itself, which makes the config infinite; "
+                            "remove the alias",
+                        )
+                    ]
+                )
             if isinstance(node, yaml.MappingNode):
+                open_nodes.add(id(node))
                 result: dict[Any, Any] = {}
                 for key_node, value_node in node.value:
+                    if not isinstance(key_node, yaml.ScalarNode):
+                        problems.append(
+                            _yaml_problem(
+                                source,
+                                key_node,
+                                path,
+                                "a key must be a plain value (a name or a number), "
+                                "not a list or a mapping",
+                            )
+                        )
+                        continue
                     key = loader.construct_object(key_node, deep=True)
                     child = f"{path}.{key}" if path else str(key)
                     if key in result:
@@ -128,26 +221,86 @@ def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
                             )
                         )
                     result[key] = build(value_node, child)
+                open_nodes.discard(id(node))
                 return result
             if isinstance(node, yaml.SequenceNode):
-                return [build(item, f"{path}[{i}]") for i, item in enumerate(node.value)]
+                open_nodes.add(id(node))
+                items = [build(item, f"{path}[{i}]") for i, item in enumerate(node.value)]
+                open_nodes.discard(id(node))
+                return items
             return loader.construct_object(node, deep=True)
 
         data = None if root is None else build(root, "")
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
-        reason = exc.problem or str(exc)
+        column = mark.column + 1 if mark is not None else None
+        reason = " ".join((exc.problem or str(exc)).split())
         raise ConfigError(
-            [ConfigProblem(source, line, "", f"invalid YAML: {reason}; fix the syntax there")]
+            [
+                ConfigProblem(
+                    source, line, "", f"invalid YAML: {reason}; fix the syntax there", column
+                )
+            ]
         ) from None
     except yaml.YAMLError as exc:
-        raise ConfigError([ConfigProblem(source, None, "", f"invalid YAML: {exc}")]) from None
+        reason = " ".join(str(exc).split())
+        raise ConfigError([ConfigProblem(source, None, "", f"invalid YAML: {reason}")]) from None
+    except RecursionError:
+        raise ConfigError(
+            [
+                ConfigProblem(
+                    source,
+                    None,
+                    "",
+                    "invalid YAML: the config is nested too deeply to read; a config needs "
+                    "only a few levels of lists and mappings",
+                )
+            ]
+        ) from None
     finally:
         loader.dispose()
     if problems:
         raise ConfigError(problems)
     return data, marks
+
+
+def read_config_text(path: Path) -> str:
+    """The text of a config file, which must be UTF-8 (a byte-order mark is fine).
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read, or is not UTF-8 (naming the line, the
+        column and the byte).
+    """
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(
+            [ConfigProblem(str(path), None, "", f"cannot read config: {exc.strerror}")]
+        ) from None
+    return _decode_config(raw, path)
+
+
+def _decode_config(raw: bytes, path: Path) -> str:
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        line_start = raw.rfind(b"\n", 0, exc.start) + 1
+        column = len(raw[line_start : exc.start].decode("utf-8-sig")) + 1
+        raise ConfigError(
+            [
+                ConfigProblem(
+                    str(path),
+                    line,
+                    "",
+                    f"the config is not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8",
+                    column,
+                )
+            ]
+        ) from None
 
 
 def _stage_entry(entry: Any) -> tuple[str | None, Any]:
@@ -198,7 +351,7 @@ def segment_count_target(stages: list[Any], registry: Registry) -> tuple[int, st
         if name is None or ":" in name:
             continue
         try:
-            cls = registry.get(name)
+            cls = registry.get(name)  # never imports a module:Class reference
         except PluginError:
             continue
         param = getattr(cls, "segment_count_param", None)
@@ -315,14 +468,36 @@ def apply_overrides(
 
 
 class _Checker:
-    """Collects problems while checking one config (and its sub-pipelines)."""
+    """Collects problems while checking one config (and its sub-pipelines).
 
-    def __init__(self, marks: Marks, source: str, registry: Registry, base_dir: Path | None):
+    ``chain`` holds the resolved files of the configs that include this one,
+    outermost first (this one last), so a sub-pipeline file that includes
+    itself, directly or through others, is reported instead of followed.
+    """
+
+    def __init__(
+        self,
+        marks: Marks,
+        source: str,
+        registry: Registry,
+        base_dir: Path | None,
+        allow_code: bool = False,
+        chain: tuple[Path, ...] = (),
+    ):
         self.marks = marks
         self.source = source
         self.registry = registry
         self.base_dir = base_dir
+        self.allow_code = allow_code
+        self.chain = chain
         self.problems: list[ConfigProblem] = []
+
+    def where(self, path: str) -> tuple[str, int | None]:
+        """(source, line) of ``path``, or of the closest enclosing path that has a line."""
+        parent = path
+        while parent and parent not in self.marks:
+            parent = parent.rpartition(".")[0] if "." in parent else ""
+        return self.marks.get(parent, (self.source, None))
 
     def add(self, path: str, message: str) -> None:
         source, line = self.marks.get(path, (self.source, None))
@@ -361,17 +536,32 @@ class _Checker:
                 )
                 continue
             try:
-                cls = self.registry.get(name)
+                cls = self.registry.get(name, allow_code=self.allow_code)
             except PluginError as exc:
                 self.add(entry_path, str(exc))
                 continue
+            origin = self.registry.source_of(name)
             plain = {k: v for k, v in params.items() if k not in cls.nested_pipelines}
             values, problems = check_params(cls.params, plain)
             if not problems:
-                problems = cls.check_values(values)
+                try:
+                    problems = list(cls.check_values(values))
+                except Exception as exc:  # plugin code: its bug, reported as a problem
+                    self.add(entry_path, _bug_text(name, origin, "check_values", exc))
+                    continue
             for param, message in problems:
                 self.add(f"{entry_path}.{param}", message)
-            spec = StageSpec(name, cls, values, entry_path)
+            source, line = self.where(entry_path)
+            spec = StageSpec(
+                name,
+                cls,
+                values,
+                entry_path,
+                source=source,
+                line=line,
+                package=origin.package,
+                target=f"{cls.__module__}:{cls.__qualname__}",
+            )
             for param in cls.nested_pipelines:
                 if param not in params:
                     self.add(
@@ -389,23 +579,49 @@ class _Checker:
             file = Path(value)
             if not file.is_absolute() and self.base_dir is not None:
                 file = self.base_dir / file
+            resolved = file.resolve()
+            if resolved in self.chain:
+                loop = [*self.chain[self.chain.index(resolved) :], resolved]
+                self.add(
+                    path,
+                    f"sub-pipeline config {str(file)!r} includes itself "
+                    f"({' -> '.join(_shown_path(f) for f in loop)}); a sub-pipeline cannot "
+                    "contain a config that contains it: give its stages as a list instead",
+                )
+                return None
             try:
-                text = file.read_text()
+                raw = file.read_bytes()
             except OSError as exc:
                 self.add(path, f"cannot read sub-pipeline config {str(file)!r}: {exc.strerror}")
                 return None
             try:
-                data, marks = load_yaml(text, str(file))
+                data, marks = load_yaml(_decode_config(raw, file), str(file))
             except ConfigError as exc:
                 self.problems.extend(exc.problems)
                 return None
-            sub = _Checker(marks, str(file), self.registry, file.parent)
+            sub = _Checker(
+                marks,
+                str(file),
+                self.registry,
+                file.parent,
+                self.allow_code,
+                (*self.chain, resolved),
+            )
             stages = data.get("stages") if isinstance(data, dict) else None
             specs = sub.check_stage_list(stages, "stages")
             self.problems.extend(sub.problems)
-            return PipelineSpec(0, specs, str(file), data if isinstance(data, dict) else {})
+            return PipelineSpec(
+                0,
+                specs,
+                str(file),
+                data if isinstance(data, dict) else {},
+                self.allow_code,
+                file.parent,
+            )
         specs = self.check_stage_list(value, path)
-        return PipelineSpec(0, specs, self.source, {"stages": value})
+        return PipelineSpec(
+            0, specs, self.source, {"stages": value}, self.allow_code, self.base_dir
+        )
 
     def check_flow(self, specs: list[StageSpec], initial: frozenset[str] = INITIAL_FIELDS) -> None:
         available = set(initial)
@@ -419,7 +635,13 @@ class _Checker:
                 # per-component results other than labels do not survive the join
                 available = group_start | ({"labels"} & available)
                 group_start = None
-            missing = [name for name in cls.requirements(spec.values) if name not in available]
+            try:
+                needed = tuple(cls.requirements(spec.values))
+            except Exception as exc:  # plugin code: its bug, reported as a problem
+                origin = self.registry.source_of(spec.name)
+                self.add(spec.path, _bug_text(spec.name, origin, "requirements", exc))
+                needed = ()
+            missing = [name for name in needed if name not in available]
             for name in missing:
                 providers = self._providers(name)
                 hint = f" (provided by: {', '.join(providers)})" if providers else ""
@@ -450,6 +672,7 @@ class _Checker:
             )
 
     def _providers(self, field_name: str) -> list[str]:
+        # only installed and registered stages (names without ':'), so nothing new is imported
         found = []
         for name in self.registry.names():
             try:
@@ -461,21 +684,84 @@ class _Checker:
         return found
 
 
+def _shown_path(path: Path) -> str:
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def _bug_text(name: str, origin: StageSource, method: str, exc: BaseException) -> str:
+    return (
+        f"stage {name!r} ({_origin_text(origin)}) raised {type(exc).__name__} in {method}: "
+        f"{' '.join(str(exc).split())}; {_blame(origin.package)}"
+    )
+
+
+def _origin_text(origin: StageSource) -> str:
+    return origin_text(origin.name, origin.package, origin.target)
+
+
+def origin_text(name: str, package: str, target: str) -> str:
+    """Where a stage comes from, for messages: ``package P, module:Class`` and the like."""
+    if not package:
+        return target
+    if package == "<module:Class in a config>":
+        return "module:Class named in the config" + ("" if target == name else f", {target}")
+    if package.startswith("<"):
+        return f"{package.strip('<>')}, {target}"
+    return f"package {package}, {target}"
+
+
+def _blame(package: str) -> str:
+    """Whose bug a stage's failure is, and what to do (the end of a StageBugError message)."""
+    if package == "meshseg":
+        return "this is a bug in meshseg, not in your input: please report it (-v logs details)"
+    if not package or package.startswith("<"):
+        return "this is a bug in that stage's code, not in your input (-v logs details)"
+    return (
+        f"this is a bug in the plugin {package}, not in your input: report it to its authors "
+        "(-v logs details)"
+    )
+
+
 def check_config(
     data: Any,
     marks: Marks,
     source: str,
     registry: Registry | None = None,
     base_dir: Path | None = None,
+    *,
+    allow_code: bool = False,
 ) -> PipelineSpec:
     """Check a loaded config and return its spec.
+
+    Parameters
+    ----------
+    data : Any
+        The loaded config.
+    marks : Marks
+        Lines of its paths (see :func:`load_yaml`).
+    source : str
+        File name, or ``<python>``.
+    registry : Registry, optional
+        Where stage names are looked up (default: the global registry).
+    base_dir : Path, optional
+        Folder relative sub-pipeline paths are read from; when ``source`` is
+        a file in it, a sub-pipeline that includes ``source`` is reported.
+    allow_code : bool
+        Import the modules of ``module:Class`` stage references. Without it
+        they are reported as problems and nothing is imported.
 
     Raises
     ------
     ConfigError
         Listing every problem found.
     """
-    checker = _Checker(marks, source, registry or default_registry, base_dir)
+    chain: tuple[Path, ...] = ()
+    if base_dir is not None and Path(source).is_file():
+        chain = (Path(source).resolve(),)
+    checker = _Checker(marks, source, registry or default_registry, base_dir, allow_code, chain)
     if not isinstance(data, Mapping):
         checker.add(
             "",
@@ -506,13 +792,15 @@ def check_config(
                 checker.check_flow(nested.stages, spec.cls.nested_initial_fields)
     if checker.problems:
         raise ConfigError(checker.problems)
-    return PipelineSpec(seed, specs, source, copy.deepcopy(dict(data)))
+    return PipelineSpec(seed, specs, source, copy.deepcopy(dict(data)), allow_code, base_dir)
 
 
 def load_config(
     path: str | Path,
     overrides: Iterable[str] = (),
     registry: Registry | None = None,
+    *,
+    allow_code: bool = False,
 ) -> PipelineSpec:
     """Read, override and check a YAML config file.
 
@@ -524,6 +812,11 @@ def load_config(
         ``key=value`` strings as given to ``--set``.
     registry : Registry, optional
         Where stage names are looked up (default: the global registry).
+    allow_code : bool
+        Import the modules of ``module:Class`` stage references in the config
+        (and its sub-pipelines). That runs code the config names, so it is off
+        by default: such references are then reported and nothing is imported.
+        Installed plugins and stages registered in code need no permission.
 
     Raises
     ------
@@ -531,28 +824,11 @@ def load_config(
         Listing every problem, each with file, line and YAML path.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(
-            [ConfigProblem(str(path), None, "", f"cannot read config: {exc.strerror}")]
-        ) from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise ConfigError(
-            [
-                ConfigProblem(
-                    str(path),
-                    line,
-                    "",
-                    f"the config is not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8",
-                )
-            ]
-        ) from None
+    text = read_config_text(path)
     data, marks = load_yaml(text, str(path))
-    return config_from_data(data, marks, str(path), overrides, registry, path.parent)
+    return config_from_data(
+        data, marks, str(path), overrides, registry, path.parent, allow_code=allow_code
+    )
 
 
 def config_from_data(
@@ -562,8 +838,34 @@ def config_from_data(
     overrides: Iterable[str] = (),
     registry: Registry | None = None,
     base_dir: Path | None = None,
+    *,
+    allow_code: bool = False,
 ) -> PipelineSpec:
-    """Check a config given as Python data (for example a dict), with overrides."""
+    """Check a config given as Python data (for example a dict), with overrides.
+
+    Parameters
+    ----------
+    data : Any
+        The config, e.g. ``{"seed": 0, "stages": [...]}``.
+    marks : Marks, optional
+        Lines of its paths, when it was read from a file.
+    source : str
+        File name, or ``<python>``.
+    overrides : iterable of str
+        ``key=value`` strings as given to ``--set``.
+    registry : Registry, optional
+        Where stage names are looked up (default: the global registry).
+    base_dir : Path, optional
+        Folder relative sub-pipeline paths are read from.
+    allow_code : bool
+        Import the modules of ``module:Class`` stage references (see
+        :func:`load_config`).
+
+    Raises
+    ------
+    ConfigError
+        Listing every problem.
+    """
     data = copy.deepcopy(data)
     marks = dict(marks or {})
     problems: list[ConfigProblem] = []
@@ -572,7 +874,7 @@ def config_from_data(
         if isinstance(data, dict):
             problems = apply_overrides(data, marks, overrides, registry)
     try:
-        spec = check_config(data, marks, source, registry, base_dir)
+        spec = check_config(data, marks, source, registry, base_dir, allow_code=allow_code)
     except ConfigError as exc:
         raise ConfigError(problems + exc.problems) from None
     if problems:

@@ -26,7 +26,18 @@ class StageError(MeshsegError):
 
 
 class PluginError(MeshsegError):
-    """A stage plugin cannot be found or imported."""
+    """A stage plugin cannot be found or imported, or a config names code it may not import."""
+
+
+class StageBugError(StageError):
+    """A stage broke its contract: a bug in the stage's code, not in the user's input.
+
+    It raised an unexpected exception, returned something that is not a
+    :class:`~meshseg.State`, or left out a field it declares in ``provides``.
+    The message names the stage, where it comes from (package and
+    ``module:Class``), its position in the pipeline and the config line, and
+    says the bug is in that stage's code, not in the user's input.
+    """
 
 
 @dataclass(frozen=True)
@@ -43,15 +54,21 @@ class ConfigProblem:
         YAML path of the offending key, e.g. ``stages[3].k``.
     message : str
         What is wrong and what to do, including the bad value and valid choices.
+    column : int or None
+        1-based column in ``line``, when known (YAML syntax errors); shown as
+        ``file:LINE:COL``.
     """
 
     source: str
     line: int | None
     path: str
     message: str
+    column: int | None = None
 
     def __str__(self) -> str:
         where = self.source if self.line is None else f"{self.source}:{self.line}"
+        if self.line is not None and self.column is not None:
+            where += f":{self.column}"
         return f"{where}: {self.path}: {self.message}" if self.path else f"{where}: {self.message}"
 
 

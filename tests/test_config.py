@@ -77,10 +77,10 @@ def test_good_config_is_checked_and_built(tmp_path: Path) -> None:
     assert pipeline.stages[3].k == 4
 
 
-def test_yaml_syntax_error_names_file_and_line(tmp_path: Path) -> None:
+def test_yaml_syntax_error_names_file_line_and_column(tmp_path: Path) -> None:
     path = write(tmp_path, "seed: 0\nstages:\n  - distance\n  - affinity: {kernel: gaussian}}\n")
     (message,) = problems_of(path)
-    assert message.startswith(f"{path}:4: invalid YAML: ")
+    assert message.startswith(f"{path}:4:33: invalid YAML: ")
     assert "fix the syntax there" in message
 
 
@@ -213,12 +213,18 @@ def test_module_class_reference_and_plugin_import_failure(tmp_path: Path) -> Non
         ]
     }
     with pytest.raises(ConfigError) as info:
-        config_from_data(data, registry=builtin_registry())
+        config_from_data(data, registry=builtin_registry(), allow_code=True)
     messages = [p.message for p in info.value.problems]
     assert messages == [
         "cannot import module 'no_such_module_xyz' for stage 'no_such_module_xyz:Stage': "
         "ModuleNotFoundError: No module named 'no_such_module_xyz'",
         "'meshseg.stages.kmeans:kmeans' is not a subclass of meshseg.Stage",
     ]
+    # without allow_code neither reference is imported; both say how to opt in
+    with pytest.raises(ConfigError) as info:
+        config_from_data(data, registry=builtin_registry())
+    messages = [p.message for p in info.value.problems]
+    assert len(messages) == 2 and all("--allow-code" in m for m in messages)
+    # the exact target of an installed stage is trusted like the stage
     ok = config_from_data({"stages": [*data["stages"][:4], "meshseg.stages.kmeans:KMeansStage"]})
     assert ok.stages[-1].cls.__name__ == "KMeansStage"
