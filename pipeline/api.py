@@ -47,17 +47,45 @@ def config_path(name_or_path: str | Path) -> Path:
 def resolve_config(
     config: str | Path | Mapping[str, Any] | PipelineSpec | None,
     overrides: Sequence[str] = (),
+    *,
+    allow_code: bool = False,
 ) -> PipelineSpec:
-    """Turn a config file, shipped config name, dict or spec into a checked spec."""
+    """Turn a config file, shipped config name, dict or spec into a checked spec.
+
+    Parameters
+    ----------
+    config : path, str, dict, PipelineSpec or None
+        A YAML file, the name of a shipped config, a config as a dict, or a
+        checked spec (re-checked only when there are overrides). None: the
+        shipped ``default`` config.
+    overrides : sequence of str
+        ``key=value`` strings as given to ``--set``.
+    allow_code : bool
+        Import the modules of ``module:Class`` stage references (the command
+        line's ``--allow-code``); off by default, as that runs code the config
+        names. A spec that was checked with it keeps it.
+
+    Raises
+    ------
+    ConfigError
+        Listing every problem of the config.
+    """
     if config is None:
         config = "default"
     if isinstance(config, PipelineSpec):
         if overrides:
-            return config_from_data(config.data, None, config.source, overrides)
+            return config_from_data(
+                config.data,
+                None,
+                config.source,
+                overrides,
+                base_dir=config.base_dir,
+                allow_code=allow_code or config.allow_code,
+            )
         return config
     if isinstance(config, Mapping):
-        return config_from_data(dict(config), None, "<python>", overrides)
-    return load_config(config_path(config), overrides)
+        return config_from_data(dict(config), None, "<python>", overrides, allow_code=allow_code)
+    return load_config(config_path(config), overrides, allow_code=allow_code)
 
 
 def k_override(k: int | None) -> list[str]:
@@ -78,6 +106,7 @@ def segment(
     seed: int | None = None,
     overrides: Sequence[str] = (),
     hooks: RunHooks | None = None,
+    allow_code: bool = False,
 ) -> Result:
     """Segment a mesh.
 
@@ -97,6 +126,11 @@ def segment(
         ``stage.param=value`` strings, checked like the config itself.
     hooks : RunHooks, optional
         Progress callbacks.
+    allow_code : bool
+        Let the config name stages as ``module:Class``, whose modules are
+        then imported (running their code). Off by default: only set it for
+        configs you trust. Installed plugins and stages registered with
+        :func:`meshseg.register_stage` need no permission.
 
     Returns
     -------
@@ -104,6 +138,6 @@ def segment(
         ``result.labels`` (n_faces,) int64 and ``result.report``.
     """
     extra = list(overrides) + k_override(k) + ([] if seed is None else [f"seed={int(seed)}"])
-    spec = resolve_config(config, extra)
+    spec = resolve_config(config, extra, allow_code=allow_code)
     mesh = as_mesh(mesh_or_path)
     return Pipeline.from_spec(spec).run(mesh, hooks=hooks)

@@ -473,6 +473,7 @@ class MeshTask:
     render: bool = False
     views: tuple[str, ...] = SHEET_VIEWS
     size: int = SHEET_SIZE
+    allow_code: bool = False
 
 
 @dataclass
@@ -608,7 +609,9 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
     errors: dict[int | None, str] = {}
     for k in runs:
         try:
-            spec = resolve_config(task.config, [*task.overrides, *k_override(k)])
+            spec = resolve_config(
+                task.config, [*task.overrides, *k_override(k)], allow_code=task.allow_code
+            )
             result = Pipeline.from_spec(spec).run(mesh.copy(), hooks=RunHooks())
         except Exception as exc:
             log.debug("mesh %s k=%s failed", entry.id, k, exc_info=True)
@@ -1220,6 +1223,7 @@ def run_benchmark(
     command: str | None = None,
     mp_context: str | None = None,
     blas_threads: int | None = 1,
+    allow_code: bool = False,
 ) -> BenchmarkResult:
     """Segment every mesh of a Princeton-style folder and score it.
 
@@ -1249,6 +1253,9 @@ def run_benchmark(
         The command line, for ``run.json``.
     mp_context : {"fork", "spawn", "forkserver"}, optional
         Start method of the worker processes (default: fork where available).
+    allow_code : bool
+        Let the config name stages as ``module:Class`` (``--allow-code``),
+        importing their modules; off by default.
     blas_threads : int or None
         BLAS threads while a mesh runs, in this process (restored afterwards)
         or in each worker; the same for every ``jobs`` so the numbers do not
@@ -1276,13 +1283,13 @@ def run_benchmark(
     outdir = check_output_dir(outdir)
 
     base = [*overrides, *([] if seed is None else [f"seed={int(seed)}"])]
-    spec = resolve_config(config, base)
+    spec = resolve_config(config, base, allow_code=allow_code)
     if isinstance(mode, int):
-        resolve_config(config, [*base, *k_override(mode)])
+        resolve_config(config, [*base, *k_override(mode)], allow_code=allow_code)
     forced = pool_overrides(spec, base) if jobs > 1 else []
     run_overrides = (*base, *forced)
     if forced:
-        spec = resolve_config(config, list(run_overrides))
+        spec = resolve_config(config, list(run_overrides), allow_code=allow_code)
 
     use_meta = mode == "model" and dataset.model_k is not None
     if mode == "model":
@@ -1312,6 +1319,7 @@ def run_benchmark(
             config,
             tuple(run_overrides),
             render,
+            allow_code=allow_code,
         )
         for entry in dataset.meshes
     ]
@@ -1463,6 +1471,8 @@ def _command_line(args: Any) -> str:
         parts += ["--set", item]
     if args.seed is not None:
         parts += ["--seed", str(args.seed)]
+    if getattr(args, "allow_code", False):
+        parts.append("--allow-code")
     return shlex.join(parts)
 
 
@@ -1485,6 +1495,7 @@ def cmd_benchmark(args: Any) -> int:
         seed=args.seed,
         progress=show,
         command=_command_line(args),
+        allow_code=args.allow_code,
     )
     overall = result.summary["overall"]
     show(

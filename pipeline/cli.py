@@ -95,7 +95,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
     if not args.example and not args.mesh:
         raise MeshsegError("give a MESH file to segment, or --example for the shipped mesh")
     mesh_path = EXAMPLE_MESH if args.example else Path(args.mesh)
-    spec = resolve_config(args.config, _overrides(args))
+    spec = resolve_config(args.config, _overrides(args), allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir) if args.outdir else mesh_path.parent)
     start = time.perf_counter()
     mesh = load_mesh(mesh_path)
@@ -176,7 +176,7 @@ def cmd_tree(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Check a config without running it."""
-    spec = resolve_config(args.config, _overrides(args))
+    spec = resolve_config(args.config, _overrides(args), allow_code=args.allow_code)
     names = " -> ".join(s.name for s in spec.stages)
     print(f"{config_path(args.config) if not Path(args.config).is_file() else args.config}: ok")
     print(f"  seed {spec.seed}; stages: {names}")

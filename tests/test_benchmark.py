@@ -55,6 +55,11 @@ class Explode(Stage):
         return state
 
 
+def run_benchmark(*args, **kwargs):
+    """``bm.run_benchmark`` with ``allow_code=True``: CONFIG names stages of this module."""
+    return bm.run_benchmark(*args, allow_code=True, **kwargs)
+
+
 CONFIG = {
     "seed": 0,
     "stages": [
@@ -101,7 +106,7 @@ def data(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def model_run(data: Path, tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    return bm.run_benchmark(data, CONFIG, out, k_from="model")
+    return run_benchmark(data, CONFIG, out, k_from="model")
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
@@ -324,7 +329,7 @@ def test_model_run_summary_files(model_run) -> None:
 def test_segmentation_mode_compares_each_human_seg_with_its_own_count(
     data: Path, tmp_path: Path
 ) -> None:
-    result = bm.run_benchmark(data, CONFIG, tmp_path, k_from="segmentation", ids=[1, 21])
+    result = run_benchmark(data, CONFIG, tmp_path, k_from="segmentation", ids=[1, 21])
     rows = {r["id"]: r for r in _read_csv(tmp_path / "per_mesh.csv")}
     assert rows["1"]["k"] == "4;5" and rows["21"]["k"] == "2;3"
     assert rows["1"]["k_source"] == "segmentation"
@@ -355,7 +360,7 @@ def test_a_human_count_the_config_rejects_makes_a_partial_mesh(tmp_path: Path) -
     mesh, gt = dumbbell(target_faces=300)
     many = np.arange(len(mesh.faces)) % 70  # 70 segments: above embed.k's limit of 64
     _write_mesh(tmp_path / "data", 5, mesh, [gt, many, gt])
-    result = bm.run_benchmark(tmp_path / "data", CONFIG, tmp_path / "out", k_from="segmentation")
+    result = run_benchmark(tmp_path / "data", CONFIG, tmp_path / "out", k_from="segmentation")
     row = result.rows[0]
     assert row["status"] == "partial"
     assert "k=70 failed (1 human segmentations left out)" in row["error"]
@@ -369,14 +374,14 @@ def test_a_human_count_the_config_rejects_makes_a_partial_mesh(tmp_path: Path) -
 
 
 def test_auto_and_fixed_k(data: Path, tmp_path: Path) -> None:
-    auto = bm.run_benchmark(data, CONFIG, tmp_path / "auto", k_from="auto", ids=[21])
+    auto = run_benchmark(data, CONFIG, tmp_path / "auto", k_from="auto", ids=[21])
     assert auto.rows[0]["k"] == "auto" and auto.rows[0]["k_source"] == "auto"
     assert int(auto.rows[0]["segments"]) >= 2
-    fixed = bm.run_benchmark(data, CONFIG, tmp_path / "fixed", k_from="4", ids=[1, 21])
+    fixed = run_benchmark(data, CONFIG, tmp_path / "fixed", k_from="4", ids=[1, 21])
     assert [r["k"] for r in fixed.rows] == ["4", "4"]
     assert [r["segments"] for r in fixed.rows] == ["4", "4"]
     with pytest.raises(MeshsegError, match="embed"):
-        bm.run_benchmark(data, CONFIG, tmp_path / "big", k_from=99)
+        run_benchmark(data, CONFIG, tmp_path / "big", k_from=99)
 
 
 def test_model_k_comes_from_the_meta_table_when_present(tmp_path: Path) -> None:
@@ -387,7 +392,7 @@ def test_model_k_comes_from_the_meta_table_when_present(tmp_path: Path) -> None:
     lines[0] = "3"  # mesh 1: the table says 3, the human counts say 5
     (meta / "util__parameters__nSeg-ByModel.txt").write_text("\n".join(lines) + "\n")
     lines_seen: list[str] = []
-    result = bm.run_benchmark(
+    result = run_benchmark(
         root, CONFIG, tmp_path / "out", ids=[1, 21], progress=lines_seen.append
     )
     assert [(r["k"], r["k_source"]) for r in result.rows] == [("3", "meta"), ("2", "model")]
@@ -400,7 +405,7 @@ def test_a_failing_mesh_is_reported_and_the_others_run(tmp_path: Path) -> None:
     root = build_dataset(tmp_path / "data")
     (root / "off" / "21.off").write_text("OFF\n3 1 0\n0 0 0\n1 0\n")  # corrupted
     lines: list[str] = []
-    result = bm.run_benchmark(root, CONFIG, tmp_path / "out", progress=lines.append)
+    result = run_benchmark(root, CONFIG, tmp_path / "out", progress=lines.append)
     rows = {r["id"]: r for r in _read_csv(tmp_path / "out" / "per_mesh.csv")}
     assert rows["21"]["status"] == "failed"
     assert "21.off" in rows["21"]["error"]
@@ -418,11 +423,13 @@ def test_a_failing_mesh_is_reported_and_the_others_run(tmp_path: Path) -> None:
 
 def test_a_stage_exception_fails_only_its_mesh(data: Path, tmp_path: Path) -> None:
     config = {**CONFIG, "stages": [*CONFIG["stages"], {"test_benchmark:Explode": {}}]}
-    result = bm.run_benchmark(
+    result = run_benchmark(
         data, config, tmp_path, k_from=2, overrides=["test_benchmark:Explode.max_faces=350"]
     )
     status = {r["id"]: (r["status"], r["error"]) for r in result.rows}
-    assert status[1] == ("failed", f"RuntimeError: boom on {status_faces(data, 1)} faces")
+    assert status[1][0] == "failed"
+    assert f"raised RuntimeError: boom on {status_faces(data, 1)} faces" in status[1][1]
+    assert "stage 'test_benchmark:Explode'" in status[1][1] and "bug" in status[1][1]
     assert status[21][0] == "ok" and status[401][0] == "ok"
 
 
@@ -431,7 +438,7 @@ def status_faces(data: Path, mesh_id: int) -> int:
 
 
 def test_jobs_2_gives_the_numbers_of_jobs_1(data: Path, model_run, tmp_path: Path) -> None:
-    parallel = bm.run_benchmark(data, CONFIG, tmp_path, k_from="model", jobs=2)
+    parallel = run_benchmark(data, CONFIG, tmp_path, k_from="model", jobs=2)
     for ours, theirs in zip(model_run.rows, parallel.rows, strict=True):
         assert ours["id"] == theirs["id"]
         for key in METRIC_KEYS:
@@ -446,14 +453,14 @@ def test_jobs_2_gives_the_numbers_of_jobs_1(data: Path, model_run, tmp_path: Pat
 
 
 def test_jobs_2_with_spawned_workers(data: Path, model_run, tmp_path: Path) -> None:
-    parallel = bm.run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], jobs=2, mp_context="spawn")
+    parallel = run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], jobs=2, mp_context="spawn")
     for ours, theirs in zip(model_run.rows[:2], parallel.rows, strict=True):
         assert theirs["status"] == "ok"
         assert _close(ours["RI"], theirs["RI"]) and _close(ours["CD"], theirs["CD"])
 
 
 def test_pool_overrides_respect_the_users_setting() -> None:
-    spec = resolve_config(CONFIG)
+    spec = resolve_config(CONFIG, allow_code=True)
     assert bm.pool_overrides(spec, []) == ["stages[0].n_jobs=1"]
     assert bm.pool_overrides(spec, ["stages[0].n_jobs=2"]) == []
     assert bm.pool_overrides(spec, ["test_benchmark:DualDistance.n_jobs=2"]) == []
@@ -483,7 +490,7 @@ def test_set_blas_threads_sets_and_restores() -> None:
 def test_render_writes_a_contact_sheet(data: Path, tmp_path: Path) -> None:
     from PIL import Image
 
-    bm.run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], render=True)
+    run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], render=True)
     with Image.open(tmp_path / "contact_sheet.png") as image:
         width, height = image.size
     views = len(bm.SHEET_VIEWS)
@@ -500,7 +507,7 @@ def test_cli_runs_and_writes_files(data: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     code = main(
         ["benchmark", str(data), "-c", str(config), "-o", str(out), "--ids", "1,21",
-         "--k-from", "3", "--seed", "4", "--set", "affinity.kernel=gaussian"]
+         "--k-from", "3", "--seed", "4", "--set", "affinity.kernel=gaussian", "--allow-code"]
     )  # fmt: skip
     assert code == 0
     err = capsys.readouterr().err
@@ -531,7 +538,8 @@ def test_cli_errors(data: Path, tmp_path: Path, capsys) -> None:
     config = tmp_path / "c.yaml"
     config.write_text("stages:\n  - test_benchmark:DualDistance\n  - affinity\n  - embed\n"
                       "  - seed\n  - kmeans\n")  # fmt: skip
-    assert main(["benchmark", str(root), "-c", str(config), "-o", str(tmp_path / "o")]) == 1
+    argv = ["benchmark", str(root), "-c", str(config), "-o", str(tmp_path / "o"), "--allow-code"]
+    assert main(argv) == 1
     err = capsys.readouterr().err
     assert "[1/1] 7 Human ? faces  FAILED" in err and "every mesh failed" in err
 
@@ -542,7 +550,7 @@ def test_cli_errors(data: Path, tmp_path: Path, capsys) -> None:
 @pytest.mark.slow
 def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
     psb = shared_data / "psb"
-    result = bm.run_benchmark(psb, "default", tmp_path, ids=[1, 81], jobs=2, render=True)
+    result = run_benchmark(psb, "default", tmp_path, ids=[1, 81], jobs=2, render=True)
     meta = bm.read_model_k(psb / bm.MODEL_K_FILE)
     reference = json.loads((psb / "human_loo_reference.json").read_text())
     assert result.exit_code == 0
@@ -581,14 +589,14 @@ def test_hierarchical_config_scores_every_level(data: Path, tmp_path: Path) -> N
             {"recurse": {"max_depth": 2, "min_faces": 50, "min_contrast": 0.0, "stages": sub}},
         ],
     }
-    result = bm.run_benchmark(data, config, tmp_path / "tree", k_from="model", ids=[1])
+    result = run_benchmark(data, config, tmp_path / "tree", k_from="model", ids=[1])
     row = result.rows[0]
     assert len(row["levels"]) == 2
     # level 1 is the flat segmentation with the model's k, level 2 the leaves
     assert row["levels"][0]["segments"] == int(row["k"])
     assert row["levels"][1]["segments"] > row["levels"][0]["segments"]
     assert row["levels"][1]["RI"] == pytest.approx(row["RI"])
-    flat = bm.run_benchmark(data, CONFIG, tmp_path / "flat", k_from="model", ids=[1]).rows[0]
+    flat = run_benchmark(data, CONFIG, tmp_path / "flat", k_from="model", ids=[1]).rows[0]
     assert row["levels"][0]["RI"] == pytest.approx(flat["RI"])
     text = (tmp_path / "tree" / "summary.md").read_text()
     assert "## Hierarchy levels" in text
@@ -605,7 +613,7 @@ def test_several_folders_make_one_data_set_with_two_folds(tmp_path: Path) -> Non
     assert [e.id for e in data.meshes] == [1, 2, 3, 4]
     assert data.roots == [tmp_path / "a", tmp_path / "b"]
     assert [bm.fold_of(i, [1, 2, 3, 4]) for i in (1, 2, 3, 4)] == ["A", "A", "B", "B"]
-    result = bm.run_benchmark(
+    result = run_benchmark(
         [tmp_path / "a", tmp_path / "b"], CONFIG, tmp_path / "out", k_from="model"
     )
     folds = result.summary["folds"]
