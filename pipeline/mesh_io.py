@@ -43,16 +43,10 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trim
     """
     faces = np.asarray(mesh.faces)
     vertices = np.asarray(mesh.vertices)
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise MeshError(f"{source}: faces must be triangles, got shape {faces.shape}")
     if len(faces) == 0:
         raise MeshError(f"{source}: the mesh has no faces; give a triangle mesh")
-    bad_vertex = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
-    if len(bad_vertex):
-        raise MeshError(
-            f"{source}: vertex {bad_vertex[0]} has a non-finite coordinate "
-            f"({len(bad_vertex)} such vertices); repair the mesh"
-        )
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise MeshError(f"{source}: faces must be triangles, got shape {faces.shape}")
     out_of_range = np.flatnonzero((faces < 0).any(axis=1) | (faces >= len(vertices)).any(axis=1))
     if len(out_of_range):
         f = int(out_of_range[0])
@@ -60,6 +54,19 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trim
             f"{source}: face {f} refers to vertex {faces[f].tolist()} but the mesh has "
             f"{len(vertices)} vertices ({len(out_of_range)} such faces); repair the mesh"
         )
+    bad_vertex = ~np.isfinite(vertices).all(axis=1)
+    if bad_vertex.any():
+        # a vertex no face uses is dropped by the merge below; one a face uses cannot be placed
+        bad_face = np.flatnonzero(bad_vertex[faces].any(axis=1))
+        if len(bad_face):
+            f = int(bad_face[0])
+            v = int(faces[f][bad_vertex[faces[f]]][0])
+            raise MeshError(
+                f"{source}: face {f} uses vertex {v}, which has a non-finite coordinate "
+                f"({vertices[v].tolist()}; {len(bad_face)} such faces); remove or repair "
+                "those vertices in a mesh editor"
+            )
+        mesh.update_vertices(mask=~bad_vertex, inverse=np.cumsum(~bad_vertex) - 1)
     merge_vertices(mesh)
     return mesh
 
@@ -172,6 +179,37 @@ def _read_off_polygons(path: Path) -> trimesh.Trimesh | None:
     return trimesh.Trimesh(vertices, faces, process=False)
 
 
+def _read_obj_in_order(path: Path) -> trimesh.Trimesh | None:
+    """The vertices and faces of an OBJ file in file order, or None if it is not plain OBJ.
+
+    Every ``f`` line is one face (a polygon is fan-triangulated into
+    ``m - 2`` triangles); objects, groups and materials are ignored, so the
+    faces, and the labels, keep the order of the file's ``f`` lines.
+    Negative (relative) indices and ``v/vt/vn`` corners are understood.
+    """
+    vertices: list[list[float]] = []
+    triangles: list[tuple[int, int, int]] = []
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            for line in handle:
+                if line.startswith("v "):
+                    vertices.append([float(x) for x in line.split()[1:4]])
+                elif line.startswith("f "):
+                    ids = []
+                    for token in line.split()[1:]:
+                        index = int(token.split("/", 1)[0])
+                        ids.append(index - 1 if index > 0 else len(vertices) + index)
+                    triangles.extend((ids[0], ids[i], ids[i + 1]) for i in range(1, len(ids) - 1))
+    except (OSError, ValueError, IndexError):
+        return None
+    if not triangles or any(len(v) != 3 for v in vertices):
+        return None
+    faces = np.asarray(triangles, dtype=np.int64)
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        return None
+    return trimesh.Trimesh(np.asarray(vertices), faces, process=False)
+
+
 def _read_mesh(path: Path) -> trimesh.Geometry:
     """``trimesh.load(path, force="mesh", process=False)`` without its copies.
 
@@ -180,6 +218,11 @@ def _read_mesh(path: Path) -> trimesh.Geometry:
     (``Scene.to_mesh`` copies the arrays twice, a second on 0.8 M faces).
     """
     scene = trimesh.load_scene(path, process=False)
+    if len(scene.geometry) > 1 and path.suffix.lower() == ".obj":
+        # trimesh groups an OBJ's faces by object and material, out of file order
+        mesh = _read_obj_in_order(path)
+        if mesh is not None:
+            return mesh
     if len(scene.geometry) == 1 and len(scene.graph.nodes_geometry) == 1:
         transform, name = scene.graph[scene.graph.nodes_geometry[0]]
         geometry = scene.geometry[name]

@@ -1,0 +1,389 @@
+"""Damaged and unusual input meshes: each is segmented correctly or refused with one line.
+
+One test per case of what the README's "Input meshes" section promises,
+through the command line as a user runs it where the case is about files,
+and through :func:`meshseg.segment` where it is about the mesh itself.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+import meshseg
+from meshseg.cli import main
+from meshseg.mesh_check import check_mesh, restore_labels
+from meshseg.metrics import rand_index_error
+from meshseg.segfile import read_seg
+from meshseg.segment_count import exact_count, join_closest, split_largest
+
+from shapes import body_with_limbs
+
+FAST = {"simplify": {"target_faces": 1500}}
+
+
+def fast_config(name: str = "default") -> str:
+    return name
+
+
+@pytest.fixture(scope="module")
+def limbs():
+    return body_with_limbs(4, 2000)
+
+
+@pytest.fixture(scope="module")
+def clean_labels(limbs):
+    mesh, _ = limbs
+    return meshseg.segment(mesh, k=5).labels
+
+
+def run(capsys, *argv: str) -> tuple[int, str]:
+    code = main(list(argv))
+    return code, capsys.readouterr().err
+
+
+def one_line_error(err: str) -> str:
+    lines = [line for line in err.splitlines() if line.startswith("meshseg: error:")]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def sphere_with(extra_parts: list[trimesh.Trimesh], subdivisions: int = 3) -> trimesh.Trimesh:
+    return trimesh.util.concatenate([trimesh.creation.icosphere(subdivisions), *extra_parts])
+
+
+def fragment(x: float, radius: float = 0.04) -> trimesh.Trimesh:
+    piece = trimesh.creation.icosphere(0, radius=radius)
+    piece.apply_translation([x, 0.0, 0.0])
+    return piece
+
+
+# ---------------------------------------------------------------- files
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("noise.ply", b"\x00\x13garbage\xff" * 40, "cannot read"),
+        ("empty.off", b"", "cannot read"),
+        ("short.off", b"OFF\n8 12 0\n0 0 0\n1 0 0\n", "cannot read"),
+        ("nothing.obj", b"# no vertices, no faces\n", "no faces"),
+        ("points.off", b"OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", "no faces"),
+        ("mesh.xyz", b"0 0 0\n", "unsupported mesh format"),
+    ],
+)
+def test_unreadable_files_get_one_line_naming_the_file(
+    capsys, tmp_path: Path, name: str, content: bytes, message: str
+) -> None:
+    path = tmp_path / name
+    path.write_bytes(content)
+    code, err = run(capsys, "segment", str(path), "-o", str(tmp_path / "out"), "-q")
+    assert code == 2
+    line = one_line_error(err)
+    assert name in line and message in line
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_a_missing_file_is_named(capsys, tmp_path: Path) -> None:
+    code, err = run(capsys, "segment", str(tmp_path / "gone.off"), "-q")
+    assert code == 2
+    assert "gone.off" in one_line_error(err) and "not found" in err
+
+
+def test_a_non_finite_vertex_a_face_uses_is_refused_naming_face_and_vertex(
+    capsys, tmp_path: Path
+) -> None:
+    box = trimesh.creation.box()
+    vertices = box.vertices.copy()
+    vertices[5] = [np.nan, 0.0, 0.0]
+    path = tmp_path / "nan.off"
+    rows = [" ".join(map(str, v)) for v in vertices] + [f"3 {a} {b} {c}" for a, b, c in box.faces]
+    path.write_text(f"OFF\n{len(vertices)} {len(box.faces)} 0\n" + "\n".join(rows) + "\n")
+    code, err = run(capsys, "segment", str(path), "-q", "-o", str(tmp_path))
+    assert code == 2
+    line = one_line_error(err)
+    assert "nan.off" in line and "vertex 5" in line and "non-finite" in line
+    assert not (tmp_path / "nan.seg").exists()
+
+
+def test_a_non_finite_vertex_no_face_uses_is_dropped(limbs, clean_labels) -> None:
+    mesh, _ = limbs
+    vertices = np.vstack([mesh.vertices, [[np.inf, 0.0, 0.0], [np.nan, 1.0, 2.0]]])
+    result = meshseg.segment((vertices, mesh.faces), k=5)
+    np.testing.assert_array_equal(result.labels, clean_labels)
+
+
+def test_k_above_the_face_count_is_refused(capsys, tmp_path: Path) -> None:
+    path = tmp_path / "box.off"
+    path.write_text(trimesh.exchange.off.export_off(trimesh.creation.box()))
+    code, err = run(capsys, "segment", str(path), "--k", "13", "-q", "-o", str(tmp_path))
+    assert code == 2
+    line = one_line_error(err)
+    assert "box.off" in line and "13 segments" in line and "12 faces" in line
+    assert "--k 12 or fewer" in line
+
+
+def test_k_equal_to_the_face_count_gives_one_face_per_segment() -> None:
+    box = trimesh.creation.box()
+    result = meshseg.segment(box, k=12)
+    assert sorted(result.labels.tolist()) == list(range(12))
+
+
+def test_every_face_degenerate_is_refused() -> None:
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]], dtype=float)
+    faces = np.array([[0, 1, 2], [1, 2, 3], [0, 0, 1]])
+    with pytest.raises(meshseg.MeshsegError, match="all 3 faces are degenerate"):
+        meshseg.segment((vertices, faces))
+
+
+# ---------------------------------------------------------------- faces and vertices
+
+
+def test_degenerate_faces_take_a_neighbours_label_and_no_segment(limbs, clean_labels) -> None:
+    mesh, _ = limbs
+    a, b, _ = mesh.faces[0]
+    # a repeated vertex, and a zero-area face of three distinct collinear vertices
+    midpoint = len(mesh.vertices)
+    vertices = np.vstack([mesh.vertices, (mesh.vertices[a] + mesh.vertices[b]) / 2])
+    faces = np.vstack([mesh.faces, [[a, a, b], [a, midpoint, b]]])
+    result = meshseg.segment((vertices, faces), k=5)
+    assert result.k == 5
+    np.testing.assert_array_equal(result.labels[: len(mesh.faces)], clean_labels)
+    assert result.labels[-1] == result.labels[-2] == clean_labels[0]
+    assert result.report["input"]["degenerate_faces"] == 2
+
+
+def test_duplicate_faces_share_the_label_of_their_twin(limbs, clean_labels) -> None:
+    mesh, _ = limbs
+    twins = np.array([7, 500, 1500])
+    faces = np.vstack([mesh.faces, mesh.faces[twins][:, ::-1]])
+    result = meshseg.segment((mesh.vertices, faces), k=5)
+    np.testing.assert_array_equal(result.labels[: len(mesh.faces)], clean_labels)
+    np.testing.assert_array_equal(result.labels[len(mesh.faces) :], clean_labels[twins])
+    assert result.report["input"]["duplicate_faces"] == 3
+
+
+def test_split_duplicate_and_unreferenced_vertices_change_nothing(limbs, clean_labels) -> None:
+    mesh, _ = limbs
+    # a triangle soup (every face its own three vertices, as at texture seams)
+    # plus vertices no face uses
+    soup_vertices = mesh.vertices[mesh.faces.reshape(-1)]
+    soup_faces = np.arange(len(soup_vertices)).reshape(-1, 3)
+    vertices = np.vstack([soup_vertices, [[9.0, 9.0, 9.0], [-9.0, 0.0, 0.0]]])
+    result = meshseg.segment((vertices, soup_faces), k=5)
+    np.testing.assert_array_equal(result.labels, clean_labels)
+
+
+def test_seams_in_an_obj_with_texture_coordinates_are_merged(tmp_path: Path) -> None:
+    mesh, truth = body_with_limbs(4, 2000)
+    lines = []
+    for i, face in enumerate(mesh.faces):
+        for v in face:
+            x, y, z = mesh.vertices[v]
+            lines.append(f"v {float(x)!r} {float(y)!r} {float(z)!r}\nvt {i % 7 / 7} {v % 5 / 5}")
+    lines += [
+        f"f {3 * i + 1}/{3 * i + 1} {3 * i + 2}/{3 * i + 2} {3 * i + 3}/{3 * i + 3}"
+        for i in range(len(mesh.faces))
+    ]
+    path = tmp_path / "seams.obj"
+    path.write_text("\n".join(lines) + "\n")
+    result = meshseg.segment(path, k=5)
+    assert result.k == 5
+    assert rand_index_error(result.labels, truth) < 0.05
+
+
+# ---------------------------------------------------------------- edges and orientation
+
+
+def test_flipped_faces_are_turned_back_and_reported(limbs, clean_labels) -> None:
+    mesh, _ = limbs
+    rng = np.random.default_rng(3)
+    flipped = rng.random(len(mesh.faces)) < 0.3
+    faces = np.where(flipped[:, None], mesh.faces[:, ::-1], mesh.faces)
+    result = meshseg.segment((mesh.vertices, faces), k=5)
+    assert rand_index_error(result.labels, clean_labels) < 0.01
+    assert result.report["input"]["flipped_faces"] == int(flipped.sum())
+    assert any("reversed" in r for r in result.report["input"]["repairs"])
+
+
+def test_an_inside_out_mesh_is_turned_outward(limbs, clean_labels) -> None:
+    mesh, _ = limbs
+    result = meshseg.segment((mesh.vertices, mesh.faces[:, ::-1]), k=5)
+    assert rand_index_error(result.labels, clean_labels) < 0.01
+    assert result.report["input"]["inverted_components"] == 1
+    assert result.report["input"]["flipped_faces"] == len(mesh.faces)
+
+
+def test_inside_out_concave_creases_are_seen_as_concave_again(limbs) -> None:
+    mesh, truth = limbs
+    result = meshseg.segment((mesh.vertices, mesh.faces[:, ::-1]))
+    assert result.k == 5  # body and four limbs, as on the well-oriented mesh
+    assert rand_index_error(result.labels, truth) < 0.05
+
+
+def test_a_clean_mesh_passes_through_untouched(limbs) -> None:
+    mesh, _ = limbs
+    checked = check_mesh(mesh)
+    assert checked.mesh is mesh and checked.core is None
+    assert checked.report["repairs"] == []
+    assert checked.report["boundary_edges"] == 0 and checked.report["non_manifold_edges"] == 0
+
+
+def test_a_moebius_strip_is_reported_as_not_orientable() -> None:
+    n = 24
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    vertices = []
+    for t in angle:
+        for s in (-0.3, 0.3):
+            r = 1 + s * np.cos(t / 2)
+            vertices.append([r * np.cos(t), r * np.sin(t), s * np.sin(t / 2)])
+    faces = []
+    for i in range(n):
+        a, b = 2 * i, 2 * i + 1
+        c, d = (2 * (i + 1), 2 * (i + 1) + 1) if i < n - 1 else (1, 0)  # the half twist
+        faces += [[a, b, d], [a, d, c]]
+    checked = check_mesh(trimesh.Trimesh(np.array(vertices), np.array(faces), process=False))
+    assert checked.report["non_orientable_components"] == 1
+    assert any("cannot be oriented" in r for r in checked.report["repairs"])
+    result = meshseg.segment((np.array(vertices), np.array(faces)), k=2)
+    assert result.k == 2
+
+
+def test_open_boundaries_and_a_non_manifold_fin_are_segmented(limbs) -> None:
+    mesh, truth = limbs
+    keep = np.ones(len(mesh.faces), dtype=bool)
+    keep[[10, 11, 12]] = False  # a hole in the body
+    a, b, _ = mesh.faces[100]
+    apex = len(mesh.vertices)
+    vertices = np.vstack([mesh.vertices, mesh.vertices[a] + [0.0, 0.0, 0.02]])
+    faces = np.vstack([mesh.faces[keep], [[a, b, apex]]])  # a third face on edge (a, b)
+    result = meshseg.segment((vertices, faces), k=5)
+    assert result.k == 5 and len(result.labels) == len(faces)
+    assert rand_index_error(result.labels[:-1], truth[keep]) < 0.05
+    report = result.report["input"]
+    assert report["boundary_edges"] > 0 and report["non_manifold_edges"] == 1
+
+
+# ---------------------------------------------------------------- components and k
+
+
+def test_dust_never_takes_a_segment_of_its_own() -> None:
+    mesh = sphere_with([fragment(1.5 + 0.2 * i) for i in range(5)])
+    sphere_faces = len(trimesh.creation.icosphere(3).faces)
+    result = meshseg.segment(mesh, k=3)
+    assert result.k == 3
+    # the sphere itself is split into the three segments; each fragment joins one
+    assert len(np.unique(result.labels[:sphere_faces])) == 3
+    assert result.report["input"]["dust_components"] == 5
+
+
+def test_a_stray_degenerate_face_does_not_eat_a_segment() -> None:
+    sphere = trimesh.creation.icosphere(3)
+    faces = np.vstack([sphere.faces, [[0, 0, 1]]])
+    result = meshseg.segment((sphere.vertices, faces), k=3)
+    assert len(np.unique(result.labels[:-1])) == 3
+
+
+@pytest.mark.parametrize("config", ["default", "paper"])
+@pytest.mark.parametrize("k", [2, 3, 7])
+def test_k_is_exact_on_several_separate_parts(config: str, k: int) -> None:
+    spheres = [trimesh.creation.icosphere(2) for _ in range(4)]
+    for i, s in enumerate(spheres):
+        s.apply_translation([3.0 * i, 0.0, 0.0])
+    result = meshseg.segment(trimesh.util.concatenate(spheres), config=config, k=k)
+    assert result.k == k
+    if k < 4:
+        # whole parts share segments: no sphere is cut while others are joined
+        per_sphere = result.labels.reshape(4, -1)
+        assert all(len(np.unique(row)) == 1 for row in per_sphere)
+
+
+def test_automatic_k_ignores_dust(limbs) -> None:
+    mesh, _ = limbs
+    alone = meshseg.segment(mesh).k
+    debris = [fragment(3.0 + 0.1 * i, radius=0.02) for i in range(6)]
+    dusty = trimesh.util.concatenate([mesh, *debris])
+    assert meshseg.segment(dusty).k == alone
+
+
+def test_join_closest_joins_nearest_segments_first() -> None:
+    centroids = np.array([[0.0, 0, 0], [1, 0, 0], [1.1, 0, 0], [5, 0, 0]])
+    labels = np.array([0, 1, 2, 3])
+    assert join_closest(centroids, labels, 3).tolist() == [0, 1, 1, 2]
+    assert join_closest(centroids, labels, 2).tolist() == [0, 0, 0, 1]
+
+
+def test_split_largest_cuts_a_segment_into_connected_halves() -> None:
+    mesh = trimesh.creation.icosphere(2)
+    labels = split_largest(mesh, np.zeros(len(mesh.faces), dtype=int), 2)
+    assert np.bincount(labels).min() > len(mesh.faces) / 4
+    assert exact_count(mesh, labels, 2).tolist() == labels.tolist()
+
+
+def test_restore_labels_gives_set_aside_faces_their_nearest_label() -> None:
+    box = trimesh.creation.box()
+    faces = np.vstack([box.faces, box.faces[:1]])
+    mesh = trimesh.Trimesh(box.vertices, faces, process=False)
+    checked = check_mesh(mesh)
+    assert checked.core is not None and len(checked.core) == 12
+    labels = restore_labels(mesh, checked, np.arange(12))
+    assert labels[12] == labels[0] == 0
+
+
+# ---------------------------------------------------------------- scenes
+
+
+def test_a_glb_scene_of_several_meshes_is_segmented_as_one(capsys, tmp_path: Path) -> None:
+    scene = trimesh.Scene()
+    for i in range(2):
+        box = trimesh.creation.box()
+        scene.add_geometry(
+            box,
+            node_name=f"box{i}",
+            transform=trimesh.transformations.translation_matrix([3.0 * i, 0, 0]),
+        )
+    path = tmp_path / "two.glb"
+    path.write_bytes(scene.export(file_type="glb"))
+    code, _ = run(capsys, "segment", str(path), "--k", "2", "-q", "-o", str(tmp_path))
+    assert code == 0
+    labels = read_seg(tmp_path / "two.seg", 24)
+    assert sorted(np.bincount(labels).tolist()) == [12, 12]
+
+
+def test_a_multi_object_obj_keeps_the_files_face_order(capsys, tmp_path: Path) -> None:
+    # two boxes far apart whose faces alternate in the file, in two objects and materials
+    a, b = trimesh.creation.box(), trimesh.creation.box()
+    b.apply_translation([5.0, 0.0, 0.0])
+    lines = [f"v {x} {y} {z}" for x, y, z in np.vstack([a.vertices, b.vertices])]
+    for i in range(12):
+        fa = a.faces[i] + 1
+        fb = b.faces[i] + 9
+        lines += ["o left", "usemtl red", "f {} {} {}".format(*fa)]
+        lines += ["o right", "usemtl blue", "f {} {} {}".format(*fb)]
+    path = tmp_path / "mixed.obj"
+    path.write_text("\n".join(lines) + "\n")
+    code, _ = run(capsys, "segment", str(path), "--k", "2", "-q", "-o", str(tmp_path))
+    assert code == 0
+    labels = read_seg(tmp_path / "mixed.seg", 24)
+    assert len(set(labels[0::2].tolist())) == 1 and len(set(labels[1::2].tolist())) == 1
+    assert labels[0] != labels[1]
+
+
+def test_repairs_are_printed_by_the_cli_and_kept_in_the_report(capsys, tmp_path: Path) -> None:
+    sphere = trimesh.creation.icosphere(3)
+    faces = np.vstack([sphere.faces, sphere.faces[:2]])
+    path = tmp_path / "twice.off"
+    path.write_text(
+        trimesh.exchange.off.export_off(trimesh.Trimesh(sphere.vertices, faces, process=False))
+    )
+    code, err = run(capsys, "segment", str(path), "--k", "2", "-o", str(tmp_path))
+    assert code == 0
+    assert "twice.off: 2 duplicate faces set aside" in err
+    import json
+
+    report = json.loads((tmp_path / "twice.json").read_text())
+    assert report["input"]["duplicate_faces"] == 2
