@@ -37,6 +37,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from meshseg.atomic import write_bytes_atomic
 from meshseg.errors import MeshsegError
+from meshseg.resources import check_memory
 
 logger = logging.getLogger(__name__)
 
@@ -642,6 +643,10 @@ def render_face_colors(
     return _compose(ids, colors, intensity, key, bg, lines)
 
 
+#: Peak bytes per pixel of a render: face ids, depth and intensity buffers and the image.
+RENDER_BYTES_PER_PIXEL = 40
+
+
 def render_labels(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -687,6 +692,11 @@ def render_labels(
     bg = _check_background(background)
     margin = _check_margin(margin)
     rotations = [view_rotation(view, up) for view in resolve_views(views)]
+    check_memory(
+        RENDER_BYTES_PER_PIXEL * size * size * len(rotations),
+        f"a render of {len(rotations)} views of {size} x {size} pixels",
+        "lower the size (--size)",
+    )
     colors = segment_colors(lab)
     images = []
     for rotation in rotations:

@@ -61,6 +61,7 @@ from scipy.sparse import csgraph
 from meshseg.errors import StageError
 from meshseg.geometry import dual_graph
 from meshseg.params import Param
+from meshseg.resources import check_memory
 from meshseg.stage import COMPONENT_SCOPE, Stage
 from meshseg.state import State
 from meshseg.thickness import shape_diameter, smoothed_log_thickness
@@ -879,6 +880,11 @@ def _worker_main(phases: list[Callable[[int], None]], w: int, link, parent: int)
 # Stage
 
 
+#: Peak bytes per face pair of the dense path: distances, affinity and the
+#: normalized matrix in float32, and the eigensolver's float64 copy.
+DENSE_BYTES_PER_PAIR = 20
+
+
 def dense_bytes(n_faces: int, matrices: int = 1) -> int:
     """Bytes of ``matrices`` dense (n, n) float32 matrices."""
     return 4 * n_faces * n_faces * matrices
@@ -949,6 +955,12 @@ class DistanceStage(Stage):
     def run(self, state: State) -> State:
         n = len(state.mesh.faces)
         check_face_budget(n, self.max_faces)
+        check_memory(
+            DENSE_BYTES_PER_PAIR * n * n,
+            f"the dense face-by-face matrices of {n} faces",
+            "add a 'simplify' stage before it or lower its target_faces, or use the "
+            "large-mesh config (-c large)",
+        )
         n_jobs = None if self.n_jobs == "auto" else int(self.n_jobs)
         state.distances = face_distance_matrix(
             state.mesh,

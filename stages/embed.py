@@ -21,6 +21,7 @@ from meshseg.errors import StageError
 from meshseg.geometry import dual_graph
 from meshseg.nystrom import SAMPLINGS, nystrom_embedding
 from meshseg.params import Param
+from meshseg.resources import check_memory
 from meshseg.stage import COMPONENT_SCOPE, Stage
 from meshseg.state import State
 
@@ -151,6 +152,11 @@ def choose_k(
     if considered[best] < jump and k_min <= 1:
         return 1, ratios
     return best + first + 2, ratios
+
+
+#: Peak bytes per (face, landmark) of the Nyström path: landmark distances and
+#: affinities in float32, and float64 blocks of them.
+NYSTROM_BYTES_PER_ENTRY = 12
 
 
 def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
@@ -321,6 +327,11 @@ class EmbedStage(Stage):
             state.eigenvalues = np.ones(1)
             state.notes["k"] = 1
             return state
+        check_memory(
+            NYSTROM_BYTES_PER_ENTRY * n * landmarks,
+            f"the Nyström embedding of {n} faces with {landmarks} landmarks",
+            "lower embed.landmarks, or add a 'simplify' stage before it",
+        )
         dual = dual_graph(mesh)
         graph = undirected_graph(dual.adjacency(dual.katz_tal_weights(delta, eta)))
         wanted = min(k if k is not None else self.k_max, landmarks)
