@@ -405,7 +405,9 @@ def pair_components(n: int, pairs: np.ndarray) -> np.ndarray:
     depends on nothing but the faces and pairs.
     """
     graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, raw = csgraph.connected_components(graph, directed=False)
+    count, raw = csgraph.connected_components(graph, directed=False)
+    if count == 1:
+        return np.zeros(n, dtype=np.int64)
     # renumber by first appearance so component 0 holds face 0
     _, first = np.unique(raw, return_index=True)
     rank = np.empty(len(first), dtype=np.int64)
