@@ -139,8 +139,14 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="ne
 
 
 @needs_proc
-@pytest.mark.parametrize("place", list(PLACES))
-@pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "sigkill"])
+@pytest.mark.parametrize(
+    ("place", "how"),
+    # a parent killed by SIGKILL cannot clean up: every kind of worker must die with it;
+    # Ctrl-C and SIGTERM unwind the parent, which stops its workers (recurse: below)
+    [(place, "sigkill") for place in PLACES]
+    + [("simplify", "ctrl-c"), ("distance", "sigterm")]
+    + [("recurse", "ctrl-c")],
+)
 def test_workers_end_with_the_run(place: str, how: str, mesh_file: Path, tmp_path: Path) -> None:
     module, limits, extra, workers = PLACES[place]
     argv = ["segment", str(mesh_file), "-o", str(tmp_path), "-q", *extra]
