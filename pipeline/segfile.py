@@ -18,6 +18,9 @@ from meshseg.atomic import atomic_open
 from meshseg.errors import SegFileError
 
 _INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
+#: Line breaks of a .seg file. Not str.splitlines(), which also breaks at form feeds,
+#: vertical tabs and the ASCII separators 0x1c-0x1e and would shift every later label.
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 _LONG_NUMBER = re.compile(rb"[0-9]{19}")
 _INT64_MAX = np.iinfo(np.int64).max
 
@@ -42,7 +45,7 @@ def _parse_lines(path: Path, data: bytes) -> np.ndarray:
             f"{path}: not a .seg text file (byte {exc.start} is not ASCII); "
             "a .seg file holds one integer label per line"
         ) from None
-    lines = text.splitlines()
+    lines = _LINE_BREAK.split(text)
     while lines and not lines[-1].strip():
         lines.pop()
     if not lines:
@@ -71,8 +74,9 @@ def read_seg(
 ) -> np.ndarray:
     """Read a ``.seg`` file: one integer label per line.
 
-    Blank lines at the end of the file are ignored; a blank line anywhere else
-    is an error, because it would shift every later label to the wrong face.
+    Lines end at ``\\n``, ``\\r\\n`` or ``\\r``. Blank lines at the end of the file
+    are ignored; a blank line anywhere else is an error, because it would shift
+    every later label to the wrong face.
 
     Parameters
     ----------
