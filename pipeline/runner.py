@@ -18,14 +18,54 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from .config import PipelineSpec, StageSpec, _Checker, config_from_data, load_config
-from .errors import ConfigError, StageError
+from .config import (
+    PipelineSpec,
+    StageSpec,
+    _blame,
+    _Checker,
+    config_from_data,
+    load_config,
+    origin_text,
+)
+from .errors import ConfigError, MeshsegError, StageBugError, StageError
 from .geometry import face_components
 from .registry import Registry, default_registry
 from .stage import COMPONENT_SCOPE, Stage
 from .state import ComponentInfo, State
 
 log = logging.getLogger("meshseg")
+
+
+def _target(cls: type) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _entry_of(index: int, stage: Stage) -> StageSpec:
+    """The entry of a stage given as an object (its package when the registry knows it)."""
+    target = _target(type(stage))
+    origin = default_registry.source_of(stage.name)
+    package = origin.package if origin.target == target else ""
+    return StageSpec(
+        stage.name, type(stage), stage.values, f"stages[{index}]", package=package, target=target
+    )
+
+
+def _described(entry: StageSpec) -> str:
+    """``stage 'x' (package P, module:Class)``, as much as is known."""
+    target = entry.target or _target(entry.cls)
+    return f"stage {entry.name!r} ({origin_text(entry.name, entry.package, target)})"
+
+
+def _exception_text(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _filled(state: State, name: str) -> bool:
+    """Whether ``state`` holds the declared field ``name`` (``extras.<ns>``: the namespace)."""
+    if name.startswith("extras."):
+        return name.removeprefix("extras.") in state.extras
+    return getattr(state, name, None) is not None
 
 
 def stage_rng(seed: int, key: Sequence[int]) -> np.random.Generator:
@@ -119,34 +159,68 @@ class Pipeline:
         self.stages = list(stages)
         self.seed = int(seed)
         self.spec = spec
+        if spec is None or len(spec.stages) != len(self.stages):
+            self.entries = [_entry_of(i, s) for i, s in enumerate(self.stages)]
+        else:
+            self.entries = list(spec.stages)
         if spec is None:
             checker = _Checker({}, "<python>", default_registry, None)
-            specs = [
-                StageSpec(s.name, type(s), s.values, f"stages[{i}]")
-                for i, s in enumerate(self.stages)
-            ]
-            checker.check_flow(specs)
+            checker.check_flow(self.entries)
             if checker.problems:
                 raise ConfigError(checker.problems)
 
     @classmethod
     def from_spec(cls, spec: PipelineSpec) -> Pipeline:
-        """Build the stages of a checked config."""
-        return cls([s.build() for s in spec.stages], seed=spec.seed, spec=spec)
+        """Build the stages of a checked config.
+
+        Raises
+        ------
+        StageBugError
+            When a stage's constructor fails with an exception that is not a
+            :class:`~meshseg.MeshsegError` (a bug in that stage).
+        """
+        stages = []
+        for entry in spec.stages:
+            try:
+                stages.append(entry.build())
+            except MeshsegError:
+                raise
+            except Exception as exc:
+                log.debug("building %s failed", entry.location(), exc_info=True)
+                raise StageBugError(
+                    f"{entry.location(name=False)}: {_described(entry)} failed to build: "
+                    f"{_exception_text(exc)}; {_blame(entry.package)}"
+                ) from exc
+        return cls(stages, seed=spec.seed, spec=spec)
 
     @classmethod
     def from_yaml(
-        cls, path: str | Path, overrides: Sequence[str] = (), registry: Registry | None = None
+        cls,
+        path: str | Path,
+        overrides: Sequence[str] = (),
+        registry: Registry | None = None,
+        *,
+        allow_code: bool = False,
     ) -> Pipeline:
         """Load, check and build a YAML config file (see :func:`meshseg.config.load_config`)."""
-        return cls.from_spec(load_config(path, overrides, registry))
+        return cls.from_spec(load_config(path, overrides, registry, allow_code=allow_code))
 
     @classmethod
     def from_dict(
-        cls, data: dict[str, Any], overrides: Sequence[str] = (), registry: Registry | None = None
+        cls,
+        data: dict[str, Any],
+        overrides: Sequence[str] = (),
+        registry: Registry | None = None,
+        *,
+        allow_code: bool = False,
     ) -> Pipeline:
-        """Check and build a config given as a dict."""
-        return cls.from_spec(config_from_data(data, None, "<python>", overrides, registry))
+        """Check and build a config given as a dict (see :func:`meshseg.config.config_from_data`).
+
+        ``allow_code`` lets ``module:Class`` stage references be imported.
+        """
+        return cls.from_spec(
+            config_from_data(data, None, "<python>", overrides, registry, allow_code=allow_code)
+        )
 
     def run(
         self,
@@ -200,17 +274,48 @@ class Pipeline:
         return Result(labels=labels, report=report, mesh=mesh, state=state)
 
     def _call(self, index: int, stage: Stage, state: State) -> State:
+        """Run one stage and hold it to its contract.
+
+        A :class:`StageError` gets the stage's position (and config line) in
+        front; other :class:`MeshsegError` pass unchanged; any other exception,
+        a result that is not a State, or a declared ``provides`` field left
+        empty becomes a :class:`StageBugError` naming the stage, its package
+        and ``module:Class``, and saying whose bug it is (with ``-v`` the
+        traceback is logged).
+        """
+        entry = self.entries[index]
+        where = entry.location()
+        here = entry.location(name=False)
         try:
             result = stage.run(state)
         except StageError as exc:
-            raise StageError(f"stages[{index}] ({stage.name}): {exc}") from exc
+            kind = StageBugError if isinstance(exc, StageBugError) else StageError
+            raise kind(f"{where}: {exc}") from exc
+        except MeshsegError:
+            raise
         except MemoryError as exc:
             raise StageError(
-                f"stages[{index}] ({stage.name}) ran out of memory on {len(state.mesh.faces)} "
+                f"{where} ran out of memory on {len(state.mesh.faces)} "
                 "faces; add or lower a 'simplify' stage before it"
             ) from exc
+        except Exception as exc:
+            log.debug("%s raised", where, exc_info=True)
+            raise StageBugError(
+                f"{here}: {_described(entry)} raised {_exception_text(exc)}; "
+                f"{_blame(entry.package)}"
+            ) from exc
         if not isinstance(result, State):
-            raise TypeError(f"stage {stage.name!r} returned {type(result).__name__}, not State")
+            raise StageBugError(
+                f"{here}: {_described(entry)} returned {type(result).__name__} from run(), "
+                f"not a State; {_blame(entry.package)}"
+            )
+        missing = [name for name in type(stage).provides if not _filled(result, name)]
+        if missing:
+            raise StageBugError(
+                f"{here}: {_described(entry)} declares that it provides "
+                f"{', '.join(map(repr, missing))} but left "
+                f"{'it' if len(missing) == 1 else 'them'} empty; {_blame(entry.package)}"
+            )
         return result
 
     def _run_one(
