@@ -161,11 +161,13 @@ def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
         unhashable key, an alias that contains itself, a document nested too
         deeply, or one that expands to more than :data:`MAX_CONFIG_NODES` values.
     """
-    loader = yaml.SafeLoader(text)
     marks: Marks = {}
     problems: list[ConfigProblem] = []
     built = 0
+    loader: yaml.SafeLoader | None = None
     try:
+        # the reader refuses control characters and lone surrogates already here
+        loader = yaml.SafeLoader(text)
         root = loader.get_single_node()
         open_nodes: set[int] = set()
 
@@ -243,6 +245,23 @@ def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
                 )
             ]
         ) from None
+    except yaml.reader.ReaderError as exc:
+        pos = exc.position
+        line = text.count("\n", 0, pos) + 1
+        column = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+        raise ConfigError(
+            [
+                ConfigProblem(
+                    source,
+                    line,
+                    "",
+                    f"invalid YAML: the character U+{ord(char):04X} is not allowed in YAML; "
+                    "remove it",
+                    column,
+                )
+            ]
+        ) from None
     except yaml.YAMLError as exc:
         reason = " ".join(str(exc).split())
         raise ConfigError([ConfigProblem(source, None, "", f"invalid YAML: {reason}")]) from None
@@ -259,7 +278,8 @@ def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
             ]
         ) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     if problems:
         raise ConfigError(problems)
     return data, marks
@@ -491,6 +511,7 @@ class _Checker:
         self.allow_code = allow_code
         self.chain = chain
         self.problems: list[ConfigProblem] = []
+        self.entry_names: dict[str, str] = {}
 
     def where(self, path: str) -> tuple[str, int | None]:
         """(source, line) of ``path``, or of the closest enclosing path that has a line."""
@@ -500,6 +521,14 @@ class _Checker:
         return self.marks.get(parent, (self.source, None))
 
     def add(self, path: str, message: str) -> None:
+        head, _, param = path.rpartition(".")
+        if path not in self.marks and head in self.entry_names:
+            # a stage parameter: its mark is stages[i].<stage name>.<param>
+            written = f"{head}.{self.entry_names[head]}.{param}"
+            if written in self.marks:
+                path_mark = self.marks[written]
+                self.problems.append(ConfigProblem(*path_mark, path, message))
+                return
         source, line = self.marks.get(path, (self.source, None))
         if line is None and path not in self.marks:
             # fall back to the closest enclosing path that has a line
@@ -521,6 +550,8 @@ class _Checker:
         for i, entry in enumerate(stages):
             entry_path = f"{path}[{i}]"
             name, params = _stage_entry(entry)
+            if name is not None:
+                self.entry_names[entry_path] = name
             if name is None:
                 self.add(
                     entry_path,
