@@ -45,6 +45,11 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trim
     vertices = np.asarray(mesh.vertices)
     if len(faces) == 0:
         raise MeshError(f"{source}: the mesh has no faces; give a triangle mesh")
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise MeshError(
+            f"{source}: vertices must have 3 coordinates each, got an array of shape "
+            f"{vertices.shape}; repair the file"
+        )
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise MeshError(f"{source}: faces must be triangles, got shape {faces.shape}")
     out_of_range = np.flatnonzero((faces < 0).any(axis=1) | (faces >= len(vertices)).any(axis=1))
@@ -173,10 +178,9 @@ def _read_off_polygons(path: Path) -> trimesh.Trimesh | None:
         return None
     if len(vertices) != n_vertices or not triangles:
         return None
-    faces = np.asarray(triangles, dtype=np.int64)
-    if faces.min() < 0 or faces.max() >= n_vertices:
+    if min(min(t) for t in triangles) < 0 or max(max(t) for t in triangles) >= n_vertices:
         return None
-    return trimesh.Trimesh(vertices, faces, process=False)
+    return trimesh.Trimesh(vertices, np.asarray(triangles, dtype=np.int64), process=False)
 
 
 def _read_obj_in_order(path: Path) -> trimesh.Trimesh | None:
@@ -204,10 +208,11 @@ def _read_obj_in_order(path: Path) -> trimesh.Trimesh | None:
         return None
     if not triangles or any(len(v) != 3 for v in vertices):
         return None
-    faces = np.asarray(triangles, dtype=np.int64)
-    if faces.min() < 0 or faces.max() >= len(vertices):
+    if min(min(t) for t in triangles) < 0 or max(max(t) for t in triangles) >= len(vertices):
         return None
-    return trimesh.Trimesh(np.asarray(vertices), faces, process=False)
+    return trimesh.Trimesh(
+        np.asarray(vertices), np.asarray(triangles, dtype=np.int64), process=False
+    )
 
 
 def _read_mesh(path: Path) -> trimesh.Geometry:

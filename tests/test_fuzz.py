@@ -481,11 +481,6 @@ def check_mesh(path: Path, data: bytes) -> None:
     assert np.isfinite(vertices).all()
 
 
-@pytest.mark.xfail(
-    strict=False,
-    raises=(IndexError, OverflowError, BaseExceptionGroup),
-    reason="issue 9: mesh_io.py crashes on short OBJ vertex lines and huge OFF polygon indices",
-)
 @fuzz("mesh", base=_mesh_seed, steps=mutations)
 def test_fuzz_mesh_readers(tmp_path, base, steps):
     """load_mesh on mutated OFF, OBJ, PLY and STL files: a valid mesh, or a MeshError."""
@@ -540,7 +535,7 @@ HOSTILE_MESHES = {
         b"OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 99999999999999999999\n",
     ),
 }
-_MESH_BUGS = {"obj-short-vertex", "off-polygon-huge-index"}
+_MESH_BUGS: set[str] = set()
 
 
 @pytest.mark.parametrize(
