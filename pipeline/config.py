@@ -514,28 +514,31 @@ class _Checker:
         self.entry_names: dict[str, str] = {}
 
     def where(self, path: str) -> tuple[str, int | None]:
-        """(source, line) of ``path``, or of the closest enclosing path that has a line."""
-        parent = path
+        """(source, line) of ``path``, or of the closest enclosing path that has a line.
+
+        Problems name stage entries as ``stages[2].k``, while the YAML path of
+        that value is ``stages[2].embed.k``; both are tried (a ``--set``
+        override is marked under the first).
+        """
+        if path in self.marks:
+            return self.marks[path]
+        parent = self._yaml_path(path)
         while parent and parent not in self.marks:
             parent = parent.rpartition(".")[0] if "." in parent else ""
         return self.marks.get(parent, (self.source, None))
 
+    def _yaml_path(self, path: str) -> str:
+        """``stages[5].stages[2].k`` as written: ``stages[5].recurse.stages[2].embed.k``."""
+        reported = written = ""
+        for part in path.split("."):
+            reported = f"{reported}.{part}" if reported else part
+            written = f"{written}.{part}" if written else part
+            if reported in self.entry_names:
+                written += f".{self.entry_names[reported]}"
+        return written
+
     def add(self, path: str, message: str) -> None:
-        head, _, param = path.rpartition(".")
-        if path not in self.marks and head in self.entry_names:
-            # a stage parameter: its mark is stages[i].<stage name>.<param>
-            written = f"{head}.{self.entry_names[head]}.{param}"
-            if written in self.marks:
-                path_mark = self.marks[written]
-                self.problems.append(ConfigProblem(*path_mark, path, message))
-                return
-        source, line = self.marks.get(path, (self.source, None))
-        if line is None and path not in self.marks:
-            # fall back to the closest enclosing path that has a line
-            parent = path
-            while parent and parent not in self.marks:
-                parent = parent.rpartition(".")[0] if "." in parent else ""
-            source, line = self.marks.get(parent, (self.source, None))
+        source, line = self.where(path)
         self.problems.append(ConfigProblem(source, line, path, message))
 
     def check_stage_list(self, stages: Any, path: str) -> list[StageSpec]:

@@ -452,3 +452,25 @@ def test_verbose_logs_the_traceback_of_a_plugin_bug(
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" in proc.stderr and "ZeroDivisionError" in proc.stderr
     assert "this is a bug in the plugin fakeplug" in proc.stderr.splitlines()[-1]
+
+
+def test_plugin_bug_inside_a_sub_pipeline_names_its_own_line(
+    tmp_path: Path, site: Path, mesh_file: Path
+) -> None:
+    config = tmp_path / "nested.yaml"
+    config.write_text(
+        BASE
+        + "  - recurse:\n      min_faces: 20\n      min_contrast: 0\n      stages:\n"
+        + "".join(f"        - {s}\n" for s in ("distance", "affinity", "embed: {k: 2}"))
+        + "        - seed\n        - kmeans\n        - boom\n"
+    )
+    outer, inner = line_of(config, "- recurse"), line_of(config, "- boom")
+    proc = meshseg(
+        "segment", str(mesh_file), "-c", str(config), "-o", str(tmp_path / "o"), path=site
+    )
+    failed(
+        proc,
+        f"{config}:{outer}: stages[5] (recurse): ",
+        f"{config}:{inner}: stages[5].stages[5]: stage 'boom' (package fakeplug, fakeplug:Boom)",
+        "this is a bug in the plugin fakeplug",
+    )
