@@ -657,6 +657,13 @@ class _Checker:
             0, specs, self.source, {"stages": value}, self.allow_code, self.base_dir
         )
 
+    def add_at(self, spec: StageSpec, message: str) -> None:
+        """A problem of a checked entry, which may sit in a sub-pipeline file."""
+        if spec.source != self.source and not spec.source.startswith("<"):
+            self.problems.append(ConfigProblem(spec.source, spec.line, spec.path, message))
+        else:
+            self.add(spec.path, message)
+
     def check_flow(self, specs: list[StageSpec], initial: frozenset[str] = INITIAL_FIELDS) -> None:
         available = set(initial)
         replaced: StageSpec | None = None
@@ -673,14 +680,14 @@ class _Checker:
                 needed = tuple(cls.requirements(spec.values))
             except Exception as exc:  # plugin code: its bug, reported as a problem
                 origin = self.registry.source_of(spec.name)
-                self.add(spec.path, _bug_text(spec.name, origin, "requirements", exc))
+                self.add_at(spec, _bug_text(spec.name, origin, "requirements", exc))
                 needed = ()
             missing = [name for name in needed if name not in available]
             for name in missing:
                 providers = self._providers(name)
                 hint = f" (provided by: {', '.join(providers)})" if providers else ""
-                self.add(
-                    spec.path,
+                self.add_at(
+                    spec,
                     f"stage {spec.name!r} requires {name!r}, which no earlier stage provides; "
                     f"add a stage that provides it before this one{hint}",
                 )
@@ -693,14 +700,14 @@ class _Checker:
         if group_start is not None:
             available = group_start | ({"labels"} & available)
         if specs and "labels" not in available:
-            self.add(
-                specs[-1].path,
+            self.add_at(
+                specs[-1],
                 "the pipeline ends without labels; end it with a stage that provides 'labels' "
                 f"(provided by: {', '.join(self._providers('labels')) or 'kmeans'})",
             )
         if replaced is not None:
-            self.add(
-                replaced.path,
+            self.add_at(
+                replaced,
                 f"stage {replaced.name!r} replaces the working mesh but no later stage carries the "
                 "labels back to the full mesh; add '- project' at the end",
             )

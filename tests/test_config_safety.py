@@ -219,6 +219,17 @@ def test_sub_pipeline_file_with_a_bom_is_fine(tmp_path: Path) -> None:
     assert "recurse" in proc.stdout
 
 
+def test_flow_problem_in_a_sub_pipeline_file_names_that_file(tmp_path: Path) -> None:
+    sub = tmp_path / "sub.yaml"
+    sub.write_text("stages:\n  - distance\n  - affinity\n  - seed\n  - kmeans\n")
+    config = tmp_path / "main.yaml"
+    config.write_text(BASE + "  - recurse: {stages: sub.yaml}\n")
+    failed(
+        meshseg("validate", str(config)),
+        f"{sub}:4: stages[2]: stage 'seed' requires 'embedding', which no earlier stage provides",
+    )
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [
