@@ -11,6 +11,12 @@ The spectral pipeline runs on a working mesh of a few thousand faces;
 ``"pymeshlab"``
     MeshLab's quadric edge collapse with normal, topology and planar
     preservation; 10-20x slower, topologically the safest.
+``"meshoptimizer"``
+    meshoptimizer's topology-preserving edge collapse (``meshopt_simplify``):
+    it keeps a subset of the input vertices (no new positions), reaches the
+    target in one pass at any size, and releases the GIL, so it overlaps
+    other work in a thread (no fork). About 1 s for 0.8 M input faces to
+    20k, 4-5 s for 3.2 M.
 
 Decimation can leave small defects that break the dual graph into pieces:
 fast-simplification in particular leaves "fins", two opposite copies of one
@@ -20,10 +26,11 @@ faces removed, opposite duplicate faces cancelled, unreferenced vertices
 dropped; see :func:`clean_faces`) and its connected components are compared with the
 input's, exactly: every vertex carries the input component it came from
 through the decimation (fast-simplification's collapse record, MeshLab's
-vertex quality), since matching by position misjudges components that
-interpenetrate (ogre.obj: 44 components, 20 of them falsely "vanished"). A
-result that split a component is retried (lower ``agg``, then the other
-backend) before a :class:`~meshseg.errors.StageError` is raised.
+vertex quality; meshoptimizer keeps input vertices), since matching by
+position misjudges components that interpenetrate (ogre.obj: 44 components,
+20 of them falsely "vanished"). A result that split a component is retried
+(lower ``agg``, then the other backends) before a
+:class:`~meshseg.errors.StageError` is raised.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable
 
@@ -51,7 +59,10 @@ from meshseg.workers import stop_process, worker_setup
 
 logger = logging.getLogger(__name__)
 
-BACKENDS = ("fast-simplification", "pymeshlab")
+BACKENDS = ("fast-simplification", "pymeshlab", "meshoptimizer")
+#: meshoptimizer's error bound (relative to the mesh extent): far above any real
+#: decimation's error, so the face count alone stops it
+MESHOPT_MAX_ERROR = 1.0
 
 #: an input component may vanish only if its share of the face budget is below this
 TINY_COMPONENT_BUDGET = 10.0
@@ -250,6 +261,64 @@ def _carry_tags(
     return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64), out_tags
 
 
+def _meshopt_raw(vertices: np.ndarray, faces: np.ndarray, target: int) -> np.ndarray:
+    """meshoptimizer's simplified faces (f', 3) uint32, indices into ``vertices``."""
+    import meshoptimizer
+
+    indices = np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1)
+    out = np.empty_like(indices)
+    count = meshoptimizer.simplify(
+        out,
+        indices,
+        np.ascontiguousarray(vertices, dtype=np.float32),
+        target_index_count=3 * int(target),
+        target_error=MESHOPT_MAX_ERROR,
+    )
+    return out[:count].reshape(-1, 3)
+
+
+def _meshopt_carry(
+    vertices: np.ndarray, tags: np.ndarray, raw: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """meshoptimizer's output faces ``raw`` as a compact mesh, with the tags carried.
+
+    Every output vertex is an input vertex, so its tag is simply its own.
+    """
+    used, out_f = np.unique(raw.reshape(-1), return_inverse=True)
+    return (
+        np.asarray(vertices[used], dtype=np.float64),
+        out_f.reshape(-1, 3).astype(np.int64),
+        tags[used],
+    )
+
+
+def _carry(
+    backend: str, vertices: np.ndarray, faces: np.ndarray, tags: np.ndarray, raw: tuple | np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A backend's raw output (from :func:`_raw_decimate`) as (vertices, faces, tags)."""
+    if backend == "meshoptimizer":
+        return _meshopt_carry(vertices, tags, raw)
+    return _carry_tags(vertices, faces, tags, raw)
+
+
+def _raw_decimate(
+    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
+) -> tuple | np.ndarray:
+    """The library call alone (fast-simplification or meshoptimizer), before tags are known."""
+    if backend == "meshoptimizer":
+        return _meshopt_raw(vertices, faces, target)
+    import fast_simplification
+
+    out = fast_simplification.simplify(
+        np.ascontiguousarray(vertices),
+        np.ascontiguousarray(faces),
+        target_count=target,
+        agg=agg,
+        return_collapses=True,
+    )
+    return tuple(np.asarray(a) for a in out)
+
+
 def _decimate(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -264,19 +333,11 @@ def _decimate(
     (the input component of each vertex: an edge collapse never joins two
     components, so this tells exactly where each output vertex came from).
     """
-    if backend == "fast-simplification":
-        import fast_simplification
-
+    if backend in ("fast-simplification", "meshoptimizer"):
         if target >= len(faces):
             return vertices, faces, tags
-        raw = fast_simplification.simplify(
-            np.ascontiguousarray(vertices),
-            np.ascontiguousarray(faces),
-            target_count=target,
-            agg=agg,
-            return_collapses=True,
-        )
-        return _carry_tags(vertices, faces, tags, raw)
+        raw = _raw_decimate(vertices, faces, target, backend, agg)
+        return _carry(backend, vertices, faces, tags, raw)
     import pymeshlab
 
     meshset = pymeshlab.MeshSet()
@@ -317,7 +378,7 @@ def _decimate_clean(
         if first is None:
             out_v, out_f, out_t = _decimate(v, f, t, goal, backend, agg)
         else:
-            out_v, out_f, out_t = _carry_tags(v, f, t, first)
+            out_v, out_f, out_t = _carry(backend, v, f, t, first)
         out_v, out_f, index = clean_faces(out_v, out_f, return_index=True)
         return out_v, out_f, out_t[index]
 
@@ -346,12 +407,8 @@ def _simplify_child(
     """Body of the forked worker: one fast-simplification run, sent back whole."""
     try:
         worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
-        import fast_simplification
-
-        out = fast_simplification.simplify(
-            points, triangles, target_count=target, agg=agg, return_collapses=True
-        )
-        sender.send(("ok", tuple(np.asarray(a) for a in out)))
+        out = _raw_decimate(points, triangles, target, "fast-simplification", agg)
+        sender.send(("ok", out))
     except Exception as exc:  # reported; the parent reruns the call to raise it itself
         sender.send(("error", f"{type(exc).__name__}: {exc}"))
     except KeyboardInterrupt:  # the parent got it too and reports it
@@ -360,27 +417,59 @@ def _simplify_child(
         sender.close()
 
 
+def _meshopt_beside(
+    points: np.ndarray, triangles: np.ndarray, target: int, work: Callable[[], None]
+) -> np.ndarray | None:
+    """Run meshoptimizer in a thread while ``work()`` runs in this one.
+
+    meshoptimizer is called through ctypes, which releases the GIL for the
+    call, so a thread overlaps it: no fork, no copy of the arrays. Returns
+    the library's output (as :func:`_raw_decimate`), or None after ``work``
+    ran when the call failed (the caller then decimates again, to raise).
+    """
+    answer: dict[str, object] = {}
+
+    def body() -> None:
+        try:
+            answer["ok"] = _raw_decimate(points, triangles, target, "meshoptimizer", 0.0)
+        except Exception as exc:  # reported; the caller reruns the call to raise it itself
+            answer["error"] = f"{type(exc).__name__}: {exc}"
+
+    thread = threading.Thread(target=body, name="meshseg-simplify", daemon=True)
+    thread.start()
+    work()
+    thread.join()
+    if "ok" not in answer:
+        logger.info("simplify: the decimation thread failed (%s)", answer.get("error"))
+        return None
+    return answer["ok"]
+
+
 def _simplify_beside(
     points: np.ndarray,
     triangles: np.ndarray,
     target: int,
     agg: float,
     work: Callable[[], None],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Run fast-simplification in a forked worker while ``work()`` runs in this process.
+    backend: str = "fast-simplification",
+) -> tuple | np.ndarray | None:
+    """Run the first decimation beside ``work()``, which runs in this process.
 
     fast-simplification holds the GIL for its whole run, so other work can
     only overlap it from another process. The worker inherits the arrays by
     fork and returns the library's output unchanged (the same call gives the
-    same result in any process).
+    same result in any process). meshoptimizer releases the GIL and runs in
+    a thread instead (:func:`_meshopt_beside`).
 
     Returns
     -------
-    (out_vertices, out_faces, collapses) or None
+    the library's output (see :func:`_raw_decimate`) or None
         None, with ``work`` not run, when no worker can be forked here; None
         after ``work`` ran when the worker failed (the caller then decimates
         in this process).
     """
+    if backend == "meshoptimizer":
+        return _meshopt_beside(points, triangles, target, work)
     if not _can_fork_worker():
         return None
     ctx = multiprocessing.get_context("fork")
@@ -487,10 +576,12 @@ def _summary(problems: list[str], shown: int = 3) -> str:
 
 
 def _attempts(backend: str, agg: float) -> list[tuple[str, float]]:
-    if backend == "fast-simplification":
+    if backend in ("fast-simplification", "meshoptimizer"):
         tries = [("fast-simplification", agg)]
         if agg > 3:
             tries.append(("fast-simplification", max(3.0, agg - 2)))
+        if backend == "meshoptimizer":  # agg is fast-simplification's alone
+            tries.insert(0, ("meshoptimizer", agg))
         return [*tries, ("pymeshlab", agg)]
     return [("pymeshlab", agg), ("fast-simplification", min(agg, 5))]
 
@@ -521,7 +612,7 @@ def _run_attempts(
         out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level, raw)
         raw = None  # only the first attempt's first decimation was computed ahead
         result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
-        label = name if name == "pymeshlab" else f"{name} agg={level:g}"
+        label = f"{name} agg={level:g}" if name == "fast-simplification" else name
         problems = component_problems(comp_in, result, origin, target)
         seconds = time.perf_counter() - t0
         if problems:
@@ -557,6 +648,7 @@ def simplify_mesh(
     *,
     beside: Callable[[], None] | None = None,
     prestep: float | None = None,
+    prestep_backend: str | None = None,
 ) -> trimesh.Trimesh:
     """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
 
@@ -567,21 +659,25 @@ def simplify_mesh(
     target_faces : int
         Face count to reach; at least 4. The result has at most about 5 %
         more faces, usually exactly this many or slightly fewer.
-    backend : {"fast-simplification", "pymeshlab"}
-        Decimator tried first; the other one is the last fallback.
+    backend : {"fast-simplification", "pymeshlab", "meshoptimizer"}
+        Decimator tried first. fast-simplification (and meshoptimizer) fall
+        back to fast-simplification with a lower ``agg``, then pymeshlab;
+        pymeshlab falls back to fast-simplification.
     agg : float
-        fast-simplification's aggressiveness. 5 is clean where the library's
-        default 7 leaves fins; lower values preserve shape better but may
-        stop short of the target on large meshes.
+        fast-simplification's aggressiveness (meshoptimizer has none). 5 is
+        clean where the library's default 7 leaves fins; lower values
+        preserve shape better but may stop short of the target on large
+        meshes.
     rng : numpy.random.Generator, optional
         Unused: both decimators are deterministic. Accepted so every stage
         function takes one.
     beside : callable, optional
         Work for this process while the first decimation runs: on a mesh of
-        at least :data:`OVERLAP_MIN_FACES` faces, with fast-simplification
-        first, fast-simplification runs in a forked worker and ``beside()``
-        (and the input's components) here. Not called when no worker can be
-        forked or the mesh is smaller. The result is the same either way.
+        at least :data:`OVERLAP_MIN_FACES` faces, fast-simplification runs
+        in a forked worker (meshoptimizer in a thread) and ``beside()`` (and
+        the input's components) here. Not called when no worker can be
+        forked, the mesh is smaller or pymeshlab comes first. The result is
+        the same either way.
     prestep : float, optional
         Off by default. With a factor ``f > 1``, a mesh of more than
         ``f * target_faces`` faces is first decimated (and cleaned) to
@@ -591,6 +687,11 @@ def simplify_mesh(
         it is redone from the input (two 3 s decimations); with ``f = 5``
         one full-size decimation and two of 20k faces (0.05 s) suffice. The
         working mesh differs slightly from the direct one.
+    prestep_backend : {"fast-simplification", "meshoptimizer"}, optional
+        Decimator of the prestep (default: ``backend``); the rest runs with
+        ``backend`` as usual. meshoptimizer takes the 3.2M-face armadillo
+        to 20k faces about 5x faster than fast-simplification (one pass, no
+        rerun); the last step from 20k faces is then ``backend``'s.
 
     Returns
     -------
@@ -614,6 +715,11 @@ def simplify_mesh(
         )
     if prestep is not None and not (np.isfinite(prestep) and prestep > 1):
         raise StageError(f"simplify: prestep={prestep!r} must be a factor above 1, or None")
+    if prestep_backend not in (None, "fast-simplification", "meshoptimizer"):
+        raise StageError(
+            f"simplify: unknown prestep_backend {prestep_backend!r}; choose "
+            "fast-simplification or meshoptimizer"
+        )
     target = int(target_faces)
     n_in = len(mesh.faces)
     if n_in <= target:
@@ -629,9 +735,11 @@ def simplify_mesh(
     attempts = _attempts(backend, agg)
     middle = int(prestep * target) if prestep is not None and n_in > prestep * target else None
     first_target = target if middle is None else middle
+    # the first decimation: the prestep's when there is one, else the first attempt's
+    first = attempts[0] if middle is None else (prestep_backend or backend, agg)
     comp_in = None
     raw = None
-    if n_in >= OVERLAP_MIN_FACES and attempts[0][0] == "fast-simplification":
+    if n_in >= OVERLAP_MIN_FACES and first[0] != "pymeshlab":
 
         def work() -> None:
             nonlocal comp_in
@@ -639,7 +747,7 @@ def simplify_mesh(
             if beside is not None:
                 beside()
 
-        raw = _simplify_beside(unit, faces, first_target, attempts[0][1], work)
+        raw = _simplify_beside(unit, faces, first_target, first[1], work, first[0])
     if comp_in is None:
         comp_in = face_components(mesh)
     tags = np.zeros(len(vertices), dtype=np.int64)
@@ -647,11 +755,11 @@ def simplify_mesh(
     frame = (center, scale)
     report: list[str] = []
     if middle is not None:
-        name, level = attempts[0]
+        name, level = first
         if raw is None:
             step = _decimate(unit, faces, tags, middle, name, level)
         else:
-            step = _carry_tags(unit, faces, tags, raw)
+            step = _carry(name, unit, faces, tags, raw)
         raw = None
         step_v, step_f, index = clean_faces(step[0], step[1], return_index=True)
         logger.info("simplify: first step %d -> %d faces", n_in, len(step_f))
@@ -709,6 +817,12 @@ class SimplifyStage(Stage):
             low_open=True,
         ),
         "prestep_faces": Param(int, 200_000, "inputs above this many faces get the prestep", low=1),
+        "prestep_backend": Param(
+            str,
+            None,
+            "decimator of the prestep (null: backend); meshoptimizer is ~5x faster at 3.2M faces",
+            choices=("fast-simplification", "meshoptimizer"),
+        ),
     }
 
     def run(self, state: State) -> State:
@@ -723,7 +837,13 @@ class SimplifyStage(Stage):
 
         prestep = self.prestep if faces_in > self.prestep_faces else None
         state.mesh = simplify_mesh(
-            state.mesh, self.target_faces, self.backend, self.agg, beside=beside, prestep=prestep
+            state.mesh,
+            self.target_faces,
+            self.backend,
+            self.agg,
+            beside=beside,
+            prestep=prestep,
+            prestep_backend=self.prestep_backend,
         )
         state.notes["prestep"] = prestep
         state.notes["faces_out"] = len(state.mesh.faces)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 import meshseg.stages.simplify as simplify_module
 from meshseg.errors import StageError
@@ -30,7 +31,7 @@ def _n_duplicates(faces: np.ndarray) -> int:
     return len(key) - len(np.unique(key, axis=0))
 
 
-@pytest.mark.parametrize("backend", ["fast-simplification", "pymeshlab"])
+@pytest.mark.parametrize("backend", ["fast-simplification", "pymeshlab", "meshoptimizer"])
 @pytest.mark.parametrize("target", [500, 2000])
 def test_reaches_target_as_one_closed_component(
     mesh20k: trimesh.Trimesh, backend: str, target: int
@@ -44,7 +45,9 @@ def test_reaches_target_as_one_closed_component(
     assert out.faces.dtype == np.int64
     # the shape is kept: the bounding box and volume barely move
     assert np.allclose(out.bounds, mesh20k.bounds, atol=0.05)
-    assert out.volume == pytest.approx(mesh20k.volume, rel=0.05)
+    # meshoptimizer keeps input vertices, all on the surface: a convex part loses volume
+    shrink = 0.08 if backend == "meshoptimizer" else 0.05
+    assert out.volume == pytest.approx(mesh20k.volume, rel=shrink)
 
 
 def test_input_is_not_modified(mesh20k: trimesh.Trimesh) -> None:
@@ -150,7 +153,7 @@ def test_interpenetrating_components_are_matched_by_origin() -> None:
     small = trimesh.creation.icosphere(subdivisions=3, radius=0.3)  # 1280 faces
     small.apply_translation([1.0, 0.0, 0.0])  # half inside the big sphere
     both = trimesh.util.concatenate([big, small])
-    for backend in ("fast-simplification", "pymeshlab"):
+    for backend in ("fast-simplification", "pymeshlab", "meshoptimizer"):
         out = simplify_mesh(both, 1000, backend=backend)
         comps = face_components(out)
         assert comps.max() == 1, backend
@@ -239,3 +242,73 @@ def test_the_stage_decimates_in_two_steps_only_above_prestep_faces() -> None:
     small = simplify_notes(10_000)
     assert big["prestep"] == 3.0 and small["prestep"] is None
     assert abs(big["faces_out"] - 300) <= 30 and abs(small["faces_out"] - 300) <= 30
+
+
+def test_meshoptimizer_keeps_input_vertices_and_components() -> None:
+    # three parts, one of them inside another: meshoptimizer alone reaches the target
+    # (no fallback) with every part kept, on vertices taken from the input
+    a = dumbbell(target_faces=6000)[0]
+    b = a.copy()
+    b.apply_translation([5.0, 0.0, 0.0])
+    inner = trimesh.creation.icosphere(subdivisions=4, radius=0.3)
+    both = trimesh.util.concatenate([a, b, inner])
+    assert _n_components(both) == 3
+    calls: list[str] = []
+    real = simplify_module._decimate
+
+    def spy(vertices, faces, tags, target, backend, agg):
+        calls.append(backend)
+        return real(vertices, faces, tags, target, backend, agg)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(simplify_module, "_decimate", spy)
+        out = simplify_mesh(both, 1500, backend="meshoptimizer")
+    assert calls == ["meshoptimizer"]
+    assert abs(len(out.faces) - 1500) <= 0.05 * 1500
+    assert _n_components(out) == 3
+    assert out.is_watertight
+    assert _n_duplicates(out.faces) == 0
+    assert out.faces.dtype == np.int64 and out.vertices.dtype == np.float64
+    # every working vertex is an input vertex (up to the unit scaling's rounding)
+    distance, _ = cKDTree(both.vertices).query(out.vertices)
+    assert distance.max() < 1e-12
+
+
+def test_meshoptimizer_overlaps_in_a_thread_with_the_same_result(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    mesh = body_with_limbs(4, target_faces=20000)[0]
+    monkeypatch.setattr(simplify_module, "OVERLAP_MIN_FACES", 10_000)
+    monkeypatch.setattr(simplify_module, "_can_fork_worker", lambda: False)  # no fork needed
+    called = []
+    beside = simplify_mesh(mesh, 1000, "meshoptimizer", beside=lambda: called.append(True))
+    assert called == [True]
+    monkeypatch.setattr(simplify_module, "OVERLAP_MIN_FACES", 10**9)
+    here = simplify_mesh(mesh, 1000, "meshoptimizer", beside=lambda: called.append(False))
+    assert called == [True]
+    assert np.array_equal(beside.vertices, here.vertices)
+    assert np.array_equal(beside.faces, here.faces)
+
+
+@pytest.mark.parametrize("prestep_faces", [1000, 10**9])
+def test_the_meshoptimizer_stage_projects_the_parts_back(prestep_faces: int) -> None:
+    from meshseg.geometry import face_centroids
+    from meshseg.stages.project import ProjectStage
+    from meshseg.stages.simplify import SimplifyStage
+    from meshseg.state import State
+
+    mesh, truth = body_with_limbs(4, 40000)
+    state = State(mesh=mesh, full_mesh=mesh, rng=np.random.default_rng(0))
+    stage = SimplifyStage(
+        target_faces=4000, backend="meshoptimizer", prestep=3.0, prestep_faces=prestep_faces
+    )
+    state = stage.run(state)
+    assert state.notes["prestep"] == (3.0 if prestep_faces == 1000 else None)
+    assert abs(len(state.mesh.faces) - 4000) <= 200
+    assert _n_components(state.mesh) == 1
+    # the true parts on the working mesh, carried back by the project stage
+    tree = cKDTree(face_centroids(mesh.vertices, mesh.faces))
+    state.labels = truth[tree.query(face_centroids(state.mesh.vertices, state.mesh.faces))[1]]
+    labels = ProjectStage().run(state).labels
+    assert labels.shape == truth.shape
+    assert np.mean(labels == truth) > 0.99
