@@ -9,9 +9,11 @@ seed: 0                      # controls every random choice of the run
 stages:
   # The dense matrices of the method grow as faces^2: a mesh above 4000 faces
   # is segmented on a simplified copy and `project` carries the labels back.
-  # Inputs above 200k faces are decimated in two steps (to 20k, then 4000),
-  # twice as fast at 800k faces; every benchmark mesh is below that.
-  - simplify: {target_faces: 4000, prestep: 5.0, prestep_faces: 200000}
+  # Inputs above 200k faces are decimated in two steps: to 20k faces by
+  # meshoptimizer (one pass, ~5x faster than fast-simplification at 3.2M
+  # faces), then to 4000 by fast-simplification; every benchmark mesh is
+  # below that (meshoptimizer all the way to 4000 scores worse: 1-RI 0.122).
+  - simplify: {target_faces: 4000, prestep: 5.0, prestep_faces: 200000, prestep_backend: meshoptimizer}
   # Katz & Tal's face distance on the dual graph. delta weighs geodesic
   # against angular distance; eta 0.02 (paper: 0.1-0.2) lets only concave
   # creases separate faces, so sharp convex rims do not cut parts in two.

@@ -5,7 +5,7 @@
 # of large meshes: parts under 2000 faces or 2% of the area are leaves).
 seed: 0
 stages:
-  - simplify: {target_faces: 4000, prestep: 5.0}
+  - simplify: {target_faces: 4000, prestep: 5.0, prestep_backend: meshoptimizer}
   - distance: {delta: 0.03, eta: 0.02}
   - affinity: {kernel: laplace}
   - embed: {k: 30}
@@ -19,7 +19,7 @@ stages:
       min_area: 0.02
       min_contrast: 0.0     # the merge stage's threshold decides
       stages:
-        - simplify: {target_faces: 3000, prestep: 5.0}   # each part re-simplified when large
+        - simplify: {target_faces: 3000, prestep: 5.0, prestep_backend: meshoptimizer}  # each large part
         - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
         - embed: {k: 10}
