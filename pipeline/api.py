@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -140,4 +141,5 @@ def segment(
     extra = list(overrides) + k_override(k) + ([] if seed is None else [f"seed={int(seed)}"])
     spec = resolve_config(config, extra, allow_code=allow_code)
     mesh = as_mesh(mesh_or_path)
-    return Pipeline.from_spec(spec).run(mesh, hooks=hooks)
+    source = str(mesh_or_path) if isinstance(mesh_or_path, str | os.PathLike) else "<mesh>"
+    return Pipeline.from_spec(spec).run(mesh, hooks=hooks, source=source)

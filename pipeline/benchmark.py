@@ -612,7 +612,9 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
             spec = resolve_config(
                 task.config, [*task.overrides, *k_override(k)], allow_code=task.allow_code
             )
-            result = Pipeline.from_spec(spec).run(mesh.copy(), hooks=RunHooks())
+            result = Pipeline.from_spec(spec).run(
+                mesh.copy(), hooks=RunHooks(), source=str(entry.off)
+            )
         except Exception as exc:
             log.debug("mesh %s k=%s failed", entry.id, k, exc_info=True)
             errors[k] = _error_text(exc)

@@ -104,7 +104,10 @@ def cmd_segment(args: argparse.Namespace) -> int:
         sys.stderr.write(f"meshseg: {mesh_path.name}: {len(mesh.faces)} faces\n")
     pipeline = Pipeline.from_spec(spec)
     hooks = RunHooks() if args.quiet else TerminalProgress(total=len(pipeline.stages))
-    result = pipeline.run(mesh, hooks=hooks)
+    result = pipeline.run(mesh, hooks=hooks, source=str(mesh_path))
+    if not args.quiet:
+        for repair in result.report["input"]["repairs"]:
+            sys.stderr.write(f"meshseg: {mesh_path.name}: {repair}\n")
     tick = time.perf_counter()
     stem = mesh_path.stem
     report = dict(result.report)

@@ -29,7 +29,9 @@ from .config import (
 )
 from .errors import ConfigError, MeshsegError, StageBugError, StageError
 from .geometry import face_components
+from .mesh_check import CheckedMesh, check_mesh, restore_labels
 from .registry import Registry, default_registry
+from .segment_count import exact_count
 from .stage import COMPONENT_SCOPE, Stage
 from .state import ComponentInfo, State
 
@@ -135,6 +137,16 @@ def renumber(labels: np.ndarray) -> np.ndarray:
     return rank[inverse.reshape(-1)]
 
 
+def _restore_levels(mesh: trimesh.Trimesh, checked: CheckedMesh, state: State) -> None:
+    """Per-face arrays a recurse stage left in ``state.extras``, mapped to the input's faces."""
+    store = state.extras.get("recurse")
+    if checked.core is None or not store:
+        return
+    store["levels"] = [renumber(restore_labels(mesh, checked, lv)) for lv in store["levels"]]
+    if store.get("leaf_nodes") is not None:
+        store["leaf_nodes"] = restore_labels(mesh, checked, np.asarray(store["leaf_nodes"]))
+
+
 class Pipeline:
     """An ordered, checked list of stages with a seed.
 
@@ -227,6 +239,7 @@ class Pipeline:
         mesh: trimesh.Trimesh,
         hooks: RunHooks | None = None,
         seed_key: Sequence[int] = (),
+        source: str = "<mesh>",
     ) -> Result:
         """Run every stage on ``mesh``.
 
@@ -238,10 +251,31 @@ class Pipeline:
             Progress and timing callbacks (default: one log line per stage).
         seed_key : sequence of int
             Extra key mixed into every stage's generator (used by recursion).
+        source : str
+            Name of the mesh in messages (usually its file).
+
+        The mesh first passes :func:`meshseg.mesh_check.check_mesh`: the
+        stages see its proper faces, consistently oriented, and the faces set
+        aside take the label of their nearest face. With a fixed number of
+        segments (:meth:`segment_count`) the result has exactly that many
+        (:func:`meshseg.segment_count.exact_count`).
         """
         hooks = hooks or LoggingHooks()
         start = time.perf_counter()
-        state = State(mesh=mesh, full_mesh=mesh, rng=stage_rng(self.seed, (*seed_key, 0)))
+        checked = check_mesh(mesh, source)
+        checked.report["seconds"] = round(time.perf_counter() - start, 4)
+        work = checked.mesh
+        target = self.segment_count()
+        if target is not None and target > len(work.faces):
+            usable = len(work.faces)
+            aside = (
+                "" if usable == len(mesh.faces) else f" ({usable} after the check set some aside)"
+            )
+            raise StageError(
+                f"{source}: {target} segments asked for, but the mesh has {len(mesh.faces)} "
+                f"faces{aside}; give --k {usable} or fewer"
+            )
+        state = State(mesh=work, full_mesh=work, rng=stage_rng(self.seed, (*seed_key, 0)))
         records: list[dict[str, Any]] = []
         i = 0
         while i < len(self.stages):
@@ -254,17 +288,22 @@ class Pipeline:
             else:
                 state = self._run_one(state, i, hooks, records, seed_key)
                 i += 1
-        if state.labels is None or len(state.labels) != len(mesh.faces):
+        if state.labels is None or len(state.labels) != len(work.faces):
             got = "no labels" if state.labels is None else f"{len(state.labels)} labels"
             raise StageError(
-                f"the pipeline finished with {got} for a mesh of {len(mesh.faces)} faces; "
+                f"the pipeline finished with {got} for a mesh of {len(work.faces)} faces; "
                 "the last stage must provide one label per face of the input mesh"
             )
-        labels = renumber(state.labels)
+        labels = state.labels
+        if target is not None:
+            labels = exact_count(work, labels, target)
+        labels = renumber(restore_labels(mesh, checked, labels))
+        _restore_levels(mesh, checked, state)
         report = {
             "seed": self.seed,
             "n_faces": len(mesh.faces),
             "k": int(labels.max()) + 1 if len(labels) else 0,
+            "input": checked.report,
             "stages": records,
             "seconds": round(time.perf_counter() - start, 4),
         }
@@ -272,6 +311,24 @@ class Pipeline:
             report["config"] = self.spec.data
             report["config_source"] = self.spec.source
         return Result(labels=labels, report=report, mesh=mesh, state=state)
+
+    def segment_count(self) -> int | None:
+        """The fixed number of segments the pipeline promises, or None when chosen automatically.
+
+        That is the value of the last stage that names a ``segment_count_param``
+        (``embed.k``, or ``merge.k`` when the pipeline merges), when it is a
+        number and no later stage provides ``k`` (a ``recurse`` stage splits
+        the segments again).
+        """
+        target = None
+        for stage in self.stages:
+            param = getattr(type(stage), "segment_count_param", None)
+            if param:
+                value = stage.values.get(param)
+                target = value if isinstance(value, int) and not isinstance(value, bool) else None
+            elif "k" in stage.provides:
+                target = None
+        return target
 
     def _call(self, index: int, stage: Stage, state: State) -> State:
         """Run one stage and hold it to its contract.

@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-import yaml
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
@@ -369,11 +368,6 @@ def check_config_outcome(call) -> None:
     assert spec.stages, "a config without stages was accepted"
 
 
-@pytest.mark.xfail(
-    strict=False,
-    raises=(yaml.YAMLError, RecursionError, TypeError, BaseExceptionGroup),
-    reason="issue 9: config.py lets yaml's ReaderError out (a control character)",
-)
 @fuzz("config", base=st.sampled_from(CONFIG_SEEDS), steps=mutations)
 def test_fuzz_config_loader(tmp_path, base, steps):
     """load_config on mutated YAML files: a checked spec, or a ConfigError."""
@@ -401,9 +395,7 @@ def test_fuzz_config_from_data(data):
     check_config_outcome(lambda: config_from_data(data, registry=_REGISTRY))
 
 
-_CONFIG_BUG = pytest.mark.xfail(
-    strict=False, reason="issue 9: config.py lets this YAML through as another exception"
-)
+_CONFIG_BUG: tuple = ()  # every hostile YAML below is now a one-line ConfigError
 
 
 @pytest.mark.parametrize(

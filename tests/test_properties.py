@@ -35,7 +35,6 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-import pytest
 import scipy.sparse as sp
 import trimesh
 from hypothesis import HealthCheck, Phase, given, note, settings
@@ -456,9 +455,6 @@ def test_run_ends_in_labels_or_one_line_error(recipe, config, k, seed):
         check_labels(outcome, len(faces))
 
 
-@pytest.mark.xfail(
-    strict=False, reason="issue 9: k is not exact on multi-component meshes (mesh work in progress)"
-)
 @examples(40)
 @given(
     recipe=recipes(tuple(op for op in DAMAGE if op != "nonfinite")),
@@ -498,10 +494,6 @@ def test_merged_segments_are_connected_within_components(recipe, config, k, seed
     assert not broken, f"segments {broken} are not connected within one component"
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 9: dust and duplicate faces take segments of their own (mesh work in progress)",
-)
 @examples(40)
 @given(
     recipe=recipes(JUNK_DAMAGE, max_parts=1, max_damage=2).filter(lambda r: r.damage),
