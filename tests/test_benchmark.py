@@ -392,9 +392,7 @@ def test_model_k_comes_from_the_meta_table_when_present(tmp_path: Path) -> None:
     lines[0] = "3"  # mesh 1: the table says 3, the human counts say 5
     (meta / "util__parameters__nSeg-ByModel.txt").write_text("\n".join(lines) + "\n")
     lines_seen: list[str] = []
-    result = run_benchmark(
-        root, CONFIG, tmp_path / "out", ids=[1, 21], progress=lines_seen.append
-    )
+    result = run_benchmark(root, CONFIG, tmp_path / "out", ids=[1, 21], progress=lines_seen.append)
     assert [(r["k"], r["k_source"]) for r in result.rows] == [("3", "meta"), ("2", "model")]
     assert "nSeg-ByModel.txt" in lines_seen[0]
     run = json.loads((tmp_path / "out" / "run.json").read_text())
