@@ -17,7 +17,8 @@ from shapes import body_with_limbs
 
 
 def _is_time(key: str) -> bool:
-    return key == "seconds" or key.endswith("_seconds")
+    # a run's identity (its id and when it wrote) differs by design; the files' hashes must not
+    return key in ("seconds", "run_id", "written") or key.endswith("_seconds")
 
 
 def _without_times(value):
