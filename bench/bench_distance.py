@@ -26,7 +26,7 @@ import numpy as np
 import trimesh
 from scipy.sparse import csgraph
 
-from meshseg.geometry import dual_graph, face_components
+from meshseg.mesh.geometry import dual_graph, face_components
 from meshseg.stages.distance import all_pairs_shortest_paths, available_cpus
 
 #: Liu & Zhang 2004, Table 1: seconds to build the affinity matrix (faces -> s).

@@ -45,9 +45,10 @@ import time
 from pathlib import Path
 
 from meshseg.api import resolve_config
-from meshseg.atomic import write_files_atomic
-from meshseg.mesh_io import colored_ply, json_text, load_mesh, package_versions, seg_text
-from meshseg.runner import Pipeline, RunHooks
+from meshseg.io.atomic import write_files_atomic
+from meshseg.io.meshes import load_mesh
+from meshseg.outputs import colored_ply, json_text, package_versions, seg_text
+from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.stages.simplify import simplify_mesh
 
 SHARED_MESHES = ("horse.ply", "igea.ply", "armadillo_subdiv2_800k.ply")

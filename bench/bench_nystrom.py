@@ -32,8 +32,8 @@ from scipy.cluster.vq import kmeans2
 from scipy.linalg import subspace_angles
 from scipy.sparse import csgraph
 
-from meshseg.geometry import dual_graph, face_components
-from meshseg.nystrom import kernel_function, nystrom_embedding
+from meshseg.algorithms.nystrom import kernel_function, nystrom_embedding
+from meshseg.mesh.geometry import dual_graph, face_components
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from shapes import body_with_limbs

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from meshseg.mesh_io import load_mesh
+from meshseg.io.meshes import load_mesh
 from meshseg.render import render_labels, resolve_views, save_png
 
 SHARED = {"horse": "meshes/horse.ply", "igea": "meshes/igea.ply"}

@@ -38,16 +38,16 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from meshseg.benchmark import category_of, fold_of, model_k, scan_dataset
-from meshseg.geometry import dual_graph
-from meshseg.mesh_io import load_mesh
-from meshseg.metrics import rand_index_error
-from meshseg.parts import merge_tree
-from meshseg.runner import Pipeline, RunHooks
-from meshseg.segfile import read_seg
+from meshseg.algorithms.parts import merge_tree
+from meshseg.algorithms.thickness import shape_diameter
+from meshseg.evaluation.benchmark import category_of, fold_of, model_k, scan_dataset
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
+from meshseg.mesh.geometry import dual_graph
+from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.stages.project import nearest_face_labels
 from meshseg.stages.simplify import simplify_mesh
-from meshseg.thickness import shape_diameter
 
 #: Over-segmentation sizes, merge parameters and thresholds searched.
 GRID_K = (30,)

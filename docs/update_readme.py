@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 from meshseg.cli import stages_markdown
-from meshseg.registry import default_registry
+from meshseg.pipeline.registry import default_registry
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -1,35 +1,24 @@
-"""meshseg: spectral segmentation of triangle meshes as a pipeline of pluggable stages.
+"""The framework: stages, their typed state and parameters, configs, the registry, the runner.
 
->>> import meshseg
->>> result = meshseg.segment("horse.off", k=6)        # doctest: +SKIP
->>> result.labels.shape, result.report["k"]           # doctest: +SKIP
+Nothing here knows about a particular algorithm. Stages (:mod:`meshseg.stages`)
+are built on it, and the command line, the Python API, the benchmark and the
+renderer sit on top of both.
 """
 
-from .api import segment
-from .errors import ConfigError, MeshError, MeshsegError, PluginError, StageError
-from .params import Param
-from .registry import Registry, default_registry, register_stage
-from .runner import Pipeline, Result, RunHooks
-from .stage import Stage
-from .state import State
-
-__version__ = "0.1.0"
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.registry import Registry, default_registry, register_stage
+from meshseg.pipeline.runner import Pipeline, Result, RunHooks
+from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.state import State
 
 __all__ = [
-    "ConfigError",
-    "MeshError",
-    "MeshsegError",
     "Param",
     "Pipeline",
-    "PluginError",
     "Registry",
     "Result",
     "RunHooks",
     "Stage",
-    "StageError",
     "State",
-    "__version__",
     "default_registry",
     "register_stage",
-    "segment",
 ]

@@ -28,11 +28,11 @@ from typing import Any
 
 import yaml
 
-from .errors import ConfigError, ConfigProblem, PluginError
-from .params import check_params, suggest
-from .registry import Registry, StageSource, default_registry
-from .stage import COMPONENT_SCOPE, Stage
-from .state import INITIAL_FIELDS
+from meshseg.errors import ConfigError, ConfigProblem, PluginError
+from meshseg.pipeline.params import check_params, suggest
+from meshseg.pipeline.registry import Registry, StageSource, default_registry
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.state import INITIAL_FIELDS
 
 TOP_LEVEL_KEYS = ("seed", "stages", "description")
 

@@ -15,7 +15,7 @@ Importing that module runs whatever code it holds, so a config downloaded from
 somewhere could run arbitrary code. meshseg therefore imports nothing named
 this way unless the user opts in: ``--allow-code`` on the command line, or
 ``allow_code=True`` from Python (:func:`meshseg.segment`,
-:func:`meshseg.config.load_config`, ...). Without it the reference is reported
+:func:`meshseg.pipeline.config.load_config`, ...). Without it the reference is reported
 as a config problem (file and line) that says how to opt in; the module is not
 imported, so none of its code runs. A reference that is exactly the
 ``module:Class`` target of an installed or registered stage is trusted like
@@ -30,9 +30,9 @@ import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .errors import PluginError
-from .params import suggest
-from .stage import Stage
+from meshseg.errors import PluginError
+from meshseg.pipeline.params import suggest
+from meshseg.pipeline.stage import Stage
 
 ENTRY_POINT_GROUP = "meshseg.stages"
 

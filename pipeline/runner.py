@@ -18,7 +18,11 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from .config import (
+from meshseg.algorithms.segment_count import exact_count
+from meshseg.errors import ConfigError, MeshsegError, StageBugError, StageError
+from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
+from meshseg.mesh.geometry import face_components
+from meshseg.pipeline.config import (
     PipelineSpec,
     StageSpec,
     _blame,
@@ -27,13 +31,9 @@ from .config import (
     load_config,
     origin_text,
 )
-from .errors import ConfigError, MeshsegError, StageBugError, StageError
-from .geometry import face_components
-from .mesh_check import CheckedMesh, check_mesh, restore_labels
-from .registry import Registry, default_registry
-from .segment_count import exact_count
-from .stage import COMPONENT_SCOPE, Stage
-from .state import ComponentInfo, State
+from meshseg.pipeline.registry import Registry, default_registry
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.state import ComponentInfo, State
 
 log = logging.getLogger("meshseg")
 
@@ -214,7 +214,10 @@ class Pipeline:
         *,
         allow_code: bool = False,
     ) -> Pipeline:
-        """Load, check and build a YAML config file (see :func:`meshseg.config.load_config`)."""
+        """Load, check and build a YAML config file.
+
+        See :func:`meshseg.pipeline.config.load_config`.
+        """
         return cls.from_spec(load_config(path, overrides, registry, allow_code=allow_code))
 
     @classmethod
@@ -226,7 +229,9 @@ class Pipeline:
         *,
         allow_code: bool = False,
     ) -> Pipeline:
-        """Check and build a config given as a dict (see :func:`meshseg.config.config_from_data`).
+        """Check and build a config given as a dict.
+
+        See :func:`meshseg.pipeline.config.config_from_data`.
 
         ``allow_code`` lets ``module:Class`` stage references be imported.
         """
@@ -254,11 +259,11 @@ class Pipeline:
         source : str
             Name of the mesh in messages (usually its file).
 
-        The mesh first passes :func:`meshseg.mesh_check.check_mesh`: the
+        The mesh first passes :func:`meshseg.mesh.check.check_mesh`: the
         stages see its proper faces, consistently oriented, and the faces set
         aside take the label of their nearest face. With a fixed number of
         segments (:meth:`segment_count`) the result has exactly that many
-        (:func:`meshseg.segment_count.exact_count`).
+        (:func:`meshseg.algorithms.segment_count.exact_count`).
         """
         hooks = hooks or LoggingHooks()
         start = time.perf_counter()

@@ -22,9 +22,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
-from .errors import ConfigError, ConfigProblem
-from .params import Param, check_params
-from .state import INITIAL_FIELDS, STATE_FIELDS, State
+from meshseg.errors import ConfigError, ConfigProblem
+from meshseg.pipeline.params import Param, check_params
+from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State
 
 #: Where a stage's work sits relative to the mesh's connected components.
 MESH_SCOPE = "mesh"
@@ -69,7 +69,7 @@ class Stage:
     nested_pipelines : tuple of str
         Parameters holding a sub-pipeline (a list of stages or a config
         file), checked when the config loads and passed to the stage as a
-        :class:`~meshseg.config.PipelineSpec`.
+        :class:`~meshseg.pipeline.config.PipelineSpec`.
     nested_initial_fields : frozenset of str
         State fields a sub-pipeline starts with.
     segment_count_param : str or None

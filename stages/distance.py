@@ -2,7 +2,7 @@
 
 Liu & Zhang measure the distance between two faces as the shortest path over
 the dual graph, each dual edge weighted by Katz & Tal's mix of geodesic and
-angular distance (:meth:`meshseg.geometry.DualGraph.katz_tal_weights`). The
+angular distance (:meth:`meshseg.mesh.geometry.DualGraph.katz_tal_weights`). The
 result is a dense ``(n, n)`` float32 matrix, symmetric with a zero diagonal.
 
 Running Dijkstra from every face costs about ``n`` times a full graph search
@@ -58,14 +58,14 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
+from meshseg.algorithms.thickness import shape_diameter, smoothed_log_thickness
 from meshseg.errors import StageError
-from meshseg.geometry import dual_graph
-from meshseg.params import Param
+from meshseg.mesh.geometry import dual_graph
+from meshseg.parallel import stop_process, worker_setup
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.state import State
 from meshseg.resources import check_memory
-from meshseg.stage import COMPONENT_SCOPE, Stage
-from meshseg.state import State
-from meshseg.thickness import shape_diameter, smoothed_log_thickness
-from meshseg.workers import stop_process, worker_setup
 
 logger = logging.getLogger(__name__)
 
@@ -116,7 +116,7 @@ def face_distance_matrix(
         Weight of the change of thickness between adjacent faces: with
         ``thickness > 0`` every dual edge also costs ``thickness * t / mean(t)``,
         where ``t`` is the difference of the faces' smoothed log shape
-        diameters (:mod:`meshseg.thickness`), so limbs that join a body
+        diameters (:mod:`meshseg.algorithms.thickness`), so limbs that join a body
         without a crease still lie far from it.
     rng : numpy.random.Generator, optional
         Draws the thickness rays.

@@ -17,13 +17,13 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse.linalg as spla
 
+from meshseg.algorithms.nystrom import SAMPLINGS, nystrom_embedding
 from meshseg.errors import StageError
-from meshseg.geometry import dual_graph
-from meshseg.nystrom import SAMPLINGS, nystrom_embedding
-from meshseg.params import Param
+from meshseg.mesh.geometry import dual_graph
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.state import State
 from meshseg.resources import check_memory
-from meshseg.stage import COMPONENT_SCOPE, Stage
-from meshseg.state import State
 
 from .affinity import DISTANCE_POWER, KERNELS
 from .distance import undirected_graph

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from meshseg.errors import StageError
-from meshseg.params import Param
-from meshseg.stage import COMPONENT_SCOPE, Stage
-from meshseg.state import State
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.state import State
 
 
 def _sq_distances(points: np.ndarray, centers: np.ndarray) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 Runs after ``kmeans`` on the working mesh. ``embed`` clusters into more
 segments than anyone would draw (``embed: {k: 30}``); this stage merges the
-adjacent pair with the least salient boundary (:mod:`meshseg.parts`) until
+adjacent pair with the least salient boundary (:mod:`meshseg.algorithms.parts`) until
 ``k`` parts remain, or, with ``k: auto``, until the next merge would remove
 a boundary more salient than ``threshold``: a real crease, or a change of
 thickness. The salience of every merge is reported, so the run shows how
@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from meshseg.geometry import dual_graph
-from meshseg.params import Param
-from meshseg.parts import FORCED, merge_tree
-from meshseg.stage import Stage
-from meshseg.state import State
-from meshseg.thickness import DEFAULT_CONE, DEFAULT_RAYS, shape_diameter
+from meshseg.algorithms.parts import FORCED, merge_tree
+from meshseg.algorithms.thickness import DEFAULT_CONE, DEFAULT_RAYS, shape_diameter
+from meshseg.mesh.geometry import dual_graph
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.state import State
 
 
 class MergeStage(Stage):
@@ -41,8 +41,8 @@ class MergeStage(Stage):
             float,
             4.0,
             "automatic k: merging stops before removing a boundary this salient (see "
-            "meshseg.parts: concavity over the mesh's mean, thickness ratio and cut terms, "
-            "scaled down for small pieces)",
+            "meshseg.algorithms.parts: concavity over the mesh's mean, thickness ratio and cut "
+            "terms, scaled down for small pieces)",
             low=0.0,
         ),
         "thickness": Param(

@@ -20,12 +20,12 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from meshseg.algorithms.refine import PreparedMesh, prepare_refinement, refine_boundaries
 from meshseg.errors import StageError
-from meshseg.geometry import face_centroids
-from meshseg.params import Param
-from meshseg.refine import PreparedMesh, prepare_refinement, refine_boundaries
-from meshseg.stage import Stage
-from meshseg.state import State
+from meshseg.mesh.geometry import face_centroids
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.state import State
 
 logger = logging.getLogger(__name__)
 
@@ -152,7 +152,7 @@ def _closest_candidate(
 
 
 #: ``state.extras`` namespace where a stage before ``project`` may leave
-#: :func:`~meshseg.refine.prepare_refinement` of the full mesh (key "prepared").
+#: :func:`~meshseg.algorithms.refine.prepare_refinement` of the full mesh (key "prepared").
 PREPARED_NAMESPACE = "meshseg.project"
 
 

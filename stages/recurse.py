@@ -22,14 +22,14 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from meshseg.config import PipelineSpec
 from meshseg.errors import StageError
-from meshseg.geometry import dual_graph
-from meshseg.params import Param
-from meshseg.runner import Pipeline, RunHooks, renumber
-from meshseg.stage import Stage
-from meshseg.state import State
-from meshseg.workers import terminate_pool, worker_setup
+from meshseg.mesh.geometry import dual_graph
+from meshseg.parallel import terminate_pool, worker_setup
+from meshseg.pipeline.config import PipelineSpec
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.runner import Pipeline, RunHooks, renumber
+from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.state import State
 
 from .distance import available_cpus
 

@@ -12,9 +12,9 @@ from collections.abc import Callable
 import numpy as np
 
 from meshseg.errors import StageError
-from meshseg.params import Param
-from meshseg.stage import COMPONENT_SCOPE, Stage
-from meshseg.state import State
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.state import State
 
 _BLOCK = 2048
 

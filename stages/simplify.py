@@ -48,14 +48,14 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+from meshseg.algorithms.refine import prepare_refinement
 from meshseg.errors import StageError
-from meshseg.geometry import face_components
-from meshseg.params import Param
-from meshseg.refine import prepare_refinement
-from meshseg.stage import Stage
+from meshseg.mesh.geometry import face_components
+from meshseg.parallel import stop_process, worker_setup
+from meshseg.pipeline.params import Param
+from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.state import State
 from meshseg.stages.project import PREPARED_NAMESPACE
-from meshseg.state import State
-from meshseg.workers import stop_process, worker_setup
 
 logger = logging.getLogger(__name__)
 

@@ -11,16 +11,17 @@ import numpy as np
 import pytest
 from scipy.sparse import csgraph
 
-import meshseg.benchmark as bm
+import meshseg.evaluation.benchmark as bm
 from meshseg import Param, Stage
 from meshseg.api import resolve_config
 from meshseg.cli import main
 from meshseg.errors import MeshsegError
-from meshseg.geometry import dual_graph
-from meshseg.mesh_io import load_mesh, seg_text
-from meshseg.metrics import METRIC_KEYS, MeshScorer, human_consistency, score_many
-from meshseg.segfile import read_seg
-from meshseg.stage import COMPONENT_SCOPE
+from meshseg.evaluation.metrics import METRIC_KEYS, MeshScorer, human_consistency, score_many
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
+from meshseg.mesh.geometry import dual_graph
+from meshseg.outputs import seg_text
+from meshseg.pipeline.stage import COMPONENT_SCOPE
 
 from shapes import bead_chain, body_with_limbs, dumbbell
 

@@ -11,9 +11,9 @@ import trimesh
 
 from meshseg.api import EXAMPLE_MESH
 from meshseg.cli import main
-from meshseg.mesh_io import load_mesh
-from meshseg.metrics import score_many
-from meshseg.segfile import read_seg, write_seg
+from meshseg.evaluation.metrics import score_many
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg, write_seg
 
 from shapes import body_with_limbs
 

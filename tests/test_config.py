@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 
 from meshseg.api import CONFIG_DIR, shipped_configs
-from meshseg.config import config_from_data, load_config
 from meshseg.errors import ConfigError
-from meshseg.registry import Registry, default_registry
-from meshseg.runner import Pipeline
+from meshseg.pipeline.config import config_from_data, load_config
+from meshseg.pipeline.registry import Registry, default_registry
+from meshseg.pipeline.runner import Pipeline
 
 BUILTIN = (
     "affinity",

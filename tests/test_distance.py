@@ -13,7 +13,7 @@ import trimesh
 from scipy.sparse import csgraph
 
 from meshseg.errors import StageError
-from meshseg.geometry import dual_graph
+from meshseg.mesh.geometry import dual_graph
 from meshseg.stages import distance
 
 

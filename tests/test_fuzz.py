@@ -35,11 +35,11 @@ import trimesh
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
-from meshseg.config import PipelineSpec, config_from_data, load_config, load_yaml
 from meshseg.errors import ConfigError, MeshError, MeshsegError, PluginError, SegFileError
-from meshseg.mesh_io import load_mesh
-from meshseg.registry import Registry
-from meshseg.segfile import read_seg
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
+from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config, load_yaml
+from meshseg.pipeline.registry import Registry
 
 #: Total fuzz time in seconds, shared by the parsers in the proportions of SHARES.
 BUDGET = float(os.environ.get("MESHSEG_FUZZ_SECONDS", "20"))

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import meshseg
-from meshseg.segfile import read_seg, write_seg
+from meshseg.io.segfile import read_seg, write_seg
 
 from shapes import bead_chain, body_with_limbs, dumbbell, limbs_with_joints, t_shape
 

@@ -17,12 +17,12 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 import meshseg.stages.simplify as simplify_module
+from meshseg.algorithms.refine import prepare_refinement, refine_boundaries
 from meshseg.errors import MeshsegError, StageError
-from meshseg.geometry import face_adjacency, face_centroids, face_components
-from meshseg.refine import prepare_refinement, refine_boundaries
+from meshseg.mesh.geometry import face_adjacency, face_centroids, face_components
+from meshseg.pipeline.state import State
 from meshseg.stages.project import PREPARED_NAMESPACE, ProjectStage, nearest_face_labels
 from meshseg.stages.simplify import SimplifyStage, simplify_mesh
-from meshseg.state import State
 
 from shapes import body_with_limbs
 

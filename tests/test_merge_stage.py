@@ -7,11 +7,11 @@ import pytest
 import trimesh
 
 import meshseg
-from meshseg.config import config_from_data
+from meshseg.algorithms.thickness import shape_diameter
 from meshseg.errors import ConfigError
-from meshseg.geometry import dual_graph
-from meshseg.metrics import rand_index_error
-from meshseg.thickness import shape_diameter
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.mesh.geometry import dual_graph
+from meshseg.pipeline.config import config_from_data
 
 from shapes import bead_chain, body_with_limbs, limbs_with_joints, t_shape
 

@@ -14,11 +14,11 @@ import pytest
 import trimesh
 
 import meshseg
+from meshseg.algorithms.segment_count import exact_count, join_closest, split_largest
 from meshseg.cli import main
-from meshseg.mesh_check import check_mesh, restore_labels
-from meshseg.metrics import rand_index_error
-from meshseg.segfile import read_seg
-from meshseg.segment_count import exact_count, join_closest, split_largest
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.io.segfile import read_seg
+from meshseg.mesh.check import check_mesh, restore_labels
 
 from shapes import body_with_limbs
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from meshseg import metrics
 from meshseg.errors import MeshsegError, SegFileError
-from meshseg.segfile import read_seg, write_seg
+from meshseg.evaluation import metrics
+from meshseg.io.segfile import read_seg, write_seg
 
 # ---------------------------------------------------------------- .seg files
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from meshseg.metrics import MeshScorer
-from meshseg.segfile import read_seg
+from meshseg.evaluation.metrics import MeshScorer
+from meshseg.io.segfile import read_seg
 
 MESH_IDS = (
     1, 9, 21, 33, 41, 58, 61, 74, 81, 92, 101, 111, 121, 125, 141, 142, 161, 175, 181,

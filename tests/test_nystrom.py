@@ -1,4 +1,4 @@
-"""Nyström spectral embedding (meshseg.nystrom) against a dense reference."""
+"""Nyström spectral embedding (meshseg.algorithms.nystrom) against a dense reference."""
 
 from __future__ import annotations
 
@@ -12,14 +12,14 @@ from scipy.cluster.vq import kmeans2
 from scipy.linalg import subspace_angles
 from scipy.sparse import csgraph
 
-from meshseg.errors import MeshsegError
-from meshseg.geometry import dual_graph
-from meshseg.nystrom import (
+from meshseg.algorithms.nystrom import (
     kernel_function,
     landmark_distances,
     mean_distance_estimate,
     nystrom_embedding,
 )
+from meshseg.errors import MeshsegError
+from meshseg.mesh.geometry import dual_graph
 
 from shapes import body_with_limbs, t_shape
 

@@ -25,9 +25,9 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from meshseg.atomic import check_output_set, read_manifest, write_files_atomic, write_output_set
 from meshseg.cli import main
 from meshseg.errors import MeshsegError
+from meshseg.io.atomic import check_output_set, read_manifest, write_files_atomic, write_output_set
 
 from shapes import body_with_limbs
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from meshseg.params import Param, check_params, suggest
+from meshseg.pipeline.params import Param, check_params, suggest
 
 K = Param(int, "auto", "segments", low=1, high=64, literals=("auto",))
 SIGMA = Param(float, "mean", "width", low=0.0, low_open=True, literals=("mean",))

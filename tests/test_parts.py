@@ -1,4 +1,4 @@
-"""Merging an over-segmentation along creases and thickness changes (meshseg.parts)."""
+"""Merging an over-segmentation along creases and thickness changes (meshseg.algorithms.parts)."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import trimesh
 
+from meshseg.algorithms.parts import FORCED, concavity, connected_pieces, merge_tree
+from meshseg.algorithms.thickness import shape_diameter
 from meshseg.errors import StageError
-from meshseg.geometry import dual_graph
-from meshseg.metrics import rand_index_error
-from meshseg.parts import FORCED, concavity, connected_pieces, merge_tree
-from meshseg.thickness import shape_diameter
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.mesh.geometry import dual_graph
 
 from shapes import bead_chain, body_with_limbs
 

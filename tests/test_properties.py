@@ -15,7 +15,7 @@ What is checked is what the README and the API promise:
 - a run ends in labels or in a :class:`~meshseg.errors.MeshsegError` with a one-line
   message, never in another exception;
 - ``result.labels`` holds one int label per input face, numbered 0..k-1 in order of each
-  segment's first face (``meshseg.runner.Result``), every label used;
+  segment's first face (``meshseg.pipeline.runner.Result``), every label used;
 - with ``k`` given (``--k N``: "merges to exactly N"), exactly ``k`` segments when the mesh
   has at least ``k`` faces; ``fixed-k`` without ``k`` gives its ``merge.k`` (6);
 - with a ``merge`` stage, every segment is connected within each connected component (merge

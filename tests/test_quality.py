@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import meshseg
-import meshseg.benchmark as bm
-from meshseg.mesh_io import load_mesh
+import meshseg.evaluation.benchmark as bm
+from meshseg.io.meshes import load_mesh
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

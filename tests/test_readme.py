@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 from meshseg.cli import stages_markdown
-from meshseg.registry import default_registry
+from meshseg.pipeline.registry import default_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import meshseg
-from meshseg.atomic import write_files_atomic
 from meshseg.cli import main
-from meshseg.config import config_from_data
 from meshseg.errors import ConfigError
-from meshseg.metrics import rand_index_error
-from meshseg.runner import Pipeline
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.io.atomic import write_files_atomic
+from meshseg.pipeline.config import config_from_data
+from meshseg.pipeline.runner import Pipeline
 from meshseg.stages.recurse import cut_contrast, format_tree
 
 from shapes import limbs_with_joints

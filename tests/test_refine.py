@@ -1,4 +1,4 @@
-"""Boundary refinement by minimum cut, and island merging (meshseg.refine)."""
+"""Boundary refinement by minimum cut, and island merging (meshseg.algorithms.refine)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+from meshseg.algorithms.refine import merge_islands, min_cut_source_side, refine_boundaries
 from meshseg.errors import MeshsegError
-from meshseg.geometry import dual_graph
-from meshseg.refine import merge_islands, min_cut_source_side, refine_boundaries
+from meshseg.mesh.geometry import dual_graph
 
 from shapes import body_with_limbs, t_shape
 

@@ -8,11 +8,11 @@ import types
 
 import pytest
 
-import meshseg.registry as registry_module
+import meshseg.pipeline.registry as registry_module
 from meshseg import Param, Stage
-from meshseg.config import config_from_data
 from meshseg.errors import ConfigError, PluginError
-from meshseg.registry import Registry, default_registry
+from meshseg.pipeline.config import config_from_data
+from meshseg.pipeline.registry import Registry, default_registry
 
 
 class Dummy(Stage):

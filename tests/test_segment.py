@@ -8,7 +8,7 @@ import trimesh
 
 import meshseg
 from meshseg.errors import StageError
-from meshseg.metrics import rand_index_error
+from meshseg.evaluation.metrics import rand_index_error
 from meshseg.stages.affinity import AffinityStage
 from meshseg.stages.distance import DistanceStage
 from meshseg.stages.embed import EmbedStage

@@ -8,7 +8,7 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
-from meshseg.geometry import dual_graph, face_components
+from meshseg.mesh.geometry import dual_graph, face_components
 
 from shapes import bead_chain, body_with_limbs, dumbbell, limbs_with_joints, t_shape
 

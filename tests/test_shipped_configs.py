@@ -12,9 +12,9 @@ from scipy.sparse import coo_matrix, csgraph
 
 import meshseg
 from meshseg.api import CONFIG_DIR, shipped_configs
-from meshseg.geometry import face_adjacency
-from meshseg.mesh_io import load_mesh
-from meshseg.metrics import rand_index_error
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.io.meshes import load_mesh
+from meshseg.mesh.geometry import face_adjacency
 
 from shapes import body_with_limbs
 

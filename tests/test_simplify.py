@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 import meshseg.stages.simplify as simplify_module
 from meshseg.errors import StageError
-from meshseg.geometry import face_components
+from meshseg.mesh.geometry import face_components
 from meshseg.stages.simplify import clean_faces, component_problems, simplify_mesh
 
 from shapes import body_with_limbs, dumbbell
@@ -223,7 +223,7 @@ def test_real_meshes_keep_their_components(shared_data: Path) -> None:
 
 
 def test_the_stage_decimates_in_two_steps_only_above_prestep_faces() -> None:
-    from meshseg.runner import Pipeline
+    from meshseg.pipeline.runner import Pipeline
 
     mesh, _ = body_with_limbs(4, 3000)
 
@@ -292,10 +292,10 @@ def test_meshoptimizer_overlaps_in_a_thread_with_the_same_result(
 
 @pytest.mark.parametrize("prestep_faces", [1000, 10**9])
 def test_the_meshoptimizer_stage_projects_the_parts_back(prestep_faces: int) -> None:
-    from meshseg.geometry import face_centroids
+    from meshseg.mesh.geometry import face_centroids
+    from meshseg.pipeline.state import State
     from meshseg.stages.project import ProjectStage
     from meshseg.stages.simplify import SimplifyStage
-    from meshseg.state import State
 
     mesh, truth = body_with_limbs(4, 40000)
     state = State(mesh=mesh, full_mesh=mesh, rng=np.random.default_rng(0))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from meshseg.thickness import shape_diameter
+from meshseg.algorithms.thickness import shape_diameter
 
 from shapes import body_with_limbs, dumbbell
 

@@ -15,9 +15,12 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__
-from .api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
-from .atomic import (
+from meshseg import __version__
+from meshseg.api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
+from meshseg.cli_options import add_override_options
+from meshseg.errors import MeshsegError, PluginError
+from meshseg.evaluation.benchmark import add_benchmark_parser
+from meshseg.io.atomic import (
     check_output_dir,
     committed_files,
     deferred_signals,
@@ -25,20 +28,12 @@ from .atomic import (
     write_files_atomic,
     write_output_set,
 )
-from .benchmark import add_benchmark_parser
-from .cli_options import add_override_options
-from .errors import MeshsegError, PluginError
-from .mesh_io import (
-    colored_ply,
-    json_text,
-    load_mesh,
-    package_versions,
-    seg_text,
-)
-from .registry import default_registry
-from .render import encode_png
-from .runner import Pipeline, RunHooks
-from .workers import Terminated, sigterm_raises, stop_children
+from meshseg.io.meshes import load_mesh
+from meshseg.outputs import colored_ply, json_text, package_versions, seg_text
+from meshseg.parallel import Terminated, sigterm_raises, stop_children
+from meshseg.pipeline.registry import default_registry
+from meshseg.pipeline.runner import Pipeline, RunHooks
+from meshseg.render import encode_png
 
 log = logging.getLogger("meshseg")
 
@@ -119,14 +114,14 @@ def cmd_segment(args: argparse.Namespace) -> int:
         outdir / f"{stem}.ply": colored_ply(mesh, result.labels),
     }
     if args.render:
-        from .render import render_mesh_labels
+        from meshseg.render import render_mesh_labels
 
         files[outdir / f"{stem}.png"] = encode_png(render_mesh_labels(mesh, result.labels))
     files.update(_tree_files(outdir, stem, mesh, result, args.render))
     report["write_seconds"] = round(time.perf_counter() - tick, 4)
     report["total_seconds"] = round(time.perf_counter() - start, 4)
     # <stem>.json is the set's manifest: renamed into place last, it names every
-    # file of the run with its size and SHA-256 (see meshseg.atomic.write_output_set)
+    # file of the run with its size and SHA-256 (see meshseg.io.atomic.write_output_set)
     written = write_output_set(
         outdir, files, f"{stem}.json", lambda outputs: json_text({**report, "outputs": outputs})
     )
@@ -151,7 +146,7 @@ def _tree_files(outdir: Path, stem: str, mesh, result, render: bool) -> dict[Pat
         files[outdir / f"{stem}.level{depth}.seg"] = seg_text(labels)
         files[outdir / f"{stem}.level{depth}.ply"] = colored_ply(mesh, labels)
         if render:
-            from .render import render_mesh_labels
+            from meshseg.render import render_mesh_labels
 
             image = render_mesh_labels(mesh, labels)
             files[outdir / f"{stem}.level{depth}.png"] = encode_png(image)
@@ -160,7 +155,7 @@ def _tree_files(outdir: Path, stem: str, mesh, result, render: bool) -> dict[Pat
 
 def cmd_tree(args: argparse.Namespace) -> int:
     """Print a segment tree written by a hierarchical run."""
-    from .stages.recurse import format_tree
+    from meshseg.stages.recurse import format_tree
 
     path = Path(args.tree)
     try:
@@ -242,8 +237,8 @@ def cmd_stages(args: argparse.Namespace) -> int:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     """Score a segmentation against one or more ground truths."""
-    from .metrics import score_many
-    from .segfile import read_seg
+    from meshseg.evaluation.metrics import score_many
+    from meshseg.io.segfile import read_seg
 
     mesh = load_mesh(args.mesh) if not args.raw_mesh else _load_raw(args.mesh)
     n = len(mesh.faces)
@@ -269,7 +264,7 @@ def _json_number(value: float) -> float | None:
 def _load_raw(path: str):
     import trimesh
 
-    from .mesh_io import validate_mesh
+    from meshseg.io.meshes import validate_mesh
 
     mesh = trimesh.load(path, force="mesh", process=False)
     return validate_mesh(mesh, path)
@@ -277,8 +272,8 @@ def _load_raw(path: str):
 
 def cmd_render(args: argparse.Namespace) -> int:
     """Draw a mesh colored by the labels in a .seg file."""
-    from .render import render_mesh_labels
-    from .segfile import read_seg
+    from meshseg.io.segfile import read_seg
+    from meshseg.render import render_mesh_labels
 
     mesh = load_mesh(args.mesh)
     labels = read_seg(args.labels, len(mesh.faces))

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from meshseg.atomic import atomic_open
 from meshseg.errors import SegFileError
+from meshseg.io.atomic import atomic_open
 
 _INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
 #: Line breaks of a .seg file. Not str.splitlines(), which also breaks at form feeds,

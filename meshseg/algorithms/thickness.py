@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 import trimesh
 
-from .geometry import face_adjacency
+from meshseg.mesh.geometry import face_adjacency
 
 #: Rays per face and the cone's full opening angle (degrees); Shapira et al. use 30 and 120.
 DEFAULT_RAYS = 16

@@ -7,7 +7,7 @@ A Princeton-style folder (Chen, Golovinskiy & Funkhouser 2009) holds::
     meta/util__parameters__nSeg-ByModel.txt   (optional) line i = k "from model" of mesh i
 
 :func:`run_benchmark` segments every mesh with one config, scores our labels
-against each human segmentation of the mesh (:mod:`meshseg.metrics`), and
+against each human segmentation of the mesh (:mod:`meshseg.evaluation.metrics`), and
 writes ``per_mesh.csv``, ``summary.csv``, ``summary.md``, ``run.json``,
 ``seg/<id>.seg`` (and with ``render=True`` ``contact_sheet.png``) into the
 output folder. A mesh's score is the mean over its human segmentations; a
@@ -57,17 +57,18 @@ from typing import Any
 
 import numpy as np
 
-from .api import k_override, resolve_config
-from .atomic import check_output_dir, write_files_atomic
-from .cli_options import add_override_options
-from .config import PipelineSpec
-from .errors import MeshsegError
-from .mesh_io import json_text, load_mesh, package_versions, seg_text
-from .metrics import METRIC_KEYS, MeshScorer, mean_scores
-from .render import encode_png
-from .runner import Pipeline, RunHooks
-from .segfile import read_seg
-from .workers import terminate_pool, worker_setup
+from meshseg.api import k_override, resolve_config
+from meshseg.cli_options import add_override_options
+from meshseg.errors import MeshsegError
+from meshseg.evaluation.metrics import METRIC_KEYS, MeshScorer, mean_scores
+from meshseg.io.atomic import check_output_dir, write_files_atomic
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
+from meshseg.outputs import json_text, package_versions, seg_text
+from meshseg.parallel import terminate_pool, worker_setup
+from meshseg.pipeline.config import PipelineSpec
+from meshseg.pipeline.runner import Pipeline, RunHooks
+from meshseg.render import encode_png
 
 log = logging.getLogger("meshseg")
 
@@ -682,7 +683,7 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
 
 
 def _render_row(task: MeshTask, outcome: MeshOutcome, mesh, gts, counts) -> None:
-    from .render import match_labels, render_mesh_labels
+    from meshseg.render import match_labels, render_mesh_labels
 
     ours = outcome.labels[outcome.main_k]
     k = segment_count(ours)
@@ -1395,7 +1396,7 @@ def _seg_files(seg_dir: Path, outcome: MeshOutcome, mode: str | int) -> dict[Pat
 
 
 def _contact_sheet(outcomes: Sequence[MeshOutcome]) -> np.ndarray | None:
-    from .render import contact_sheet
+    from meshseg.render import contact_sheet
 
     shown = [o for o in outcomes if o.images]
     if not shown:

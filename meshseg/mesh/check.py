@@ -32,8 +32,14 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .errors import MeshError
-from .geometry import EdgeStructure, edge_structure, face_centroids, group_rows, pair_components
+from meshseg.errors import MeshError
+from meshseg.mesh.geometry import (
+    EdgeStructure,
+    edge_structure,
+    face_centroids,
+    group_rows,
+    pair_components,
+)
 
 #: Components with less area than this share of the largest one are dust.
 DUST_FRACTION = 0.01
@@ -135,7 +141,7 @@ def orientation_flips(
     cross : (n, 3) float
         Cross product of each face's edges.
     edges : EdgeStructure
-        Of ``faces`` (:func:`meshseg.geometry.edge_structure`).
+        Of ``faces`` (:func:`meshseg.mesh.geometry.edge_structure`).
     component : (n,) int
         Connected component of each face, numbered from 0.
 
@@ -196,7 +202,7 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     Parameters
     ----------
     mesh : trimesh.Trimesh
-        A mesh that passed :func:`meshseg.mesh_io.validate_mesh` (finite
+        A mesh that passed :func:`meshseg.io.meshes.validate_mesh` (finite
         vertices, faces in range). It is not modified.
     source : str
         Name used in error messages (usually the file).

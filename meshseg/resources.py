@@ -20,7 +20,7 @@ import os
 import resource
 from pathlib import Path
 
-from .errors import StageError
+from meshseg.errors import StageError
 
 #: Environment variable capping the memory a run may plan to use.
 LIMIT_VARIABLE = "MESHSEG_MEMORY_LIMIT"

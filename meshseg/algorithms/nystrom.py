@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from .errors import MeshsegError
+from meshseg.errors import MeshsegError
 
 logger = logging.getLogger(__name__)
 

@@ -37,7 +37,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import MeshsegError
+from meshseg.errors import MeshsegError
 
 try:
     import fcntl

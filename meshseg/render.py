@@ -35,8 +35,8 @@ import numpy as np
 import trimesh
 from PIL import Image, ImageDraw, ImageFont
 
-from meshseg.atomic import write_bytes_atomic
 from meshseg.errors import MeshsegError
+from meshseg.io.atomic import write_bytes_atomic
 from meshseg.resources import check_memory
 
 logger = logging.getLogger(__name__)

@@ -15,7 +15,7 @@ boundary is least *salient*:
   how much sharper than usual for this mesh the crease is (the mean is
   floored at :data:`MIN_MEAN_CONCAVITY`);
 - ``T`` is a piece's area-weighted mean log shape diameter
-  (:mod:`meshseg.thickness`), so ``|T_a - T_b|`` is the log of the two
+  (:mod:`meshseg.algorithms.thickness`), so ``|T_a - T_b|`` is the log of the two
   pieces' thickness ratio: a leg and a torso differ, two slabs of a torso
   do not;
 - ``A_s`` is the smaller piece's area and ``L_ab`` the boundary's length: a
@@ -38,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import StageError
-from .geometry import DualGraph, pair_components
+from meshseg.errors import StageError
+from meshseg.mesh.geometry import DualGraph, pair_components
 
 #: Score recorded for the forced merge of a piece under ``min_area``.
 FORCED = -np.inf
@@ -155,7 +155,7 @@ def merge_tree(
     Parameters
     ----------
     graph : DualGraph
-        The mesh's dual graph (:func:`meshseg.geometry.dual_graph`).
+        The mesh's dual graph (:func:`meshseg.mesh.geometry.dual_graph`).
     face_area : (n,) float
         Area of every face.
     labels : (n,) int

@@ -22,7 +22,7 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .geometry import face_adjacency, face_centroids
+from meshseg.mesh.geometry import face_adjacency, face_centroids
 
 #: At most this many face centroids per segment are compared when joining.
 SAMPLE_PER_SEGMENT = 400

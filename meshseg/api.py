@@ -7,10 +7,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import PipelineSpec, config_from_data, load_config
-from .errors import ConfigError, ConfigProblem
-from .mesh_io import as_mesh
-from .runner import Pipeline, Result, RunHooks
+from meshseg.errors import ConfigError, ConfigProblem
+from meshseg.io.meshes import as_mesh
+from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config
+from meshseg.pipeline.runner import Pipeline, Result, RunHooks
 
 #: Folder of the configs that ship with meshseg (``configs/`` in the repository).
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -93,7 +93,7 @@ def k_override(k: int | None) -> list[str]:
     """The ``--set`` override that a ``k`` argument stands for.
 
     ``k=N`` sets the number of segments on whichever stage decides it
-    (:func:`meshseg.config.segment_count_target`): ``embed.k`` in the paper's
+    (:func:`meshseg.pipeline.config.segment_count_target`): ``embed.k`` in the paper's
     pipeline, ``merge.k`` in one that merges an over-segmentation.
     """
     return [] if k is None else [f"k={int(k)}"]
@@ -114,7 +114,7 @@ def segment(
     Parameters
     ----------
     mesh_or_path : path, trimesh.Trimesh or (vertices, faces)
-        The mesh; a path is read with :func:`meshseg.mesh_io.load_mesh`.
+        The mesh; a path is read with :func:`meshseg.io.meshes.load_mesh`.
     config : path, str, dict or PipelineSpec, optional
         A YAML file, the name of a shipped config (``"default"``,
         ``"fixed-k"``), a config as a dict, or an already checked spec.

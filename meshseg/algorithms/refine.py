@@ -42,8 +42,8 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
-from .errors import MeshsegError
-from .geometry import DualGraph, face_adjacency, face_centroids, face_normals_and_area
+from meshseg.errors import MeshsegError
+from meshseg.mesh.geometry import DualGraph, face_adjacency, face_centroids, face_normals_and_area
 
 logger = logging.getLogger(__name__)
 

@@ -1,0 +1,1 @@
+"""Scoring against human segmentations: the benchmark's metrics and runner."""

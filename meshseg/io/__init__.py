@@ -1,0 +1,1 @@
+"""Files: reading meshes, .seg labels, a run's outputs, atomic writes."""

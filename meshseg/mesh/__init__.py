@@ -1,0 +1,1 @@
+"""Mesh geometry and repair: the dual graph, the input check."""
