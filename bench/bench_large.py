@@ -45,9 +45,8 @@ import time
 from pathlib import Path
 
 from meshseg.api import resolve_config
-from meshseg.io.atomic import write_files_atomic
 from meshseg.io.meshes import load_mesh
-from meshseg.outputs import colored_ply, json_text, package_versions, seg_text
+from meshseg.outputs import package_versions, write_outputs
 from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.stages.simplify import simplify_mesh
 
@@ -111,14 +110,7 @@ def segment_run(mesh_path: Path, outdir: Path, config: str, overrides: list[str]
     result = pipeline.run(mesh, hooks=clock)
     tick, cpu1 = time.perf_counter(), _cpu()
     report = dict(result.report, mesh=str(mesh_path), versions=package_versions())
-    stem = mesh_path.stem
-    write_files_atomic(
-        {
-            outdir / f"{stem}.seg": seg_text(result.labels),
-            outdir / f"{stem}.ply": colored_ply(mesh, result.labels),
-            outdir / f"{stem}.json": json_text(report),
-        }
-    )
+    write_outputs(outdir, mesh_path.stem, mesh, result, report=report)
     end = time.perf_counter()
     return {
         "faces": len(mesh.faces),

@@ -26,10 +26,9 @@ from meshseg.io.atomic import (
     deferred_signals,
     reset_committed,
     write_files_atomic,
-    write_output_set,
 )
 from meshseg.io.meshes import load_mesh
-from meshseg.outputs import colored_ply, json_text, package_versions, seg_text
+from meshseg.outputs import format_tree, package_versions, write_outputs
 from meshseg.parallel import Terminated, sigterm_raises, stop_children
 from meshseg.pipeline.registry import default_registry
 from meshseg.pipeline.runner import Pipeline, RunHooks
@@ -103,60 +102,26 @@ def cmd_segment(args: argparse.Namespace) -> int:
     if not args.quiet:
         for repair in result.report["input"]["repairs"]:
             sys.stderr.write(f"meshseg: {mesh_path.name}: {repair}\n")
-    tick = time.perf_counter()
-    stem = mesh_path.stem
     report = dict(result.report)
     report["mesh"] = str(mesh_path)
     report["read_seconds"] = round(read_seconds, 4)
     report["versions"] = package_versions()
-    files: dict[Path, bytes | str] = {
-        outdir / f"{stem}.seg": seg_text(result.labels),
-        outdir / f"{stem}.ply": colored_ply(mesh, result.labels),
-    }
-    if args.render:
-        from meshseg.render import render_mesh_labels
-
-        files[outdir / f"{stem}.png"] = encode_png(render_mesh_labels(mesh, result.labels))
-    files.update(_tree_files(outdir, stem, mesh, result, args.render))
-    report["write_seconds"] = round(time.perf_counter() - tick, 4)
-    report["total_seconds"] = round(time.perf_counter() - start, 4)
     # <stem>.json is the set's manifest: renamed into place last, it names every
     # file of the run with its size and SHA-256 (see meshseg.io.atomic.write_output_set)
-    written = write_output_set(
-        outdir, files, f"{stem}.json", lambda outputs: json_text({**report, "outputs": outputs})
+    written = write_outputs(
+        outdir, mesh_path.stem, mesh, result, render=args.render, report=report, started=start
     )
     if not args.quiet:
         names = ", ".join(p.name for p in written)
+        total = time.perf_counter() - start
         sys.stderr.write(
-            f"meshseg: {result.k} segments in {report['total_seconds']:.2f} s; "
-            f"wrote {names} to {outdir}\n"
+            f"meshseg: {result.k} segments in {total:.2f} s; wrote {names} to {outdir}\n"
         )
     return 0
 
 
-def _tree_files(outdir: Path, stem: str, mesh, result, render: bool) -> dict[Path, bytes | str]:
-    """Outputs of a hierarchical run: the tree and labels, mesh (and picture) per level."""
-    store = result.state.extras.get("recurse")
-    if not store:
-        return {}
-    files: dict[Path, bytes | str] = {
-        outdir / f"{stem}.tree.json": json_text({"nodes": store["tree"]})
-    }
-    for depth, labels in enumerate(store["levels"], start=1):
-        files[outdir / f"{stem}.level{depth}.seg"] = seg_text(labels)
-        files[outdir / f"{stem}.level{depth}.ply"] = colored_ply(mesh, labels)
-        if render:
-            from meshseg.render import render_mesh_labels
-
-            image = render_mesh_labels(mesh, labels)
-            files[outdir / f"{stem}.level{depth}.png"] = encode_png(image)
-    return files
-
-
 def cmd_tree(args: argparse.Namespace) -> int:
     """Print a segment tree written by a hierarchical run."""
-    from meshseg.stages.recurse import format_tree
-
     path = Path(args.tree)
     try:
         data = json.loads(path.read_text())

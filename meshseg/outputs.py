@@ -1,7 +1,9 @@
 """A run's output files: labels as ``.seg`` text, a colored PLY, the JSON report.
 
-Pure functions from arrays to bytes or text; writing them to disk, all or
-nothing, is :mod:`meshseg.io.atomic`'s job.
+Pure functions from arrays to bytes or text, and :func:`write_outputs`, the
+one place a run's files are put together: the labels, the report and what
+the stages added (:attr:`meshseg.pipeline.runner.Result.outputs`), written
+as one set by :func:`meshseg.io.atomic.write_output_set`.
 """
 
 from __future__ import annotations
@@ -9,12 +11,16 @@ from __future__ import annotations
 import importlib.metadata as metadata
 import json
 import platform
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import trimesh
+
+from meshseg.io.atomic import write_output_set
+from meshseg.pipeline.state import OutputFile
 
 
 def package_versions() -> dict[str, str]:
@@ -87,3 +93,167 @@ def _json_default(value: Any) -> Any:
 def json_text(data: Mapping[str, Any]) -> str:
     """Indented JSON with numpy values converted."""
     return json.dumps(data, indent=2, default=_json_default) + "\n"
+
+
+def hierarchy_levels(outputs: Mapping[str, Any]) -> list[np.ndarray]:
+    """The labels of each tree level a hierarchical run output (``level1``, ``level2``...).
+
+    Parameters
+    ----------
+    outputs : dict of str to OutputFile
+        :attr:`meshseg.pipeline.runner.Result.outputs`.
+
+    Returns
+    -------
+    list of (n,) int64
+        Level 1 first; empty for a flat run.
+    """
+    levels = []
+    while (found := outputs.get(f"level{len(levels) + 1}")) is not None and found.per_face:
+        levels.append(np.asarray(found.data))
+    return levels
+
+
+def format_tree(nodes: list[dict[str, Any]]) -> str:
+    """The segment tree as indented text, one node per line.
+
+    Parameters
+    ----------
+    nodes : list of dict
+        Nodes as stored in ``<stem>.tree.json`` (``id``, ``parent``, ``depth``,
+        ``faces``, ``area``, ``k``, ``stop``, ``seconds``, ``children``).
+    """
+    by_id = {n["id"]: n for n in nodes}
+    total_area = by_id[0]["area"] if 0 in by_id and by_id[0]["area"] > 0 else 1.0
+    lines: list[str] = []
+
+    def visit(node_id: int, indent: int) -> None:
+        node = by_id[node_id]
+        share = 100.0 * node["area"] / total_area
+        name = "mesh" if node["parent"] is None else f"segment {node['id']}"
+        parts = [f"{node['faces']} faces", f"{share:.1f}% area"]
+        if node["children"]:
+            parts.append(f"k={len(node['children'])}")
+        if node.get("contrast") is not None:
+            parts.append(f"contrast {node['contrast']:.2f}")
+        if node.get("stop"):
+            parts.append(f"stop: {node['stop']}")
+        if node.get("seconds"):
+            parts.append(f"{node['seconds']:.2f} s")
+        lines.append("  " * indent + f"{name}: " + ", ".join(parts))
+        for child in node["children"]:
+            visit(child, indent + 1)
+
+    if 0 in by_id:
+        visit(0, 0)
+    return "\n".join(lines)
+
+
+def label_files(
+    stem: str, mesh: trimesh.Trimesh | None, labels: np.ndarray, *, ply: bool, render: bool
+) -> dict[str, bytes | str]:
+    """``<stem>.seg``, and ``<stem>.ply`` / ``<stem>.png`` when asked, of one labelling."""
+    files: dict[str, bytes | str] = {f"{stem}.seg": seg_text(labels)}
+    if ply:
+        files[f"{stem}.ply"] = colored_ply(mesh, labels)
+    if render:
+        from meshseg.render import encode_png, render_mesh_labels
+
+        files[f"{stem}.png"] = encode_png(render_mesh_labels(mesh, labels))
+    return files
+
+
+def output_files(
+    stem: str,
+    mesh: trimesh.Trimesh | None,
+    result: Any,
+    *,
+    render: bool = False,
+    ply: bool = True,
+) -> dict[str, bytes | str]:
+    """Every file of a run but the JSON report, by file name.
+
+    The run's labels (``<stem>.seg``, ``.ply``, ``.png``), then what its
+    stages added (:attr:`~meshseg.pipeline.runner.Result.outputs`): per-face
+    labels as ``<stem>.<name>.seg`` / ``.ply`` / ``.png`` like the run's own,
+    JSON as ``<stem>.<name>.json``, text and bytes as ``<stem>.<name>``.
+
+    Parameters
+    ----------
+    stem : str
+    mesh : trimesh.Trimesh or None
+        The input mesh (needed for ``ply`` and ``render`` only).
+    result : Result
+        A run's result (its ``labels`` and ``outputs``).
+    render, ply : bool
+        Also write pictures / colored PLYs of every labelling.
+    """
+    if (ply or render) and mesh is None:
+        raise ValueError("output_files needs the mesh for PLY files and pictures")
+    files = label_files(stem, mesh, result.labels, ply=ply, render=render)
+    for name, output in result.outputs.items():
+        if not isinstance(output, OutputFile):
+            raise TypeError(f"output {name!r} is a {type(output).__name__}, not an OutputFile")
+        if output.kind == "labels":
+            files.update(label_files(f"{stem}.{name}", mesh, output.data, ply=ply, render=render))
+        elif output.kind == "json":
+            files[f"{stem}.{name}.json"] = json_text(output.data)
+        else:
+            files[f"{stem}.{name}"] = output.data
+    return files
+
+
+def write_outputs(
+    folder: str | Path,
+    stem: str,
+    mesh: trimesh.Trimesh | None,
+    result: Any,
+    *,
+    render: bool = False,
+    ply: bool = True,
+    report: Mapping[str, Any] | None = None,
+    extra: Mapping[str, bytes | str] | None = None,
+    started: float | None = None,
+) -> list[Path]:
+    """Write a run's files as one set: complete, replacing the previous set, or not at all.
+
+    The files of :func:`output_files`, the ``extra`` ones, and ``<stem>.json``:
+    the report (default ``result.report``) with the set's manifest under
+    ``"outputs"`` (every file's name, size and SHA-256), renamed into place
+    last by :func:`meshseg.io.atomic.write_output_set`. Used by
+    ``meshseg segment``, the benchmark (``seg/<id>.*``, without PLYs) and
+    ``bench/bench_large.py``.
+
+    Parameters
+    ----------
+    folder : path-like
+    stem : str
+        Start of every file name.
+    mesh : trimesh.Trimesh or None
+        The input mesh (needed for ``ply`` and ``render`` only).
+    result : Result
+    render, ply : bool
+        Pictures (``.png``) and colored meshes (``.ply``) of every labelling.
+    report : dict, optional
+        What ``<stem>.json`` holds besides the manifest (default ``result.report``).
+    extra : dict of str to bytes or str, optional
+        More files of the set, by name in ``folder``.
+    started : float, optional
+        ``time.perf_counter()`` when the run began; with it the report gets
+        ``write_seconds`` (building the files) and ``total_seconds``.
+
+    Returns
+    -------
+    list of Path
+        The files written, ``<stem>.json`` last.
+    """
+    tick = time.perf_counter()
+    files = output_files(stem, mesh, result, render=render, ply=ply)
+    files.update(extra or {})
+    body = dict(result.report if report is None else report)
+    if started is not None:
+        body["write_seconds"] = round(time.perf_counter() - tick, 4)
+        body["total_seconds"] = round(time.perf_counter() - started, 4)
+    return write_output_set(
+        folder, files, f"{stem}.json", lambda outputs: json_text({**body, "outputs": outputs})
+    )

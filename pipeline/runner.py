@@ -33,7 +33,7 @@ from meshseg.pipeline.config import (
 )
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
-from meshseg.pipeline.state import ComponentInfo, State
+from meshseg.pipeline.state import OUTPUT_NAME, ComponentInfo, OutputFile, Outputs, State
 
 log = logging.getLogger("meshseg")
 
@@ -68,6 +68,37 @@ def _filled(state: State, name: str) -> bool:
     if name.startswith("extras."):
         return name.removeprefix("extras.") in state.extras
     return getattr(state, name, None) is not None
+
+
+def _output_problem(before: dict[str, OutputFile], state: State) -> str | None:
+    """What is wrong with the outputs a stage added to ``state.outputs``, or None."""
+    if not isinstance(state.outputs, Outputs):
+        return f"replaced state.outputs with a {type(state.outputs).__name__}"
+    added = [name for name, out in state.outputs.items() if before.get(name) is not out]
+    if added and state.component is not None:
+        return (
+            f"added output {added[0]!r} in a per-component run; only whole-mesh stages "
+            "(scope 'mesh') may add outputs"
+        )
+    n_faces = len(state.full_mesh.faces)
+    for name in added:
+        output = state.outputs[name]
+        if not isinstance(name, str) or not OUTPUT_NAME.fullmatch(name):
+            return (
+                f"added an output named {name!r}; use letters, digits, '_', '-' and inner "
+                "dots (e.g. 'level1', 'notes.txt')"
+            )
+        if not isinstance(output, OutputFile):
+            return f"added output {name!r} as a {type(output).__name__}, not an OutputFile"
+        if output.per_face:
+            data = np.asarray(output.data)
+            if data.ndim != 1 or len(data) != n_faces or not np.issubdtype(data.dtype, np.integer):
+                return (
+                    f"added per-face output {name!r} of shape {data.shape} ({data.dtype}); it "
+                    f"needs one integer per face of the full mesh ({n_faces}), so add it after "
+                    "'project'"
+                )
+    return None
 
 
 def stage_rng(seed: int, key: Sequence[int]) -> np.random.Generator:
@@ -115,12 +146,18 @@ class Result:
         The input mesh.
     state : State
         The final pipeline state (embedding etc. of the last component run).
+    outputs : dict of str to OutputFile
+        The files stages added to the run's output set (``state.outputs``),
+        per-face data already mapped to the input mesh's faces;
+        :func:`meshseg.outputs.write_outputs` writes them with the labels.
     """
+
 
     labels: np.ndarray
     report: dict[str, Any]
     mesh: trimesh.Trimesh
     state: State = field(repr=False)
+    outputs: dict[str, OutputFile] = field(default_factory=dict, repr=False)
 
     @property
     def k(self) -> int:
@@ -137,14 +174,17 @@ def renumber(labels: np.ndarray) -> np.ndarray:
     return rank[inverse.reshape(-1)]
 
 
-def _restore_levels(mesh: trimesh.Trimesh, checked: CheckedMesh, state: State) -> None:
-    """Per-face arrays a recurse stage left in ``state.extras``, mapped to the input's faces."""
-    store = state.extras.get("recurse")
-    if checked.core is None or not store:
-        return
-    store["levels"] = [renumber(restore_labels(mesh, checked, lv)) for lv in store["levels"]]
-    if store.get("leaf_nodes") is not None:
-        store["leaf_nodes"] = restore_labels(mesh, checked, np.asarray(store["leaf_nodes"]))
+def _restore_outputs(
+    mesh: trimesh.Trimesh, checked: CheckedMesh, outputs: Outputs
+) -> dict[str, OutputFile]:
+    """The stages' outputs with per-face data mapped to the input's faces and renumbered."""
+    restored = {}
+    for name, output in outputs.items():
+        if output.per_face:
+            labels = renumber(restore_labels(mesh, checked, np.asarray(output.data)))
+            output = OutputFile(output.kind, labels)
+        restored[name] = output
+    return restored
 
 
 class Pipeline:
@@ -281,6 +321,9 @@ class Pipeline:
                 f"faces{aside}; give --k {usable} or fewer"
             )
         state = State(mesh=work, full_mesh=work, rng=stage_rng(self.seed, (*seed_key, 0)))
+        for stage in self.stages:  # full-mesh data an earlier stage may compute while it waits
+            for name, compute in stage.full_mesh_needs().items():
+                state.full_mesh_memo.want(name, compute)
         records: list[dict[str, Any]] = []
         i = 0
         while i < len(self.stages):
@@ -303,7 +346,8 @@ class Pipeline:
         if target is not None:
             labels = exact_count(work, labels, target)
         labels = renumber(restore_labels(mesh, checked, labels))
-        _restore_levels(mesh, checked, state)
+        outputs = _restore_outputs(mesh, checked, state.outputs)
+        state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
         report = {
             "seed": self.seed,
             "n_faces": len(mesh.faces),
@@ -315,7 +359,7 @@ class Pipeline:
         if self.spec is not None:
             report["config"] = self.spec.data
             report["config_source"] = self.spec.source
-        return Result(labels=labels, report=report, mesh=mesh, state=state)
+        return Result(labels=labels, report=report, mesh=mesh, state=state, outputs=outputs)
 
     def segment_count(self) -> int | None:
         """The fixed number of segments the pipeline promises, or None when chosen automatically.
@@ -348,6 +392,7 @@ class Pipeline:
         entry = self.entries[index]
         where = entry.location()
         here = entry.location(name=False)
+        before = dict(state.outputs)
         try:
             result = stage.run(state)
         except StageError as exc:
@@ -378,6 +423,9 @@ class Pipeline:
                 f"{', '.join(map(repr, missing))} but left "
                 f"{'it' if len(missing) == 1 else 'them'} empty; {_blame(entry.package)}"
             )
+        problem = _output_problem(before, result)
+        if problem:
+            raise StageBugError(f"{here}: {_described(entry)} {problem}; {_blame(entry.package)}")
         return result
 
     def _run_one(
@@ -441,6 +489,7 @@ class Pipeline:
                 rng=state.rng,
                 component=ComponentInfo(c, count, fractions, faces),
                 extras=state.extras,
+                full_mesh_memo=state.full_mesh_memo,
             )
             for index in range(first, stop):
                 stage = self.stages[index]

@@ -19,8 +19,10 @@ from Python, and become attributes of the instance.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
+
+import trimesh
 
 from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.pipeline.params import Param, check_params
@@ -124,6 +126,17 @@ class Stage:
         embedding method that works from the mesh instead of the affinity.
         """
         return cls.requires
+
+    def full_mesh_needs(self) -> Mapping[str, Callable[[trimesh.Trimesh], Any]]:
+        """Full-mesh data this stage will ask for, by name, with the function computing it.
+
+        The stage gets it with ``state.full_mesh_data(name, compute)``
+        (:class:`~meshseg.pipeline.state.FullMeshMemo`). Declared here, the
+        runner registers it before the first stage runs, so an earlier stage
+        that waits (``simplify``, while its decimator runs in another process)
+        computes it meanwhile; it is computed once either way. Default: none.
+        """
+        return {}
 
     @classmethod
     def check_values(cls, values: Mapping[str, Any]) -> list[tuple[str, str]]:

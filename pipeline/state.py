@@ -3,10 +3,18 @@
 Every stage receives a :class:`State`, reads the fields it declared in
 ``requires`` and fills those it declared in ``provides``. Plugins keep their
 own data in :attr:`State.extras` under their own namespace.
+
+Two things pass between stages beside the declared fields, both owned by the
+framework: :attr:`State.full_mesh_memo` (:class:`FullMeshMemo`), data computed
+once from the full mesh and shared by every stage that asks for it, and
+:attr:`State.outputs` (:class:`Outputs`), the files stages add to the run's
+output set.
 """
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -19,6 +27,7 @@ STATE_FIELDS = (
     "full_mesh",
     "distances",
     "affinity",
+    "distance_power",
     "embedding",
     "eigenvalues",
     "k",
@@ -60,6 +69,134 @@ class Extras(dict):
         return self.setdefault(namespace, {})
 
 
+class FullMeshMemo:
+    """Data computed once from the full mesh and shared by every stage that asks for it.
+
+    A stage asks with :meth:`get` (``state.full_mesh_data(name, compute)``):
+    the first ask computes ``compute(mesh)``, later ones get the same object.
+    A stage whose data is worth computing early declares it in
+    :meth:`~meshseg.pipeline.stage.Stage.full_mesh_needs`; the runner then
+    registers it with :meth:`want` before the first stage runs, and a stage
+    that waits on something else (``simplify``, while its decimator runs in
+    another process) calls :meth:`prefetch` to compute it meanwhile. Nothing
+    is computed twice, and nothing a stage did not declare is computed early.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The full mesh every value is computed from.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh) -> None:
+        self.mesh = mesh
+        self._values: dict[str, Any] = {}
+        self._wanted: dict[str, Callable[[trimesh.Trimesh], Any]] = {}
+
+    def get(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> Any:
+        """The value ``name``, computed as ``compute(self.mesh)`` on the first ask."""
+        if name not in self._values:
+            self._values[name] = compute(self.mesh)
+            self._wanted.pop(name, None)
+        return self._values[name]
+
+    def peek(self, name: str) -> Any:
+        """The value ``name`` if it was computed, else None (computes nothing)."""
+        return self._values.get(name)
+
+    def want(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> None:
+        """Register ``name`` as needed later, so :meth:`prefetch` may compute it early."""
+        if name not in self._values:
+            self._wanted.setdefault(name, compute)
+
+    @property
+    def wanted(self) -> tuple[str, ...]:
+        """Names registered with :meth:`want` and not computed yet."""
+        return tuple(self._wanted)
+
+    def prefetch(self) -> None:
+        """Compute every wanted value now (call it while waiting on other work)."""
+        for name, compute in list(self._wanted.items()):
+            self.get(name, compute)
+
+    def clear(self) -> None:
+        """Forget every value (the runner does so when the run ends, to free memory)."""
+        self._values.clear()
+        self._wanted.clear()
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._values
+
+
+#: Output names: letters, digits, ``_``, ``-`` and inner dots (``level1``, ``tree``, ``notes.txt``).
+OUTPUT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*(\.[A-Za-z0-9_-]+)*")
+
+#: Kinds of stage output and the file name endings each becomes (after ``<stem>.<name>``).
+OUTPUT_KINDS = {
+    "labels": (".seg", ".ply", ".png"),
+    "json": (".json",),
+    "text": ("",),
+    "bytes": ("",),
+}
+
+
+@dataclass(frozen=True)
+class OutputFile:
+    """Something a stage adds to the run's output set, written as ``<stem>.<name>...``.
+
+    Attributes
+    ----------
+    kind : {"labels", "json", "text", "bytes"}
+        ``labels``: one integer label per face of :attr:`State.full_mesh`,
+        *per-face* data: the runner maps it to the input mesh's faces (faces
+        the input check set aside take their nearest face's label) and
+        renumbers it 0..k-1; written as ``<stem>.<name>.seg`` and ``.ply``
+        (and ``.png`` with ``--render``), like the run's own labels.
+        ``json``: a JSON-able value, written as ``<stem>.<name>.json``.
+        ``text`` / ``bytes``: written as given to ``<stem>.<name>`` (give the
+        name its extension, e.g. ``notes.txt``).
+    data : Any
+        The array, value, text or bytes.
+    """
+
+    kind: str
+    data: Any
+
+    def __post_init__(self) -> None:
+        if self.kind not in OUTPUT_KINDS:
+            raise ValueError(f"output kind must be one of {', '.join(OUTPUT_KINDS)}")
+
+    @property
+    def per_face(self) -> bool:
+        """Whether the data has one value per face (mapped to the input's faces)."""
+        return self.kind == "labels"
+
+
+class Outputs(dict):
+    """The files stages add to a run's output set, by name: ``state.outputs.json("tree", ...)``.
+
+    The runner collects them into :attr:`~meshseg.pipeline.runner.Result.outputs`
+    and :func:`meshseg.outputs.write_outputs` writes them with the run's own
+    files, as one set. A later stage may replace an earlier one's entry.
+    Only whole-mesh stages (``scope = "mesh"``) may add outputs.
+    """
+
+    def labels(self, name: str, labels: np.ndarray) -> None:
+        """Per-face labels of the full mesh: ``<stem>.<name>.seg``, ``.ply`` (``.png``)."""
+        self[name] = OutputFile("labels", np.asarray(labels))
+
+    def json(self, name: str, data: Any) -> None:
+        """A JSON-able value: ``<stem>.<name>.json``."""
+        self[name] = OutputFile("json", data)
+
+    def text(self, name: str, text: str) -> None:
+        """Text written as it is to ``<stem>.<name>``."""
+        self[name] = OutputFile("text", str(text))
+
+    def bytes(self, name: str, data: bytes) -> None:
+        """Bytes written as they are to ``<stem>.<name>``."""
+        self[name] = OutputFile("bytes", bytes(data))
+
+
 @dataclass
 class State:
     """Everything passed between stages.
@@ -77,10 +214,13 @@ class State:
         Face-to-face distances on the working mesh.
     affinity : (n, n) float32, optional
         Affinity matrix ``W`` (stages may overwrite it in place to save memory).
-    distance_power : float
+    distance_power : float, optional
         ``-log W`` grows as distance to this power (2 for a Gaussian of the
         distance, 1 for the paper's literal kernel and the Laplace kernel);
         the automatic-k rule uses it to compare rises on the distance scale.
+        A declared field: the stage that provides ``affinity`` provides it,
+        and ``embed`` with ``k: auto`` requires it (the config check refuses
+        an affinity stage that does not provide it before such an embed).
     embedding : (n, k) float64, optional
         Spectral embedding, rows of unit length.
     eigenvalues : (k,) float64, optional
@@ -98,6 +238,11 @@ class State:
         moves it into the run report after each stage.
     extras : Extras
         Namespaced plugin data.
+    full_mesh_memo : FullMeshMemo
+        Data computed once from :attr:`full_mesh` and shared between stages;
+        ask with :meth:`full_mesh_data`.
+    outputs : Outputs
+        Files stages add to the run's output set (see :class:`OutputFile`).
     """
 
     mesh: trimesh.Trimesh
@@ -105,7 +250,7 @@ class State:
     rng: np.random.Generator
     distances: np.ndarray | None = None
     affinity: np.ndarray | None = None
-    distance_power: float = 1.0
+    distance_power: float | None = None
     embedding: np.ndarray | None = None
     eigenvalues: np.ndarray | None = None
     k: int | None = None
@@ -114,6 +259,21 @@ class State:
     component: ComponentInfo | None = None
     notes: dict[str, Any] = field(default_factory=dict)
     extras: Extras = field(default_factory=Extras)
+    full_mesh_memo: FullMeshMemo | None = field(default=None, repr=False)
+    outputs: Outputs = field(default_factory=Outputs)
+
+    def __post_init__(self) -> None:
+        if self.full_mesh_memo is None:
+            self.full_mesh_memo = FullMeshMemo(self.full_mesh)
+
+    def full_mesh_data(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> Any:
+        """``compute(full_mesh)``, computed once per full mesh and shared (:class:`FullMeshMemo`).
+
+        A memo made for another mesh object is replaced by a fresh one first.
+        """
+        if self.full_mesh_memo is None or self.full_mesh_memo.mesh is not self.full_mesh:
+            self.full_mesh_memo = FullMeshMemo(self.full_mesh)
+        return self.full_mesh_memo.get(name, compute)
 
     def present(self) -> frozenset[str]:
         """Names of the state fields that currently hold a value."""

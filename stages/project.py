@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 
 import numpy as np
 import trimesh
@@ -151,20 +152,9 @@ def _closest_candidate(
     return cand[np.arange(len(points)), np.argmin(dist, axis=1)]
 
 
-#: ``state.extras`` namespace where a stage before ``project`` may leave
-#: :func:`~meshseg.algorithms.refine.prepare_refinement` of the full mesh (key "prepared").
-PREPARED_NAMESPACE = "meshseg.project"
-
-
-def take_prepared(state: State) -> PreparedMesh | None:
-    """Remove and return the refinement data prepared for ``state.full_mesh``, if any.
-
-    Data prepared for another mesh object is dropped and None returned.
-    """
-    prepared = state.extras.get(PREPARED_NAMESPACE, {}).pop("prepared", None)
-    if prepared is not None and prepared.mesh is not state.full_mesh:
-        return None
-    return prepared
+#: Name of :func:`~meshseg.algorithms.refine.prepare_refinement` of the full mesh in
+#: the full-mesh memo (:meth:`~meshseg.pipeline.state.State.full_mesh_data`).
+REFINEMENT_DATA = "refinement"
 
 
 # ---------------------------------------------------------------------------
@@ -203,13 +193,19 @@ class ProjectStage(Stage):
         ),
     }
 
+    def full_mesh_needs(self) -> dict[str, Callable[[trimesh.Trimesh], PreparedMesh]]:
+        # declared, so simplify computes it while its decimator runs
+        return {REFINEMENT_DATA: prepare_refinement} if self.refine == "mincut" else {}
+
     def run(self, state: State) -> State:
         working, full = state.mesh, state.full_mesh
         simplified = not same_mesh(working, full)
-        prepared = take_prepared(state)
         refine = simplified and self.refine == "mincut"
-        if refine and prepared is None:
-            prepared = prepare_refinement(full)
+        if refine:
+            prepared = state.full_mesh_data(REFINEMENT_DATA, prepare_refinement)
+        else:
+            memo = state.full_mesh_memo
+            prepared = memo.peek(REFINEMENT_DATA) if memo and memo.mesh is full else None
         labels = nearest_face_labels(
             working,
             state.labels,

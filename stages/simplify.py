@@ -48,14 +48,12 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from meshseg.algorithms.refine import prepare_refinement
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import face_components
 from meshseg.parallel import stop_process, worker_setup
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
 from meshseg.pipeline.state import State
-from meshseg.stages.project import PREPARED_NAMESPACE
 
 logger = logging.getLogger(__name__)
 
@@ -828,12 +826,11 @@ class SimplifyStage(Stage):
     def run(self, state: State) -> State:
         faces_in = len(state.mesh.faces)
         beside = None
-        if state.mesh is state.full_mesh:
-            full = state.full_mesh
-
-            def beside() -> None:
-                # the project stage's full-mesh arrays, built while the decimator runs
-                state.extras.ns(PREPARED_NAMESPACE)["prepared"] = prepare_refinement(full)
+        memo = state.full_mesh_memo
+        if state.mesh is state.full_mesh and memo is not None and memo.mesh is state.full_mesh:
+            # full-mesh data later stages declared (project's refinement arrays),
+            # computed here while the decimator runs in another process
+            beside = memo.prefetch if memo.wanted else None
 
         prestep = self.prestep if faces_in > self.prestep_faces else None
         state.mesh = simplify_mesh(

@@ -21,7 +21,7 @@ from meshseg.algorithms.refine import prepare_refinement, refine_boundaries
 from meshseg.errors import MeshsegError, StageError
 from meshseg.mesh.geometry import face_adjacency, face_centroids, face_components
 from meshseg.pipeline.state import State
-from meshseg.stages.project import PREPARED_NAMESPACE, ProjectStage, nearest_face_labels
+from meshseg.stages.project import REFINEMENT_DATA, ProjectStage, nearest_face_labels
 from meshseg.stages.simplify import SimplifyStage, simplify_mesh
 
 from shapes import body_with_limbs
@@ -36,16 +36,19 @@ class Run:
     def __init__(self) -> None:
         self.mesh, self.truth = body_with_limbs(4, N_FACES)
         state = State(mesh=self.mesh, full_mesh=self.mesh, rng=np.random.default_rng(0))
+        project = ProjectStage()
+        for name, compute in project.full_mesh_needs().items():  # as the runner does
+            state.full_mesh_memo.want(name, compute)
         state = SimplifyStage(target_faces=WORKING_FACES).run(state)
         self.working = state.mesh
-        self.prepared_ahead = "prepared" in state.extras.get(PREPARED_NAMESPACE, {})
+        self.prepared_ahead = REFINEMENT_DATA in state.full_mesh_memo
         # the truth on the working mesh: label of the nearest full face
         full_tree = cKDTree(face_centroids(self.mesh.vertices, self.mesh.faces))
         nearest = full_tree.query(face_centroids(self.working.vertices, self.working.faces))[1]
         self.working_labels = self.truth[nearest]
         state.labels = self.working_labels
         self.coarse = nearest_face_labels(self.working, self.working_labels, self.mesh)
-        self.refined = ProjectStage().run(state).labels
+        self.refined = project.run(state).labels
 
 
 @pytest.fixture(scope="module")

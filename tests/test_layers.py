@@ -22,12 +22,14 @@ LAYERS = {
     "meshseg.evaluation": 3,
     "meshseg.render": 3,
     "meshseg.outputs": 3,
+    "meshseg.testing": 3,
     "meshseg.stages": 2,
     "meshseg.pipeline": 1,
     "meshseg.algorithms": 0,
     "meshseg.mesh": 0,
     "meshseg.io": 0,
     "meshseg.errors": 0,
+    "meshseg.labels": 0,
     "meshseg.parallel": 0,
     "meshseg.resources": 0,
 }
@@ -91,3 +93,21 @@ def test_no_import_runs_upward(path: Path) -> None:
         m for m in imported_modules(path, name) if (layer_of(m) or 0) > own and m != "meshseg"
     ]
     assert not upward, f"{name} (layer {own}) imports {upward}"
+
+
+STAGE_MODULES = [p for p in MODULES if module_name(p).startswith("meshseg.stages.")]
+
+
+@pytest.mark.parametrize("path", STAGE_MODULES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_stage_module_imports_another(path: Path) -> None:
+    """Stages share data through the framework (declared fields, the full-mesh memo,
+    outputs) and code through the layers below, never through each other's modules."""
+    name = module_name(path)
+    others = sorted(
+        {
+            ".".join(m.split(".")[:3])
+            for m in imported_modules(path, name)
+            if m.startswith("meshseg.stages.") and not m.startswith(name)
+        }
+    )
+    assert not others, f"{name} imports the stage module(s) {others}"

@@ -11,6 +11,7 @@ from meshseg.algorithms.thickness import shape_diameter
 from meshseg.errors import ConfigError
 from meshseg.evaluation.metrics import rand_index_error
 from meshseg.mesh.geometry import dual_graph
+from meshseg.outputs import hierarchy_levels
 from meshseg.pipeline.config import config_from_data
 
 from shapes import bead_chain, body_with_limbs, limbs_with_joints, t_shape
@@ -129,7 +130,7 @@ def test_the_merge_stage_is_reproducible_and_reports_its_salience() -> None:
 def test_the_hierarchical_config_splits_parts_only_at_their_own_creases() -> None:
     mesh, truth = body_with_limbs(4, 6000, limb_length=2.0)
     result = meshseg.segment(mesh, "hierarchical")
-    levels = result.state.extras["recurse"]["levels"]
+    levels = hierarchy_levels(result.outputs)
     assert len(levels) == 3
     # level 1 is the flat default's result: the body and its four limbs
     flat = meshseg.segment(mesh)
@@ -138,14 +139,14 @@ def test_the_hierarchical_config_splits_parts_only_at_their_own_creases() -> Non
     # a smooth body and smooth capsule limbs have no creases of their own: no level splits them
     for level in levels[1:]:
         assert rand_index_error(level, truth) < 0.01
-    stops = [n["stop"] for n in result.state.extras["recurse"]["tree"] if n["depth"] == 1]
+    stops = [n["stop"] for n in result.outputs["tree"].data["nodes"] if n["depth"] == 1]
     assert stops.count("one_part") == 5
 
 
 def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
     mesh, _coarse, fine = limbs_with_joints(4, 4000)
     result = meshseg.segment(mesh, "hierarchical")
-    levels = result.state.extras["recurse"]["levels"]
+    levels = hierarchy_levels(result.outputs)
     # the joints' V-grooves are creases as sharp as the limbs' own, so level 1 finds them
     # already, and the deeper levels keep what level 1 found
     assert rand_index_error(levels[0], fine) < 0.01

@@ -15,7 +15,8 @@ from meshseg.evaluation.metrics import rand_index_error
 from meshseg.io.atomic import write_files_atomic
 from meshseg.pipeline.config import config_from_data
 from meshseg.pipeline.runner import Pipeline
-from meshseg.stages.recurse import cut_contrast, format_tree
+from meshseg.outputs import format_tree, hierarchy_levels
+from meshseg.stages.recurse import cut_contrast
 
 from shapes import limbs_with_joints
 
@@ -50,7 +51,7 @@ def tree_result(jointed):
 
 def test_levels_recover_parts_and_sub_parts(jointed, tree_result) -> None:
     mesh, coarse, fine = jointed
-    levels = tree_result.state.extras["recurse"]["levels"]
+    levels = hierarchy_levels(tree_result.outputs)
     assert len(levels) == 2
     assert all(level.shape == (len(mesh.faces),) for level in levels)
     assert rand_index_error(levels[0], coarse) < 0.01
@@ -60,7 +61,7 @@ def test_levels_recover_parts_and_sub_parts(jointed, tree_result) -> None:
 
 def test_tree_records_every_node(jointed, tree_result) -> None:
     mesh, _, _ = jointed
-    nodes = tree_result.state.extras["recurse"]["tree"]
+    nodes = tree_result.outputs["tree"].data["nodes"]
     root = nodes[0]
     assert root["parent"] is None and root["faces"] == len(mesh.faces) and root["k"] == 5
     level1 = [n for n in nodes if n["depth"] == 1]
@@ -81,7 +82,8 @@ def test_tree_records_every_node(jointed, tree_result) -> None:
 def test_node_results_depend_only_on_seed_and_path(jointed, tree_result) -> None:
     mesh, _, _ = jointed
     store = tree_result.state.extras["recurse"]
-    node = next(n for n in store["tree"] if n["depth"] == 1 and n["children"])
+    nodes = tree_result.outputs["tree"].data["nodes"]
+    node = next(n for n in nodes if n["depth"] == 1 and n["children"])
     leaf_nodes = store["leaf_nodes"]
     faces = np.flatnonzero(np.isin(leaf_nodes, node["children"]))
     # the node's sub-pipeline run alone, with the same seed and path, gives the same split
@@ -93,7 +95,7 @@ def test_node_results_depend_only_on_seed_and_path(jointed, tree_result) -> None
     def timeless(nodes):
         return [{k: v for k, v in n.items() if k != "seconds"} for n in nodes]
 
-    assert timeless(again.state.extras["recurse"]["tree"]) == timeless(store["tree"])
+    assert timeless(again.outputs["tree"].data["nodes"]) == timeless(nodes)
 
 
 @pytest.mark.parametrize(
@@ -108,7 +110,7 @@ def test_node_results_depend_only_on_seed_and_path(jointed, tree_result) -> None
 def test_each_stopping_rule_stops_where_it_should(jointed, params, reason) -> None:
     mesh, coarse, _ = jointed
     result = meshseg.segment(mesh, config(**params))
-    nodes = result.state.extras["recurse"]["tree"]
+    nodes = result.outputs["tree"].data["nodes"]
     level1 = [n for n in nodes if n["depth"] == 1]
     stops = [n["stop"] for n in level1]
     if reason == "low_contrast":  # the body has no sub-parts: automatic k stops it first
@@ -121,7 +123,7 @@ def test_each_stopping_rule_stops_where_it_should(jointed, params, reason) -> No
 def test_one_part_stops_a_segment_without_sub_parts() -> None:
     mesh, _, _ = limbs_with_joints(4, 3000, joint_depth=0.0)
     result = meshseg.segment(mesh, config(min_contrast=0.0))
-    level1 = [n for n in result.state.extras["recurse"]["tree"] if n["depth"] == 1]
+    level1 = [n for n in result.outputs["tree"].data["nodes"] if n["depth"] == 1]
     limbs = [n for n in level1 if n["faces"] < 600]
     assert limbs and all(n["stop"] == "one_part" for n in limbs), [n["stop"] for n in level1]
 
@@ -204,6 +206,6 @@ def test_parallel_levels_give_the_same_tree(jointed, tree_result) -> None:
     def timeless(nodes):
         return [{k: v for k, v in n.items() if k != "seconds"} for n in nodes]
 
-    assert timeless(forked.state.extras["recurse"]["tree"]) == timeless(
-        serial.state.extras["recurse"]["tree"]
+    assert timeless(forked.outputs["tree"].data["nodes"]) == timeless(
+        serial.outputs["tree"].data["nodes"]
     )
