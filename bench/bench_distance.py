@@ -26,8 +26,9 @@ import numpy as np
 import trimesh
 from scipy.sparse import csgraph
 
+from meshseg.algorithms.shortest_paths import all_pairs_shortest_paths
 from meshseg.mesh.geometry import dual_graph, face_components
-from meshseg.stages.distance import all_pairs_shortest_paths, available_cpus
+from meshseg.parallel import available_cpus
 
 #: Liu & Zhang 2004, Table 1: seconds to build the affinity matrix (faces -> s).
 PAPER_AFFINITY_SECONDS = {496: 0.17, 800: 0.51, 1200: 1.7, 1619: 2.7, 2000: 4.76, 4000: 21.35}

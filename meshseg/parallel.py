@@ -25,12 +25,20 @@ import contextlib
 import ctypes
 import ctypes.util
 import logging
+import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+import traceback
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from meshseg.errors import StageError
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +137,236 @@ def terminate_pool(pool: Any, timeout: float = 5.0) -> None:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
+
+
+# --------------------------------------------------------------------------- how many workers
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def can_fork() -> bool:
+    """Whether the ``fork`` start method exists here (not on Windows; macOS has it)."""
+    return "fork" in multiprocessing.get_all_start_methods()
+
+
+def default_n_jobs(size: int, min_size: int) -> int:
+    """Worker processes for a job of ``size`` by default: every CPU, or one.
+
+    One in-process worker when ``size < min_size``, when ``fork`` is not
+    available, or when this process is itself a multiprocessing child (a
+    benchmark runner with ``--jobs`` already keeps the CPUs busy, and daemonic
+    workers may not start processes); otherwise every available CPU.
+    """
+    if size < min_size or not can_fork():
+        return 1
+    if multiprocessing.parent_process() is not None:
+        return 1
+    return available_cpus()
+
+
+def resolve_n_jobs(n_jobs: int | None, size: int, min_size: int, what: str) -> int:
+    """The number of processes to use for a request of ``n_jobs`` on a job of ``size``.
+
+    ``None`` gives :func:`default_n_jobs`, ``-1`` every available CPU. A number
+    is an upper bound: jobs below ``min_size`` always run in one process
+    (starting workers would cost more than it saves), and so does every request
+    where workers cannot be started: no ``fork`` start method, or this process
+    is a daemonic multiprocessing worker (logged).
+
+    Raises
+    ------
+    StageError
+        If ``n_jobs`` is not None, -1 or a positive integer (``what`` names the caller).
+    """
+    if n_jobs is None:
+        return default_n_jobs(size, min_size)
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int | np.integer):
+        raise StageError(f"{what}: n_jobs={n_jobs!r} must be a positive integer, -1 or None")
+    jobs = int(n_jobs)
+    if jobs == -1:
+        jobs = available_cpus()
+    if jobs < 1:
+        raise StageError(f"{what}: n_jobs={n_jobs!r} must be a positive integer, -1 or None")
+    if jobs == 1 or size < min_size:
+        return 1
+    if not can_fork():
+        log.info("%s: no 'fork' start method here; running in one process", what)
+        return 1
+    if multiprocessing.current_process().daemon:
+        log.info("%s: daemonic processes cannot start workers; running in one process", what)
+        return 1
+    return jobs
+
+
+# --------------------------------------------------------------------------- BLAS threads
+
+
+#: (setter, getter) symbol pairs of the BLAS libraries numpy and scipy ship or link.
+_BLAS_SYMBOLS = (
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+    ("MKL_Set_Num_Threads", "MKL_Get_Max_Threads"),
+)
+
+
+def _blas_libraries() -> list[tuple[str, Any, Any]]:
+    """(file, setter, getter) of every OpenBLAS / MKL library loaded (Linux; else none)."""
+    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS)
+
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return []
+    paths = {line.split()[-1] for line in maps.splitlines() if "/" in line}
+    found = []
+    for path in sorted(p for p in paths if "openblas" in p.lower() or "mkl_rt" in p.lower()):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for set_name, get_name in _BLAS_SYMBOLS:
+            setter, getter = getattr(lib, set_name, None), getattr(lib, get_name, None)
+            if setter is not None and getter is not None:
+                found.append((path, setter, getter))
+                break
+    return found
+
+
+def set_blas_threads(threads: int | Mapping[str, int]) -> dict[str, int]:
+    """Set the thread count of every OpenBLAS / MKL library loaded in this process.
+
+    numpy and scipy each bundle an OpenBLAS that starts one thread per core;
+    benchmark workers sharing the cores then fight each other (two workers on
+    2 busy cores ran the 38 PSB meshes 15-45 % faster with one BLAS thread
+    each). The thread count also changes the last bits of eigenvectors,
+    and so, rarely, a few labels: the benchmark runs every mesh with the same
+    count whatever ``jobs`` is. Linux only (reads ``/proc/self/maps``); elsewhere
+    nothing changes.
+
+    Parameters
+    ----------
+    threads : int or dict of str to int
+        One count for every library, or counts by library file (as returned).
+
+    Returns
+    -------
+    dict of str to int
+        The previous count of each library whose count was set, by file.
+    """
+    previous = {}
+    for path, setter, getter in _blas_libraries():
+        count = threads.get(path) if isinstance(threads, Mapping) else threads
+        if count is None:
+            continue
+        previous[path] = int(getter())
+        setter(int(count))
+    return previous
+
+
+# --------------------------------------------------------------------------- forked phases
+
+
+class WorkersUnavailable(Exception):
+    """Worker processes or their shared buffer could not be created."""
+
+
+def run_phases(phases: list[Callable[[int], None]], n_jobs: int, name: str = "meshseg") -> None:
+    """Run every phase on ``n_jobs`` workers (this process is worker 0), in lock step.
+
+    Workers are forked children that inherit everything in memory; results go
+    through shared buffers the phases write to. After each phase every child
+    reports and waits for the go-ahead, so phase ``k + 1`` starts only when all
+    workers have finished phase ``k``. A child that fails or dies stops the
+    others and raises :class:`RuntimeError` here; a fork the OS refuses raises
+    :class:`WorkersUnavailable`.
+    """
+    ctx = multiprocessing.get_context("fork")
+    links = []
+    procs = []
+    try:
+        for w in range(1, n_jobs):
+            parent_end, child_end = ctx.Pipe()
+            proc = ctx.Process(
+                target=_phase_worker,
+                args=(phases, w, child_end, os.getpid()),
+                name=f"{name}-{w}",
+            )
+            proc.daemon = True
+            try:
+                proc.start()
+            except OSError as exc:  # fork refused (memory, process limit)
+                raise WorkersUnavailable(str(exc)) from exc
+            finally:
+                child_end.close()
+            links.append(parent_end)
+            procs.append(proc)
+        for k, phase in enumerate(phases):
+            phase(0)
+            _wait_for_phase(links, procs, k)
+            if k + 1 < len(phases):
+                for link in links:
+                    link.send("go")
+        for proc in procs:
+            proc.join()
+    finally:  # on an error or an interrupt the workers are stopped at once
+        for proc in procs:
+            stop_process(proc)
+        for link in links:
+            link.close()
+
+
+def _wait_for_phase(links: list, procs: list, phase: int) -> None:
+    """Block until every child reports phase ``phase`` done; raise if one fails or dies."""
+    pending = dict(zip(links, procs, strict=True))
+    while pending:
+        ready = multiprocessing.connection.wait(
+            list(pending) + [p.sentinel for p in pending.values()]
+        )
+        for link in list(pending):
+            proc = pending[link]
+            if link not in ready and proc.sentinel not in ready:
+                continue
+            message = None
+            if link in ready or link.poll():
+                try:
+                    message = link.recv()
+                except EOFError:
+                    pass
+            if message == ("done", phase):
+                del pending[link]
+                continue
+            if isinstance(message, tuple) and message[0] == "error":
+                raise RuntimeError(f"worker {proc.name} failed:\n{message[1]}")
+            proc.join(timeout=5)
+            raise RuntimeError(
+                f"worker {proc.name} died in phase {phase} (exit code {proc.exitcode})"
+            )
+
+
+def _phase_worker(phases: list[Callable[[int], None]], w: int, link, parent: int) -> None:
+    """Body of a forked worker: run each phase, report, wait for the go-ahead."""
+    try:
+        worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
+        for k, phase in enumerate(phases):
+            phase(w)
+            link.send(("done", k))
+            if k + 1 < len(phases) and link.recv() != "go":
+                return
+    except EOFError:  # the parent went away
+        return
+    except BaseException:
+        try:
+            link.send(("error", traceback.format_exc()))
+        finally:
+            os._exit(1)
 
 
 def stop_children(timeout: float = 2.0) -> int:

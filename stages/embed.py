@@ -14,10 +14,19 @@ chosen. The number of eigenvectors equals the number of segments.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse.linalg as spla
 
+from meshseg.algorithms.katz_tal import DELTA, ETA
+from meshseg.algorithms.kernels import DISTANCE_POWER, KERNELS
 from meshseg.algorithms.nystrom import SAMPLINGS, nystrom_embedding
+from meshseg.algorithms.segment_count import allocate_segments
+from meshseg.algorithms.shortest_paths import undirected_graph
+from meshseg.algorithms.spectral import (
+    auto_k_curve,
+    choose_k,
+    leading_eigenvectors,
+    normalize_affinity,
+    normalize_rows,
+)
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import dual_graph
 from meshseg.pipeline.params import Param
@@ -25,179 +34,9 @@ from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
 from meshseg.pipeline.state import State
 from meshseg.resources import check_memory
 
-from .affinity import DISTANCE_POWER, KERNELS
-from .distance import undirected_graph
-from .seed import minmax_order
-
-#: Below this many faces a dense eigendecomposition is cheaper than ARPACK.
-DENSE_EIGEN_FACES = 300
-
-
-def normalize_affinity(affinity: np.ndarray) -> np.ndarray:
-    """``N = D^-1/2 W D^-1/2`` computed in place on ``affinity``.
-
-    Parameters
-    ----------
-    affinity : (n, n) float32
-        Symmetric affinities ``W``; overwritten with ``N``.
-
-    Returns
-    -------
-    (n, n) float32
-        The same array, now holding ``N``.
-    """
-    degree = affinity.sum(axis=1, dtype=np.float64)
-    scale = np.where(degree > 0, 1.0 / np.sqrt(np.where(degree > 0, degree, 1.0)), 0.0)
-    scale = scale.astype(affinity.dtype)
-    affinity *= scale[:, None]
-    affinity *= scale[None, :]
-    return affinity
-
-
-def deterministic_signs(vectors: np.ndarray) -> np.ndarray:
-    """Flip each column so that its entry of largest magnitude is positive."""
-    if vectors.size == 0:
-        return vectors
-    idx = np.argmax(np.abs(vectors), axis=0)
-    signs = np.sign(vectors[idx, np.arange(vectors.shape[1])])
-    signs[signs == 0] = 1
-    return vectors * signs
-
-
-def leading_eigenvectors(
-    matrix: np.ndarray, k: int, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """The ``k`` largest eigenpairs of a symmetric matrix.
-
-    Parameters
-    ----------
-    matrix : (n, n) float
-        Symmetric matrix (``N``).
-    k : int
-        Number of eigenpairs, ``1 <= k <= n``.
-    rng : numpy.random.Generator
-        Draws ARPACK's start vector, so runs repeat exactly.
-
-    Returns
-    -------
-    values : (k,) float64
-        Eigenvalues, descending.
-    vectors : (n, k) float64
-        Matching unit eigenvectors with deterministic signs.
-    """
-    n = matrix.shape[0]
-    if not 1 <= k <= n:
-        raise StageError(f"cannot compute {k} eigenvectors of a {n}-face mesh; lower k")
-    if n <= DENSE_EIGEN_FACES or k >= n - 1:
-        values, vectors = scipy.linalg.eigh(
-            np.asarray(matrix, dtype=np.float64), subset_by_index=[n - k, n - 1]
-        )
-    else:
-        v0 = rng.uniform(-1.0, 1.0, size=n).astype(matrix.dtype)
-        values, vectors = spla.eigsh(matrix, k=k, which="LA", v0=v0, tol=1e-6, maxiter=n * 20)
-    order = np.argsort(values)[::-1]
-    values = np.asarray(values[order], dtype=np.float64)
-    vectors = np.asarray(vectors[:, order], dtype=np.float64)
-    return values, deterministic_signs(vectors)
-
-
-def normalize_rows(vectors: np.ndarray) -> np.ndarray:
-    """Scale each row to unit length (rows of zeros stay zero), shape kept."""
-    norms = np.linalg.norm(vectors, axis=1, keepdims=True)
-    return vectors / np.where(norms > 0, norms, 1.0)
-
-
-def choose_k(
-    curve: np.ndarray, jump: float, k_min: int = 2, power: float = 1.0
-) -> tuple[int, np.ndarray]:
-    """The paper's stopping rule on a min-max affinity curve.
-
-    Representatives are added in min-max order; the count stops where the
-    next one would sharply raise the maximum affinity to those already
-    chosen. The rise is measured as the fall of ``-log W`` (a distance for
-    every kernel offered), so it does not depend on the kernel's scale.
-
-    Parameters
-    ----------
-    curve : (m,) float
-        ``curve[j]`` is the maximum affinity of representative ``j`` to the
-        ones before it (``curve[0]`` unused, ``curve[1]`` the first pair's).
-    jump : float
-        Smallest ratio of the distances ``(-log W_j / -log W_{j+1}) ** (1 / power)``
-        that counts as a sharp rise. With ``k_min`` 1, a mesh with no rise that
-        high is one part; otherwise the sharpest rise decides.
-    k_min : int
-        Smallest count considered.
-    power : float
-        ``-log W`` grows as distance to this power (2 for the Gaussian kernel).
-
-    Returns
-    -------
-    k : int
-        Number of representatives before the sharpest rise.
-    ratios : (m - 2,) float
-        ``ratios[i]`` is the fall ratio going from ``i + 2`` to ``i + 3``
-        representatives.
-    """
-    values = np.clip(np.asarray(curve, dtype=np.float64)[1:], 1e-300, 1.0 - 1e-12)
-    dist = (-np.log(values)) ** (1.0 / power)
-    if len(dist) < 2:
-        return max(1, min(k_min, len(dist) + 1)), np.zeros(0)
-    ratios = dist[:-1] / np.maximum(dist[1:], 1e-300)
-    first = max(0, k_min - 2)
-    considered = ratios[first:]
-    if len(considered) == 0:
-        return k_min, ratios
-    best = int(np.argmax(considered))
-    if considered[best] < jump and k_min <= 1:
-        return 1, ratios
-    return best + first + 2, ratios
-
-
 #: Peak bytes per (face, landmark) of the Nyström path: landmark distances and
 #: affinities in float32, and float64 blocks of them.
 NYSTROM_BYTES_PER_ENTRY = 12
-
-
-def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
-    """Split ``k`` segments among components in proportion to their area.
-
-    Each component gets its share ``k * fraction`` rounded by largest
-    remainder, and at least one segment (so the total exceeds ``k`` only
-    when there are more components than ``k``).
-
-    Parameters
-    ----------
-    k : int
-    fractions : (c,) float
-        Area fraction of each component (summing to 1).
-
-    Returns
-    -------
-    (c,) int64
-    """
-    count = len(fractions)
-    if k <= count:
-        return np.ones(count, dtype=np.int64)
-    raw = np.asarray(fractions, dtype=np.float64) * k
-    alloc = np.maximum(np.floor(raw).astype(np.int64), 1)
-    remainder = raw - np.floor(raw)
-    order = np.lexsort((np.arange(count), -remainder))
-    i = 0
-    while alloc.sum() < k:
-        alloc[order[i % count]] += 1
-        i += 1
-    for j in order[::-1]:
-        while alloc.sum() > k and alloc[j] > 1:
-            alloc[j] -= 1
-    return alloc
-
-
-def auto_k_curve(affinity: np.ndarray, k_max: int) -> np.ndarray:
-    """Min-max representatives on the affinity matrix and their max affinities, (k_max,)."""
-    n = affinity.shape[0]
-    _, curve = minmax_order(lambda idx: affinity[idx], n, min(k_max + 1, n))
-    return curve
 
 
 class EmbedStage(Stage):
@@ -236,12 +75,12 @@ class EmbedStage(Stage):
         "landmarks": Param(int, 400, "nystrom: number of landmark faces", low=2, high=20000),
         "sampling": Param(str, "farthest", "nystrom: landmark choice", choices=SAMPLINGS),
         "delta": Param(
-            float, None, "nystrom only: distance's delta (default 0.03)", low=0.0, high=1.0
+            float, None, f"nystrom only: distance's delta (default {DELTA})", low=0.0, high=1.0
         ),
         "eta": Param(
             float,
             None,
-            "nystrom only: distance's eta (default 0.15)",
+            f"nystrom only: distance's eta (default {ETA})",
             low=0.0,
             high=1.0,
             low_open=True,
@@ -253,13 +92,7 @@ class EmbedStage(Stage):
 
     @classmethod
     def requirements(cls, values) -> tuple[str, ...]:
-        # the automatic k compares rises on the distance scale, so it needs the
-        # affinity's kernel shape: the declared field distance_power
-        if values.get("method") == "nystrom":
-            return ()
-        auto = values.get("k", cls.params["k"].default) == "auto"
-        return (*cls.requires, "distance_power") if auto else cls.requires
-
+        return () if values.get("method") == "nystrom" else cls.requires
 
     @classmethod
     def check_values(cls, values) -> list[tuple[str, str]]:
@@ -304,13 +137,7 @@ class EmbedStage(Stage):
         n = affinity.shape[0]
         k = self._target_k(state, n)
         if k is None:
-            power = state.distance_power
-            if power is None:
-                raise StageError(
-                    "k: auto needs state.distance_power (how -log W grows with distance); "
-                    "the stage that provides the affinity must provide it too"
-                )
-            k = min(self._auto_k(state, affinity, power), n)
+            k = min(self._auto_k(state, affinity, state.distance_power), n)
         state.k = k
         if k == 1 or n == 1:
             state.embedding = np.ones((n, 1))
@@ -328,8 +155,8 @@ class EmbedStage(Stage):
     def _run_nystrom(self, state: State) -> State:
         mesh = state.mesh
         n = len(mesh.faces)
-        delta = 0.03 if self.delta is None else self.delta
-        eta = 0.15 if self.eta is None else self.eta
+        delta = DELTA if self.delta is None else self.delta
+        eta = ETA if self.eta is None else self.eta
         kernel = "laplace" if self.kernel is None else self.kernel
         landmarks = min(self.landmarks, n)
         k = self._target_k(state, n)

@@ -1,4 +1,4 @@
-"""Tests for the distance stage's all-pairs shortest paths (meshseg.stages.distance)."""
+"""Tests for the all-pairs shortest paths (meshseg.algorithms.shortest_paths)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,10 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
+from meshseg import parallel
+from meshseg.algorithms import shortest_paths
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import dual_graph
-from meshseg.stages import distance
 
 
 def heightfield(nx: int, ny: int, amplitude: float = 0.4) -> trimesh.Trimesh:
@@ -60,7 +61,7 @@ def test_matches_scipy_on_meshes_both_paths() -> None:
         heightfield(24, 20),
     ]:
         graph = mesh_graph(mesh)
-        got = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+        got = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
         want = reference(graph)
         assert got.dtype == np.float32
         assert got.shape == (len(mesh.faces), len(mesh.faces))
@@ -68,38 +69,38 @@ def test_matches_scipy_on_meshes_both_paths() -> None:
 
 
 def test_separator_path_exact_on_random_graphs_any_patch_radius(monkeypatch) -> None:
-    monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "SEPARATOR_MIN_FACES", 0)
     rng = np.random.default_rng(7)
     for n, radius in [(60, 1), (200, 2), (300, 3), (500, 5), (40, 20)]:
         graph = random_planar_graph(n, rng)
-        monkeypatch.setattr(distance, "PATCH_RADIUS", radius)
-        plan = distance.plan_separator(distance.undirected_graph(graph), radius)
+        monkeypatch.setattr(shortest_paths, "PATCH_RADIUS", radius)
+        plan = shortest_paths.plan_separator(shortest_paths.undirected_graph(graph), radius)
         assert plan.n_sep + int(np.diff(plan.patch_start).sum()) == n
-        got = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+        got = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
         np.testing.assert_allclose(got, reference(graph), rtol=1e-6, atol=1e-7)
 
 
 def test_separator_path_exact_with_hubs(monkeypatch) -> None:
     # not a mesh: hubs joined to many nodes give patches with large boundaries
-    monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
-    monkeypatch.setattr(distance, "PATCH_RADIUS", 2)
+    monkeypatch.setattr(shortest_paths, "SEPARATOR_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "PATCH_RADIUS", 2)
     rng = np.random.default_rng(11)
     base = random_planar_graph(500, rng).tolil()
     for hub in (0, 1):
         for node in rng.choice(np.arange(2, 500), 120, replace=False):
             base[hub, node] = 3.0 + rng.random()
     graph = base.tocsr()
-    got = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    got = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
     np.testing.assert_allclose(got, reference(graph), rtol=1e-6, atol=1e-7)
 
 
 def test_pruned_boundary_clique_keeps_every_distance(monkeypatch) -> None:
     rng = np.random.default_rng(5)
     for zero_fraction, block in [(0.0, 1 << 21), (0.5, 1 << 21), (0.5, 50)]:
-        monkeypatch.setattr(distance, "_SHORTCUT_BLOCK", block)
+        monkeypatch.setattr(shortest_paths, "_SHORTCUT_BLOCK", block)
         graph = random_planar_graph(60, rng, zero_fraction=zero_fraction)
-        table = reference(distance.undirected_graph(graph))
-        keep = distance._essential_shortcuts(table)
+        table = reference(shortest_paths.undirected_graph(graph))
+        keep = shortest_paths._essential_shortcuts(table)
         assert keep.sum() < 60 * 59  # something was pruned
         rows, cols = np.nonzero(keep)
         assert (table[rows, cols] > 0).all()  # zero weights were made tiny, not dropped
@@ -108,8 +109,8 @@ def test_pruned_boundary_clique_keeps_every_distance(monkeypatch) -> None:
 
 
 def test_plan_is_a_valid_separator() -> None:
-    g = distance.undirected_graph(mesh_graph(heightfield(30, 30)))
-    plan = distance.plan_separator(g)
+    g = shortest_paths.undirected_graph(mesh_graph(heightfield(30, 30)))
+    plan = shortest_paths.plan_separator(g)
     n = g.shape[0]
     assert sorted(plan.perm.tolist()) == list(range(n))
     assert plan.n_patches > 1 and 0 < plan.n_sep < n // 2
@@ -130,7 +131,7 @@ def test_symmetric_zero_diagonal_and_out_argument() -> None:
     graph = mesh_graph(heightfield(20, 20))
     n = graph.shape[0]
     out = np.full((n, n), -1.0, dtype=np.float32)
-    got = distance.all_pairs_shortest_paths(graph, n_jobs=1, out=out)
+    got = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1, out=out)
     assert got is out
     assert np.array_equal(got, got.T)
     assert not got.diagonal().any()
@@ -143,7 +144,7 @@ def test_directed_input_is_made_undirected_with_smaller_weight() -> None:
     cols = np.array([1, 2, 3, 0])
     weights = np.array([5.0, 1.0, 2.0, 3.0])
     graph = sp.csr_matrix((weights, (rows, cols)), shape=(4, 4))
-    got = distance.all_pairs_shortest_paths(graph)
+    got = shortest_paths.all_pairs_shortest_paths(graph)
     assert got[0, 1] == got[1, 0] == 3.0
     assert got[0, 3] == got[3, 0] == 6.0
 
@@ -153,7 +154,7 @@ def test_flat_grid_is_geodesic_term_only() -> None:
     vertices = [(0, 0, 0), (1, 0, 0), (2, 0, 0), (0, 1, 0), (1, 1, 0), (2, 1, 0)]
     faces = [(0, 1, 4), (0, 4, 3), (1, 2, 5), (1, 5, 4)]  # A, B, C, D
     mesh = trimesh.Trimesh(vertices, faces, process=True)
-    got = distance.face_distance_matrix(mesh, delta=0.5, eta=0.15)
+    got = shortest_paths.face_distance_matrix(mesh, delta=0.5, eta=0.15)
     # centroid steps across the shared edges: B-A and D-C sqrt(2)/3, A-D sqrt(5)/3
     steps = np.array([np.sqrt(2), np.sqrt(5), np.sqrt(2)]) / 3
     w = 0.5 * steps / steps.mean()  # flat: the angular term is left out
@@ -169,7 +170,7 @@ def test_flat_grid_distances_are_scaled_centroid_geodesics() -> None:
     dual = dual_graph(mesh)
     geodesic_only = reference(dual.adjacency(dual.geodesic))
     for delta in [0.03, 1.0]:
-        got = distance.face_distance_matrix(mesh, delta=delta, eta=0.15)
+        got = shortest_paths.face_distance_matrix(mesh, delta=delta, eta=0.15)
         want = delta * geodesic_only / dual.geodesic.mean()
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
 
@@ -177,20 +178,20 @@ def test_flat_grid_distances_are_scaled_centroid_geodesics() -> None:
 def test_zero_weight_edges_are_kept() -> None:
     # coplanar faces with delta = 0: every weight is zero, the mesh stays connected
     mesh = heightfield(24, 24, amplitude=0.0)
-    got = distance.face_distance_matrix(mesh, delta=0.0)
-    assert len(mesh.faces) > distance.SEPARATOR_MIN_FACES
+    got = shortest_paths.face_distance_matrix(mesh, delta=0.0)
+    assert len(mesh.faces) > shortest_paths.SEPARATOR_MIN_FACES
     assert got.shape == (len(mesh.faces),) * 2
     assert not got.any()
     # an explicit stored zero in a sparse path graph 0 -(0)- 1 -(2)- 2
     graph = sp.csr_matrix((np.array([0.0, 2.0]), (np.array([0, 1]), np.array([1, 2]))), (3, 3))
     assert graph.nnz == 2
-    got = distance.all_pairs_shortest_paths(graph)
+    got = shortest_paths.all_pairs_shortest_paths(graph)
     assert got[0, 1] == 0.0 and got[0, 2] == 2.0 and got[1, 2] == 2.0
 
 
 def test_zero_weight_edges_through_separator_path(monkeypatch) -> None:
-    monkeypatch.setattr(distance, "SEPARATOR_MIN_FACES", 0)
-    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "SEPARATOR_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "PARALLEL_MIN_FACES", 0)
     rng = np.random.default_rng(3)
     graph = random_planar_graph(400, rng, zero_fraction=0.3)
     assert (graph.data == 0).sum() > 50
@@ -199,7 +200,7 @@ def test_zero_weight_edges_through_separator_path(monkeypatch) -> None:
     nonzero.data[nonzero.data == 0] = 1e-300
     want = reference(nonzero)
     for jobs in [1, 2]:
-        got = distance.all_pairs_shortest_paths(graph, n_jobs=jobs)
+        got = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=jobs)
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
         assert (got[~np.eye(400, dtype=bool)] == 0).any()
 
@@ -213,9 +214,9 @@ def test_disconnected_graph_raises_before_the_expensive_part(monkeypatch) -> Non
     def fail(*args, **kwargs):
         raise AssertionError("partitioned a disconnected graph")
 
-    monkeypatch.setattr(distance, "plan_separator", fail)
+    monkeypatch.setattr(shortest_paths, "plan_separator", fail)
     with pytest.raises(StageError, match="2 components; segment components separately"):
-        distance.face_distance_matrix(mesh)
+        shortest_paths.face_distance_matrix(mesh)
 
 
 def test_concave_crease_costs_more_than_convex_one() -> None:
@@ -232,20 +233,20 @@ def test_concave_crease_costs_more_than_convex_one() -> None:
     (ridge,) = np.flatnonzero(crease & dual.convex)
     (valley,) = np.flatnonzero(crease & ~dual.convex)
     assert dual.geodesic[ridge] == pytest.approx(dual.geodesic[valley])
-    got = distance.face_distance_matrix(mesh, delta=0.03, eta=0.15)
+    got = shortest_paths.face_distance_matrix(mesh, delta=0.03, eta=0.15)
     across_ridge = got[tuple(dual.pairs[ridge])]
     across_valley = got[tuple(dual.pairs[valley])]
     assert across_valley > 2 * across_ridge
-    same = distance.face_distance_matrix(mesh, delta=0.03, eta=1.0)
+    same = shortest_paths.face_distance_matrix(mesh, delta=0.03, eta=1.0)
     assert same[tuple(dual.pairs[ridge])] == pytest.approx(same[tuple(dual.pairs[valley])])
 
 
 def test_multiprocess_identical_to_single_process(monkeypatch) -> None:
-    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "PARALLEL_MIN_FACES", 0)
     graph = mesh_graph(heightfield(30, 28))
-    one = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    one = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
     for jobs in [2, 3]:
-        many = distance.all_pairs_shortest_paths(graph, n_jobs=jobs)
+        many = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=jobs)
         assert np.array_equal(one, many)
 
 
@@ -255,58 +256,58 @@ def test_rejects_bad_input() -> None:
     negative = good.copy()
     negative.data[0] = -1.0
     with pytest.raises(StageError, match="nonnegative"):
-        distance.all_pairs_shortest_paths(negative)
+        shortest_paths.all_pairs_shortest_paths(negative)
     not_finite = good.copy()
     not_finite.data[3] = np.nan
     with pytest.raises(StageError, match="finite"):
-        distance.all_pairs_shortest_paths(not_finite)
+        shortest_paths.all_pairs_shortest_paths(not_finite)
     with pytest.raises(StageError, match="square"):
-        distance.all_pairs_shortest_paths(sp.csr_matrix((3, 4)))
+        shortest_paths.all_pairs_shortest_paths(sp.csr_matrix((3, 4)))
     with pytest.raises(StageError, match="out must be"):
-        distance.all_pairs_shortest_paths(good, out=np.zeros((n, n)))
+        shortest_paths.all_pairs_shortest_paths(good, out=np.zeros((n, n)))
     for bad in [0, -2, 1.5, "2", True]:
         with pytest.raises(StageError, match="n_jobs"):
-            distance.all_pairs_shortest_paths(good, n_jobs=bad)
+            shortest_paths.all_pairs_shortest_paths(good, n_jobs=bad)
     mesh = trimesh.creation.icosphere(subdivisions=1)
     with pytest.raises(StageError, match="delta"):
-        distance.face_distance_matrix(mesh, delta=1.5)
+        shortest_paths.face_distance_matrix(mesh, delta=1.5)
     with pytest.raises(StageError, match="eta"):
-        distance.face_distance_matrix(mesh, eta=0.0)
+        shortest_paths.face_distance_matrix(mesh, eta=0.0)
 
 
 def test_dense_input_and_trivial_graphs() -> None:
     dense = np.array([[0, 1, 0], [1, 0, 4], [0, 4, 0]], dtype=float)  # zeros: no edge
-    got = distance.all_pairs_shortest_paths(dense)
+    got = shortest_paths.all_pairs_shortest_paths(dense)
     np.testing.assert_array_equal(got, [[0, 1, 5], [1, 0, 4], [5, 4, 0]])
-    assert distance.all_pairs_shortest_paths(sp.csr_matrix((1, 1))).tolist() == [[0.0]]
-    assert distance.all_pairs_shortest_paths(sp.csr_matrix((0, 0))).shape == (0, 0)
+    assert shortest_paths.all_pairs_shortest_paths(sp.csr_matrix((1, 1))).tolist() == [[0.0]]
+    assert shortest_paths.all_pairs_shortest_paths(sp.csr_matrix((0, 0))).shape == (0, 0)
 
 
 def test_n_jobs_resolution() -> None:
-    cpus = distance.available_cpus()
+    cpus = parallel.available_cpus()
     assert cpus >= 1
-    small, large = distance.PARALLEL_MIN_FACES - 1, distance.PARALLEL_MIN_FACES
-    assert distance.resolve_n_jobs(None, small) == 1
-    assert distance.resolve_n_jobs(4, small) == 1  # an upper bound, not a demand
-    assert distance.resolve_n_jobs(-1, large) == cpus
-    assert distance.resolve_n_jobs(3, large) == 3
-    assert distance.resolve_n_jobs(1, large) == 1
-    assert distance.default_n_jobs(large) == cpus
+    small, large = shortest_paths.PARALLEL_MIN_FACES - 1, shortest_paths.PARALLEL_MIN_FACES
+    assert shortest_paths.resolve_n_jobs(None, small) == 1
+    assert shortest_paths.resolve_n_jobs(4, small) == 1  # an upper bound, not a demand
+    assert shortest_paths.resolve_n_jobs(-1, large) == cpus
+    assert shortest_paths.resolve_n_jobs(3, large) == 3
+    assert shortest_paths.resolve_n_jobs(1, large) == 1
+    assert shortest_paths.default_n_jobs(large) == cpus
 
 
 def _in_pool_worker(graph: sp.csr_matrix) -> tuple[int, int, bool, np.ndarray]:
     return (
-        distance.default_n_jobs(10_000),
-        distance.resolve_n_jobs(2, 10_000),
+        shortest_paths.default_n_jobs(10_000),
+        shortest_paths.resolve_n_jobs(2, 10_000),
         multiprocessing.current_process().daemon,
-        distance.all_pairs_shortest_paths(graph, n_jobs=2),
+        shortest_paths.all_pairs_shortest_paths(graph, n_jobs=2),
     )
 
 
 def test_runs_inside_daemonic_pool_worker_without_nesting(monkeypatch) -> None:
-    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)  # inherited by the forked pool
+    monkeypatch.setattr(shortest_paths, "PARALLEL_MIN_FACES", 0)  # inherited by the forked pool
     graph = mesh_graph(heightfield(20, 20))
-    want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    want = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
     with multiprocessing.get_context("fork").Pool(1) as pool:
         default, asked_two, daemon, got = pool.apply(_in_pool_worker, (graph,))
     assert daemon
@@ -317,9 +318,9 @@ def test_runs_inside_daemonic_pool_worker_without_nesting(monkeypatch) -> None:
 def test_nested_workers_inside_process_pool_executor(monkeypatch) -> None:
     # ProcessPoolExecutor workers are not daemonic: an explicit n_jobs=2 forks
     # inside them, the default stays in one process (the pool keeps the CPUs busy)
-    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "PARALLEL_MIN_FACES", 0)
     graph = mesh_graph(heightfield(20, 20))
-    want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    want = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
     context = multiprocessing.get_context("fork")
     with concurrent.futures.ProcessPoolExecutor(2, mp_context=context) as pool:
         futures = [pool.submit(_in_pool_worker, graph) for _ in range(2)]
@@ -336,27 +337,27 @@ def test_failing_or_dying_worker_raises_instead_of_hanging() -> None:
             raise ValueError("kaboom in worker")
 
     with pytest.raises(RuntimeError, match="kaboom in worker"):
-        distance._run_forked([lambda w: None, boom, lambda w: None], 2)
+        parallel.run_phases([lambda w: None, boom, lambda w: None], 2)
 
     def die(w: int) -> None:
         if w == 1:
             os._exit(3)
 
     with pytest.raises(RuntimeError, match="exit code 3"):
-        distance._run_forked([die, lambda w: None], 2)
+        parallel.run_phases([die, lambda w: None], 2)
     assert not multiprocessing.active_children()
 
 
 def test_falls_back_to_one_process_when_fork_fails(monkeypatch, caplog) -> None:
-    monkeypatch.setattr(distance, "PARALLEL_MIN_FACES", 0)
+    monkeypatch.setattr(shortest_paths, "PARALLEL_MIN_FACES", 0)
     graph = mesh_graph(heightfield(20, 20))
-    want = distance.all_pairs_shortest_paths(graph, n_jobs=1)
+    want = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=1)
 
     def refuse(self) -> None:
         raise OSError(12, "Cannot allocate memory")
 
     monkeypatch.setattr(multiprocessing.context.ForkProcess, "start", refuse)
-    with caplog.at_level("WARNING", logger="meshseg.stages.distance"):
-        got = distance.all_pairs_shortest_paths(graph, n_jobs=2)
+    with caplog.at_level("WARNING", logger="meshseg.algorithms.shortest_paths"):
+        got = shortest_paths.all_pairs_shortest_paths(graph, n_jobs=2)
     assert "cannot run 2 worker processes" in caplog.text
     assert np.array_equal(got, want)

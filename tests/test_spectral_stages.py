@@ -5,17 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from meshseg.stages.affinity import affinity_matrix, mean_distance
-from meshseg.stages.embed import (
-    allocate_segments,
+from meshseg.algorithms.kernels import affinity_matrix, mean_distance
+from meshseg.algorithms.segment_count import allocate_segments
+from meshseg.algorithms.spectral import (
     choose_k,
     deterministic_signs,
     leading_eigenvectors,
+    minmax_order,
+    minmax_seeds,
     normalize_affinity,
     normalize_rows,
 )
 from meshseg.stages.kmeans import kmeans
-from meshseg.stages.seed import minmax_order, minmax_seeds
 
 
 def blob_distances(sizes=(30, 40, 50), gap=10.0, seed=0) -> tuple[np.ndarray, np.ndarray]:

@@ -32,7 +32,7 @@ DRIVER = r"""
 import importlib, json, os, sys, time
 
 spec = json.loads(sys.argv[1])
-import meshseg.stages.distance as distance
+import meshseg.algorithms.shortest_paths as distance
 import meshseg.stages.simplify as simplify
 
 distance.PARALLEL_MIN_FACES = spec.get("distance_min", distance.PARALLEL_MIN_FACES)
@@ -49,7 +49,7 @@ from meshseg.cli import main
 sys.exit(main(spec["argv"]))
 """
 
-# where the workers are: the stage module, thresholds, extra command-line arguments, workers
+# where the workers are: the forking module, thresholds, extra command-line arguments, workers
 PLACES = {
     "simplify": (
         "meshseg.stages.simplify",
@@ -57,7 +57,7 @@ PLACES = {
         ["--set", "simplify.target_faces=1000"],
         1,
     ),
-    "distance": ("meshseg.stages.distance", {}, ["--set", "distance.n_jobs=2"], 1),
+    "distance": ("meshseg.parallel", {}, ["--set", "distance.n_jobs=2"], 1),
     "recurse": (
         "meshseg.stages.recurse",
         {"distance_min": 10**9},

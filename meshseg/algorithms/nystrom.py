@@ -19,9 +19,8 @@ eigenvalues below ``rcond`` times the largest:
 4. the ``k`` leading vectors get deterministic signs (largest-magnitude entry
    positive) and their rows are scaled to unit length, as the dense path does.
 
-Kernels are those of the dense affinity stage (``meshseg.stages.affinity``),
-restated here so the core package does not import a stage: "literal"
-``exp(-d / (2 s^2))`` as printed in Liu & Zhang, "gaussian"
+Kernels are those of the dense affinity stage (:mod:`meshseg.algorithms.kernels`):
+"literal" ``exp(-d / (2 s^2))`` as printed in Liu & Zhang, "gaussian"
 ``exp(-d^2 / (2 s^2))`` and "laplace" ``exp(-d / s)``; ``s`` defaults to the
 mean distance over all pairs, estimated from the landmark rows.
 """
@@ -29,65 +28,24 @@ mean distance over all pairs, estimated from the landmark rows.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from meshseg.algorithms.kernels import Kernel, kernel_function
+from meshseg.algorithms.spectral import deterministic_signs, normalize_rows
 from meshseg.errors import MeshsegError
 
 logger = logging.getLogger(__name__)
 
-KERNELS = ("literal", "gaussian", "laplace")
 SAMPLINGS = ("farthest", "uniform")
-
-#: Kernel taking distances (any shape, float32) and sigma to affinities of the same shape.
-Kernel = Callable[[np.ndarray, float], np.ndarray]
 
 # Landmarks per batched Dijkstra call when no farthest-point order is needed.
 _BATCH = 32
 # Columns per block when accumulating the (m, m) Gram matrix in float64.
 _BLOCK = 16384
-
-
-def _literal(d: np.ndarray, sigma: float) -> np.ndarray:
-    return np.exp(d * np.float32(-1.0 / (2.0 * sigma * sigma)))
-
-
-def _gaussian(d: np.ndarray, sigma: float) -> np.ndarray:
-    return np.exp((d * d) * np.float32(-1.0 / (2.0 * sigma * sigma)))
-
-
-def _laplace(d: np.ndarray, sigma: float) -> np.ndarray:
-    return np.exp(d * np.float32(-1.0 / sigma))
-
-
-_KERNEL_FUNCTIONS: dict[str, Kernel] = {
-    "literal": _literal,
-    "gaussian": _gaussian,
-    "laplace": _laplace,
-}
-
-
-def kernel_function(kernel: str | Kernel) -> Kernel:
-    """The affinity function for a kernel name, or ``kernel`` itself if callable.
-
-    Parameters
-    ----------
-    kernel : {"literal", "gaussian", "laplace"} or callable
-        A callable takes ``(d: ndarray, sigma: float)`` and returns affinities
-        of the same shape, in [0, 1], decreasing in ``d``.
-    """
-    if callable(kernel):
-        return kernel
-    try:
-        return _KERNEL_FUNCTIONS[kernel]
-    except (KeyError, TypeError):
-        raise MeshsegError(
-            f"nystrom: kernel must be one of {', '.join(KERNELS)} or a callable; got {kernel!r}"
-        ) from None
 
 
 @dataclass(frozen=True)
@@ -171,12 +129,10 @@ def landmark_distances(
             nearest[landmarks[: i + 1]] = -1.0  # never pick a landmark twice
             current = int(np.argmax(nearest))
     else:
-        raise MeshsegError(
-            f"nystrom: sampling must be one of {', '.join(SAMPLINGS)}; got {sampling!r}"
-        )
+        raise MeshsegError(f"sampling must be one of {', '.join(SAMPLINGS)}; got {sampling!r}")
     if not np.isfinite(dist[0]).all() or (sampling == "uniform" and not np.isfinite(dist).all()):
         raise MeshsegError(
-            "nystrom: the face graph is not connected; embed each connected component "
+            "the face graph is not connected; embed each connected component "
             "separately (the pipeline's component scope does this)"
         )
     return landmarks, dist
@@ -209,7 +165,7 @@ def _pinv_factor(block: np.ndarray, rcond: float) -> tuple[np.ndarray, np.ndarra
     values, vectors = np.linalg.eigh(0.5 * (block + block.T))
     top = values[-1] if len(values) else 0.0
     if not top > 0:
-        raise MeshsegError("nystrom: the landmark affinity block has no positive eigenvalue")
+        raise MeshsegError("the landmark affinity block has no positive eigenvalue")
     keep = values > rcond * top
     return values[keep], vectors[:, keep]
 
@@ -235,14 +191,6 @@ def _rows_t_dot(rows: np.ndarray, mat: np.ndarray) -> np.ndarray:
     for start in range(0, n, _BLOCK):
         out[start : start + _BLOCK] = rows[:, start : start + _BLOCK].astype(np.float64).T @ mat
     return out
-
-
-def _deterministic_signs(vectors: np.ndarray) -> np.ndarray:
-    """Flip each column so that its entry of largest magnitude is positive."""
-    idx = np.argmax(np.abs(vectors), axis=0)
-    signs = np.sign(vectors[idx, np.arange(vectors.shape[1])])
-    signs[signs == 0] = 1.0
-    return vectors * signs
 
 
 def nystrom_embedding(
@@ -285,22 +233,22 @@ def nystrom_embedding(
     NystromResult
     """
     if rng is None:
-        raise MeshsegError("nystrom: pass rng=numpy.random.default_rng(seed) to choose landmarks")
+        raise MeshsegError("pass rng=numpy.random.default_rng(seed) to choose landmarks")
     graph = sp.csr_matrix(graph)
     n = graph.shape[0]
     if graph.shape != (n, n) or n == 0:
-        raise MeshsegError(f"nystrom: graph must be a non-empty square matrix, got {graph.shape}")
+        raise MeshsegError(f"graph must be a non-empty square matrix, got {graph.shape}")
     if not (isinstance(n_landmarks, int | np.integer) and n_landmarks >= 1):
-        raise MeshsegError(f"nystrom: n_landmarks must be a positive integer, got {n_landmarks!r}")
+        raise MeshsegError(f"n_landmarks must be a positive integer, got {n_landmarks!r}")
     m = min(int(n_landmarks), n)
     if not (isinstance(k, int | np.integer) and 1 <= k <= m):
         raise MeshsegError(
-            f"nystrom: k must be an integer from 1 to the number of landmarks ({m}), got {k!r}"
+            f"k must be an integer from 1 to the number of landmarks ({m}), got {k!r}"
         )
     if sigma is not None and not (np.isfinite(sigma) and sigma > 0):
-        raise MeshsegError(f"nystrom: sigma must be a positive number or None, got {sigma!r}")
+        raise MeshsegError(f"sigma must be a positive number or None, got {sigma!r}")
     if not 0 < rcond < 1:
-        raise MeshsegError(f"nystrom: rcond must be in (0, 1), got {rcond!r}")
+        raise MeshsegError(f"rcond must be in (0, 1), got {rcond!r}")
     affinity = kernel_function(kernel)
 
     landmarks, rows = landmark_distances(graph, m, rng, sampling)
@@ -337,8 +285,7 @@ def nystrom_embedding(
     rank = len(values)
     if rank < k:
         raise MeshsegError(
-            f"nystrom: the landmark block has rank {rank} < k = {k}; use more landmarks "
-            "or a wider kernel"
+            f"the landmark block has rank {rank} < k = {k}; use more landmarks or a wider kernel"
         )
     half = vectors / np.sqrt(values)  # U S^-1/2, (m, r)
     small = half.T @ _gram(rows) @ half  # G^T G, (r, r)
@@ -350,9 +297,8 @@ def nystrom_embedding(
     eigvecs = _rows_t_dot(rows, project)  # (n, k)
 
     # 4. deterministic signs, rows on the unit sphere
-    eigvecs = _deterministic_signs(eigvecs)
-    norms = np.linalg.norm(eigvecs, axis=1, keepdims=True)
-    embedding = eigvecs / np.where(norms > 0, norms, 1.0)
+    eigvecs = deterministic_signs(eigvecs)
+    embedding = normalize_rows(eigvecs)
     logger.debug(
         "nystrom: n=%d, %d landmarks (%s), rank %d, sigma %.4g, eigenvalues %s",
         n,

@@ -35,6 +35,40 @@ def _renumber(labels: np.ndarray) -> np.ndarray:
     return rank[inverse.reshape(-1)]
 
 
+def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
+    """Split ``k`` segments among components in proportion to their area.
+
+    Each component gets its share ``k * fraction`` rounded by largest
+    remainder, and at least one segment (so the total exceeds ``k`` only
+    when there are more components than ``k``).
+
+    Parameters
+    ----------
+    k : int
+    fractions : (c,) float
+        Area fraction of each component (summing to 1).
+
+    Returns
+    -------
+    (c,) int64
+    """
+    count = len(fractions)
+    if k <= count:
+        return np.ones(count, dtype=np.int64)
+    raw = np.asarray(fractions, dtype=np.float64) * k
+    alloc = np.maximum(np.floor(raw).astype(np.int64), 1)
+    remainder = raw - np.floor(raw)
+    order = np.lexsort((np.arange(count), -remainder))
+    i = 0
+    while alloc.sum() < k:
+        alloc[order[i % count]] += 1
+        i += 1
+    for j in order[::-1]:
+        while alloc.sum() > k and alloc[j] > 1:
+            alloc[j] -= 1
+    return alloc
+
+
 def segment_gaps(centroids: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Smallest centroid-to-centroid distance between every two segments, (s, s).
 

@@ -64,14 +64,8 @@ from meshseg.evaluation.metrics import METRIC_KEYS, MeshScorer, mean_scores
 from meshseg.io.atomic import check_output_dir, write_files_atomic
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
-from meshseg.outputs import (
-    hierarchy_levels,
-    json_text,
-    package_versions,
-    seg_text,
-    write_outputs,
-)
-from meshseg.parallel import terminate_pool, worker_setup
+from meshseg.outputs import json_text, package_versions, seg_text
+from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
 from meshseg.pipeline.config import PipelineSpec
 from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.render import encode_png
@@ -508,8 +502,6 @@ class MeshOutcome:
     images: list[np.ndarray] | None = None
     levels: list[np.ndarray] = field(default_factory=list)
     caption: str = ""
-    outputs: dict[int | None, dict[str, Any]] = field(default_factory=dict)
-    reports: dict[int | None, dict[str, Any]] = field(default_factory=dict)
 
 
 #: Fixed leading columns of ``per_mesh.csv``; per-stage seconds follow the scores.
@@ -629,10 +621,9 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
             errors[k] = _error_text(exc)
             continue
         outcome.labels[k] = result.labels
-        outcome.outputs[k] = result.outputs  # what the stages added (tree, levels...)
-        outcome.reports[k] = {**result.report, "mesh": str(entry.off)}
-        if k == runs[0]:
-            outcome.levels = hierarchy_levels(result.outputs)
+        store = result.state.extras.get("recurse")
+        if store and k == runs[0]:
+            outcome.levels = list(store["levels"])
         seconds += float(result.report["seconds"])
         for record in result.report["stages"]:
             name = str(record["stage"])
@@ -1103,72 +1094,6 @@ def _progress_line(done: int, total: int, outcome: MeshOutcome) -> str:
     return line
 
 
-#: (setter, getter) symbol pairs of the BLAS libraries numpy and scipy ship or link.
-_BLAS_SYMBOLS = (
-    ("openblas_set_num_threads", "openblas_get_num_threads"),
-    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
-    ("MKL_Set_Num_Threads", "MKL_Get_Max_Threads"),
-)
-
-
-def _blas_libraries() -> list[tuple[str, Any, Any]]:
-    """(file, setter, getter) of every OpenBLAS / MKL library loaded (Linux; else none)."""
-    import ctypes
-
-    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS)
-
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return []
-    paths = {line.split()[-1] for line in maps.splitlines() if "/" in line}
-    found = []
-    for path in sorted(p for p in paths if "openblas" in p.lower() or "mkl_rt" in p.lower()):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for set_name, get_name in _BLAS_SYMBOLS:
-            setter, getter = getattr(lib, set_name, None), getattr(lib, get_name, None)
-            if setter is not None and getter is not None:
-                found.append((path, setter, getter))
-                break
-    return found
-
-
-def set_blas_threads(threads: int | Mapping[str, int]) -> dict[str, int]:
-    """Set the thread count of every OpenBLAS / MKL library loaded in this process.
-
-    numpy and scipy each bundle an OpenBLAS that starts one thread per core;
-    benchmark workers sharing the cores then fight each other (two workers on
-    2 busy cores ran the 38 PSB meshes 15-45 % faster with one BLAS thread
-    each). The thread count also changes the last bits of eigenvectors,
-    and so, rarely, a few labels: the benchmark runs every mesh with the same
-    count whatever ``jobs`` is. Linux only (reads ``/proc/self/maps``); elsewhere
-    nothing changes.
-
-    Parameters
-    ----------
-    threads : int or dict of str to int
-        One count for every library, or counts by library file (as returned).
-
-    Returns
-    -------
-    dict of str to int
-        The previous count of each library whose count was set, by file.
-    """
-    previous = {}
-    for path, setter, getter in _blas_libraries():
-        count = threads.get(path) if isinstance(threads, Mapping) else threads
-        if count is None:
-            continue
-        previous[path] = int(getter())
-        setter(int(count))
-    return previous
-
-
 def _worker_init(threads: int | None, parent: int | None = None) -> None:
     if parent is not None:
         worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
@@ -1342,8 +1267,10 @@ def run_benchmark(
 
     def finished(outcome: MeshOutcome) -> None:
         outcomes[outcome.row["id"]] = outcome
-        written.extend(_write_seg_files(seg_dir, outcome, mode))
-        outcome.labels, outcome.outputs, outcome.reports = {}, {}, {}  # written; keep the row
+        files = _seg_files(seg_dir, outcome, mode)
+        if files:
+            written.extend(write_files_atomic(files))
+        outcome.labels = {}  # written; keep only the row (and the pictures)
         emit(_progress_line(len(outcomes), total, outcome))
 
     _run_tasks(tasks, jobs, mp_context, blas_threads, finished)
@@ -1391,27 +1318,15 @@ def run_benchmark(
     return BenchmarkResult(rows, summary, outdir, written, wall, info)
 
 
-@dataclass
-class _RunFiles:
-    """What :func:`meshseg.outputs.write_outputs` reads of a run, sent back by a worker."""
-
-    labels: np.ndarray
-    outputs: dict[str, Any]
-    report: dict[str, Any]
-
-
-def _write_seg_files(seg_dir: Path, outcome: MeshOutcome, mode: str | int) -> list[Path]:
-    """One mesh's set in ``seg/``: ``<id>.seg`` (the main run), the stages' outputs
-    (``<id>.level1.seg``, ``<id>.tree.json``...), ``<id>_k<k>.seg`` per run in
-    segmentation mode, and the report ``<id>.json`` naming them all."""
+def _seg_files(seg_dir: Path, outcome: MeshOutcome, mode: str | int) -> dict[Path, str]:
     if not outcome.labels:
-        return []
-    mesh_id, k = outcome.row["id"], outcome.main_k
-    main = _RunFiles(outcome.labels[k], outcome.outputs.get(k, {}), outcome.reports.get(k, {}))
-    extra = {}
+        return {}
+    mesh_id = outcome.row["id"]
+    files = {seg_dir / f"{mesh_id}.seg": seg_text(outcome.labels[outcome.main_k])}
     if mode == "segmentation":
-        extra = {f"{mesh_id}_k{kk}.seg": seg_text(labels) for kk, labels in outcome.labels.items()}
-    return write_outputs(seg_dir, str(mesh_id), None, main, ply=False, extra=extra)
+        for k, labels in outcome.labels.items():
+            files[seg_dir / f"{mesh_id}_k{k}.seg"] = seg_text(labels)
+    return files
 
 
 def _contact_sheet(outcomes: Sequence[MeshOutcome]) -> np.ndarray | None:
