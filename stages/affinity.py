@@ -18,7 +18,7 @@ class AffinityStage(Stage):
 
     scope = COMPONENT_SCOPE
     requires = ("distances",)
-    provides = ("affinity",)
+    provides = ("affinity", "distance_power")
     params = {
         "kernel": Param(
             str,

@@ -92,7 +92,12 @@ class EmbedStage(Stage):
 
     @classmethod
     def requirements(cls, values) -> tuple[str, ...]:
-        return () if values.get("method") == "nystrom" else cls.requires
+        # the automatic k compares rises on the distance scale, so it needs the
+        # affinity's kernel shape: the declared field distance_power
+        if values.get("method") == "nystrom":
+            return ()
+        auto = values.get("k", cls.params["k"].default) == "auto"
+        return (*cls.requires, "distance_power") if auto else cls.requires
 
     @classmethod
     def check_values(cls, values) -> list[tuple[str, str]]:
@@ -137,7 +142,13 @@ class EmbedStage(Stage):
         n = affinity.shape[0]
         k = self._target_k(state, n)
         if k is None:
-            k = min(self._auto_k(state, affinity, state.distance_power), n)
+            power = state.distance_power
+            if power is None:
+                raise StageError(
+                    "k: auto needs state.distance_power (how -log W grows with distance); "
+                    "the stage that provides the affinity must provide it too"
+                )
+            k = min(self._auto_k(state, affinity, power), n)
         state.k = k
         if k == 1 or n == 1:
             state.embedding = np.ones((n, 1))

@@ -224,11 +224,17 @@ class RecurseStage(Stage):
         levels = [level_labels(leaf_of_face, nodes, d) for d in range(1, self.max_depth + 1)]
         state.labels = renumber(leaf_of_face)
         state.k = int(state.labels.max()) + 1
+        tree = [asdict(n) for n in nodes]
+        # the run's outputs: <stem>.tree.json and <stem>.levelN.seg/.ply(/.png); the runner
+        # maps the levels to the input's faces and meshseg.outputs writes them with the set
+        state.outputs.json("tree", {"nodes": tree})
+        for d, level in enumerate(levels, start=1):
+            state.outputs.labels(f"level{d}", level)
+        # the stage's own record (faces of state.full_mesh, the checked input)
         store = state.extras.ns("recurse")
-        store["tree"] = [asdict(n) for n in nodes]
+        store["tree"] = tree
         store["base_seed"] = base_seed
         store["leaf_nodes"] = leaf_of_face
-        store["levels"] = levels
         state.notes["depth"] = depth
         state.notes["leaves"] = int(state.labels.max()) + 1
         state.notes["nodes"] = len(nodes)
@@ -367,38 +373,3 @@ def _segment_nodes(mesh, pipeline, spec, base_seed, work, jobs: int):
         return results
     finally:
         _FORKED.clear()
-
-
-def format_tree(nodes: list[dict[str, Any]]) -> str:
-    """The segment tree as indented text, one node per line.
-
-    Parameters
-    ----------
-    nodes : list of dict
-        Nodes as stored in ``<stem>.tree.json`` (``id``, ``parent``, ``depth``,
-        ``faces``, ``area``, ``k``, ``stop``, ``seconds``, ``children``).
-    """
-    by_id = {n["id"]: n for n in nodes}
-    total_area = by_id[0]["area"] if 0 in by_id and by_id[0]["area"] > 0 else 1.0
-    lines: list[str] = []
-
-    def visit(node_id: int, indent: int) -> None:
-        node = by_id[node_id]
-        share = 100.0 * node["area"] / total_area
-        name = "mesh" if node["parent"] is None else f"segment {node['id']}"
-        parts = [f"{node['faces']} faces", f"{share:.1f}% area"]
-        if node["children"]:
-            parts.append(f"k={len(node['children'])}")
-        if node.get("contrast") is not None:
-            parts.append(f"contrast {node['contrast']:.2f}")
-        if node.get("stop"):
-            parts.append(f"stop: {node['stop']}")
-        if node.get("seconds"):
-            parts.append(f"{node['seconds']:.2f} s")
-        lines.append("  " * indent + f"{name}: " + ", ".join(parts))
-        for child in node["children"]:
-            visit(child, indent + 1)
-
-    if 0 in by_id:
-        visit(0, 0)
-    return "\n".join(lines)

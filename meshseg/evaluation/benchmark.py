@@ -64,7 +64,13 @@ from meshseg.evaluation.metrics import METRIC_KEYS, MeshScorer, mean_scores
 from meshseg.io.atomic import check_output_dir, write_files_atomic
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
-from meshseg.outputs import json_text, package_versions, seg_text
+from meshseg.outputs import (
+    hierarchy_levels,
+    json_text,
+    package_versions,
+    seg_text,
+    write_outputs,
+)
 from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
 from meshseg.pipeline.config import PipelineSpec
 from meshseg.pipeline.runner import Pipeline, RunHooks
@@ -502,6 +508,8 @@ class MeshOutcome:
     images: list[np.ndarray] | None = None
     levels: list[np.ndarray] = field(default_factory=list)
     caption: str = ""
+    outputs: dict[int | None, dict[str, Any]] = field(default_factory=dict)
+    reports: dict[int | None, dict[str, Any]] = field(default_factory=dict)
 
 
 #: Fixed leading columns of ``per_mesh.csv``; per-stage seconds follow the scores.
@@ -621,9 +629,10 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
             errors[k] = _error_text(exc)
             continue
         outcome.labels[k] = result.labels
-        store = result.state.extras.get("recurse")
-        if store and k == runs[0]:
-            outcome.levels = list(store["levels"])
+        outcome.outputs[k] = result.outputs  # what the stages added (tree, levels...)
+        outcome.reports[k] = {**result.report, "mesh": str(entry.off)}
+        if k == runs[0]:
+            outcome.levels = hierarchy_levels(result.outputs)
         seconds += float(result.report["seconds"])
         for record in result.report["stages"]:
             name = str(record["stage"])
@@ -1267,10 +1276,8 @@ def run_benchmark(
 
     def finished(outcome: MeshOutcome) -> None:
         outcomes[outcome.row["id"]] = outcome
-        files = _seg_files(seg_dir, outcome, mode)
-        if files:
-            written.extend(write_files_atomic(files))
-        outcome.labels = {}  # written; keep only the row (and the pictures)
+        written.extend(_write_seg_files(seg_dir, outcome, mode))
+        outcome.labels, outcome.outputs, outcome.reports = {}, {}, {}  # written; keep the row
         emit(_progress_line(len(outcomes), total, outcome))
 
     _run_tasks(tasks, jobs, mp_context, blas_threads, finished)
@@ -1318,15 +1325,27 @@ def run_benchmark(
     return BenchmarkResult(rows, summary, outdir, written, wall, info)
 
 
-def _seg_files(seg_dir: Path, outcome: MeshOutcome, mode: str | int) -> dict[Path, str]:
+@dataclass
+class _RunFiles:
+    """What :func:`meshseg.outputs.write_outputs` reads of a run, sent back by a worker."""
+
+    labels: np.ndarray
+    outputs: dict[str, Any]
+    report: dict[str, Any]
+
+
+def _write_seg_files(seg_dir: Path, outcome: MeshOutcome, mode: str | int) -> list[Path]:
+    """One mesh's set in ``seg/``: ``<id>.seg`` (the main run), the stages' outputs
+    (``<id>.level1.seg``, ``<id>.tree.json``...), ``<id>_k<k>.seg`` per run in
+    segmentation mode, and the report ``<id>.json`` naming them all."""
     if not outcome.labels:
-        return {}
-    mesh_id = outcome.row["id"]
-    files = {seg_dir / f"{mesh_id}.seg": seg_text(outcome.labels[outcome.main_k])}
+        return []
+    mesh_id, k = outcome.row["id"], outcome.main_k
+    main = _RunFiles(outcome.labels[k], outcome.outputs.get(k, {}), outcome.reports.get(k, {}))
+    extra = {}
     if mode == "segmentation":
-        for k, labels in outcome.labels.items():
-            files[seg_dir / f"{mesh_id}_k{k}.seg"] = seg_text(labels)
-    return files
+        extra = {f"{mesh_id}_k{kk}.seg": seg_text(labels) for kk, labels in outcome.labels.items()}
+    return write_outputs(seg_dir, str(mesh_id), None, main, ply=False, extra=extra)
 
 
 def _contact_sheet(outcomes: Sequence[MeshOutcome]) -> np.ndarray | None:
