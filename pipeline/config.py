@@ -487,8 +487,12 @@ def apply_overrides(
     return problems
 
 
-class _Checker:
+class ConfigChecker:
     """Collects problems while checking one config (and its sub-pipelines).
+
+    :func:`check_config` and :func:`check_stage_flow` are its entry points; it
+    checks every value once, so the stages built from the resulting specs take
+    their values as checked.
 
     ``chain`` holds the resolved files of the configs that include this one,
     outermost first (this one last), so a sub-pipeline file that includes
@@ -633,7 +637,7 @@ class _Checker:
             except ConfigError as exc:
                 self.problems.extend(exc.problems)
                 return None
-            sub = _Checker(
+            sub = ConfigChecker(
                 marks,
                 str(file),
                 self.registry,
@@ -766,6 +770,27 @@ def _blame(package: str) -> str:
     )
 
 
+def check_stage_flow(
+    entries: list[StageSpec],
+    registry: Registry | None = None,
+    initial: frozenset[str] = INITIAL_FIELDS,
+) -> None:
+    """Check that every stage's requirements are provided by an earlier one.
+
+    For pipelines assembled from stage objects in Python (their values were
+    checked when each stage was constructed).
+
+    Raises
+    ------
+    ConfigError
+        Listing every missing requirement, with the stage's position.
+    """
+    checker = ConfigChecker({}, "<python>", registry or default_registry, None)
+    checker.check_flow(entries, initial)
+    if checker.problems:
+        raise ConfigError(checker.problems)
+
+
 def check_config(
     data: Any,
     marks: Marks,
@@ -802,7 +827,9 @@ def check_config(
     chain: tuple[Path, ...] = ()
     if base_dir is not None and Path(source).is_file():
         chain = (Path(source).resolve(),)
-    checker = _Checker(marks, source, registry or default_registry, base_dir, allow_code, chain)
+    checker = ConfigChecker(
+        marks, source, registry or default_registry, base_dir, allow_code, chain
+    )
     if not isinstance(data, Mapping):
         checker.add(
             "",

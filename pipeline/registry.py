@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 from meshseg.errors import PluginError
 from meshseg.pipeline.params import suggest
-from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.stage import Stage, check_param_names
 
 ENTRY_POINT_GROUP = "meshseg.stages"
 
@@ -84,6 +84,10 @@ def _import_target(target: str) -> type[Stage]:
         ) from exc
     if not (inspect.isclass(obj) and issubclass(obj, Stage)):
         raise PluginError(f"{target!r} is not a subclass of meshseg.Stage")
+    try:
+        check_param_names(obj)
+    except TypeError as exc:
+        raise PluginError(f"stage {target!r} declares a parameter it cannot have: {exc}") from None
     return obj
 
 
@@ -120,11 +124,18 @@ class Registry:
     def register(self, name: str, cls: type[Stage]) -> type[Stage]:
         """Register ``cls`` under ``name``; a second registration of a name raises.
 
+        A parameter named like a :class:`Stage` attribute (``run``, ``name``,
+        ``params``...) is refused here as when the class is made.
+
         Returns ``cls`` so it can be used as ``registry.register("x", X)``.
         """
         sources = self._discover()
         if not (inspect.isclass(cls) and issubclass(cls, Stage)):
             raise PluginError(f"cannot register {cls!r} as stage {name!r}: not a Stage subclass")
+        try:
+            check_param_names(cls)  # again: params may have changed since the class was made
+        except TypeError as exc:
+            raise PluginError(f"cannot register stage {name!r}: {exc}") from None
         target = f"{cls.__module__}:{cls.__qualname__}"
         if name in sources and sources[name].target != target:
             raise PluginError(

@@ -26,7 +26,7 @@ from meshseg.pipeline.config import (
     PipelineSpec,
     StageSpec,
     _blame,
-    _Checker,
+    check_stage_flow,
     config_from_data,
     load_config,
     origin_text,
@@ -61,6 +61,23 @@ def _described(entry: StageSpec) -> str:
 def _exception_text(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _with_context(exc: MeshsegError, where: str) -> MeshsegError:
+    """``exc`` with the stage's location (``file:line: stages[i] (name)``) in front, once.
+
+    Stages and the pure functions under them raise plain messages; this is the
+    one place a stage's location is added. An error from a nested pipeline
+    (``recurse``) already names the inner stage, so it reads outer stage, then
+    inner stage, each once. A ConfigError, which names its own file and line,
+    is returned unchanged. The class is kept when it takes a single message.
+    """
+    if isinstance(exc, ConfigError):
+        return exc
+    try:
+        return type(exc)(f"{where}: {exc}")
+    except Exception:
+        return StageError(f"{where}: {exc}")
 
 
 def _filled(state: State, name: str) -> bool:
@@ -152,7 +169,6 @@ class Result:
         :func:`meshseg.outputs.write_outputs` writes them with the labels.
     """
 
-
     labels: np.ndarray
     report: dict[str, Any]
     mesh: trimesh.Trimesh
@@ -216,10 +232,7 @@ class Pipeline:
         else:
             self.entries = list(spec.stages)
         if spec is None:
-            checker = _Checker({}, "<python>", default_registry, None)
-            checker.check_flow(self.entries)
-            if checker.problems:
-                raise ConfigError(checker.problems)
+            check_stage_flow(self.entries)
 
     @classmethod
     def from_spec(cls, spec: PipelineSpec) -> Pipeline:
@@ -235,8 +248,11 @@ class Pipeline:
         for entry in spec.stages:
             try:
                 stages.append(entry.build())
-            except MeshsegError:
-                raise
+            except MeshsegError as exc:
+                error = _with_context(exc, entry.location())
+                if error is exc:
+                    raise
+                raise error from exc
             except Exception as exc:
                 log.debug("building %s failed", entry.location(), exc_info=True)
                 raise StageBugError(
@@ -382,8 +398,8 @@ class Pipeline:
     def _call(self, index: int, stage: Stage, state: State) -> State:
         """Run one stage and hold it to its contract.
 
-        A :class:`StageError` gets the stage's position (and config line) in
-        front; other :class:`MeshsegError` pass unchanged; any other exception,
+        A :class:`MeshsegError` gets the stage's position (and config line) in
+        front, once (see :func:`_with_context`); any other exception,
         a result that is not a State, or a declared ``provides`` field left
         empty becomes a :class:`StageBugError` naming the stage, its package
         and ``module:Class``, and saying whose bug it is (with ``-v`` the
@@ -395,11 +411,11 @@ class Pipeline:
         before = dict(state.outputs)
         try:
             result = stage.run(state)
-        except StageError as exc:
-            kind = StageBugError if isinstance(exc, StageBugError) else StageError
-            raise kind(f"{where}: {exc}") from exc
-        except MeshsegError:
-            raise
+        except MeshsegError as exc:
+            error = _with_context(exc, where)
+            if error is exc:
+                raise
+            raise error from exc
         except MemoryError as exc:
             raise StageError(
                 f"{where} ran out of memory on {len(state.mesh.faces)} "
@@ -501,8 +517,7 @@ class Pipeline:
                 notes[index - first].append(sub.notes)
             if sub.labels is None:
                 raise StageError(
-                    f"stages[{stop - 1}] ({self.stages[stop - 1].name}) ended a per-component run "
-                    "without labels"
+                    f"{self.entries[stop - 1].location()}: ended a per-component run without labels"
                 )
             labels[faces] = renumber(sub.labels) + offset
             offset += int(sub.labels.max()) + 1 if len(sub.labels) else 0

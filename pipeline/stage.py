@@ -13,12 +13,16 @@ A stage is a thin class over a pure function::
             state.labels = smooth_labels(state.mesh, state.labels, self.rounds)
             return state
 
-Parameters are checked when the stage is built, whether from a YAML config or
-from Python, and become attributes of the instance.
+Parameters become attributes of the instance. They are checked once, at the
+boundary they come in by: a config checks them when it loads (and builds its
+stages with :meth:`Stage.from_checked`, which does not check again), and
+``Stage(**values)`` from Python checks them itself.
 """
 
 from __future__ import annotations
 
+import contextvars
+import keyword
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
@@ -31,6 +35,45 @@ from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State
 #: Where a stage's work sits relative to the mesh's connected components.
 MESH_SCOPE = "mesh"
 COMPONENT_SCOPE = "component"
+
+
+#: The stage being built by :meth:`Stage.from_checked`: its values were checked by the config.
+_PRECHECKED: contextvars.ContextVar[object] = contextvars.ContextVar("_PRECHECKED", default=None)
+
+
+def check_param_names(cls: type) -> None:
+    """Refuse parameter names a stage instance cannot hold as attributes.
+
+    Parameters become instance attributes, so a parameter named like a
+    :class:`Stage` attribute or method (``run``, ``name``, ``params``,
+    ``requires``, ``values``...) or like one of the class's own would hide it.
+
+    Raises
+    ------
+    TypeError
+        Naming the class, the parameter and what it collides with.
+    """
+    for name, param in cls.params.items():
+        where = f"{cls.__qualname__}.params[{name!r}]"
+        if not isinstance(param, Param):
+            raise TypeError(f"{where} must be a Param")
+        if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+            raise TypeError(
+                f"{where}: a parameter name must be a Python identifier (letters, digits and "
+                "'_', e.g. 'min_area'), as it becomes an attribute of the stage"
+            )
+        if name in RESERVED_NAMES or name.startswith("_"):
+            raise TypeError(
+                f"{where}: the name {name!r} is taken by the Stage interface (reserved: "
+                f"{', '.join(sorted(RESERVED_NAMES))}, and names starting with '_'); "
+                "rename the parameter"
+            )
+        own = next((k for k in cls.__mro__ if k is not Stage and name in vars(k)), None)
+        if own is not None and own is not object:
+            raise TypeError(
+                f"{where}: {own.__qualname__} already has an attribute {name!r}, which the "
+                "parameter would hide on the instance; rename one of them"
+            )
 
 
 def _check_fields(cls: type, attr: str) -> None:
@@ -99,11 +142,12 @@ class Stage:
         _check_fields(cls, "provides")
         if cls.scope not in (MESH_SCOPE, COMPONENT_SCOPE):
             raise TypeError(f"{cls.__qualname__}.scope must be 'mesh' or 'component'")
-        for name, param in cls.params.items():
-            if not isinstance(param, Param):
-                raise TypeError(f"{cls.__qualname__}.params[{name!r}] must be a Param")
+        check_param_names(cls)
 
     def __init__(self, **values: Any) -> None:
+        if _PRECHECKED.get() is self:  # built by from_checked: the config checked these
+            self._set_values(values)
+            return
         resolved, problems = check_params(self.params, values)
         if not problems:
             problems = self.check_values(resolved)
@@ -114,8 +158,11 @@ class Stage:
                     for name, message in problems
                 ]
             )
-        self.values: dict[str, Any] = resolved
-        for name, value in resolved.items():
+        self._set_values(resolved)
+
+    def _set_values(self, values: Mapping[str, Any]) -> None:
+        self.values: dict[str, Any] = dict(values)
+        for name, value in self.values.items():
             setattr(self, name, value)
 
     @classmethod
@@ -145,8 +192,19 @@ class Stage:
 
     @classmethod
     def from_checked(cls, values: Mapping[str, Any]) -> Stage:
-        """Build from values already checked by the config loader."""
-        return cls(**values)
+        """Build from values already checked (and defaulted) by the config loader.
+
+        The values are not checked again: ``Stage.__init__`` takes them as
+        they are. A subclass's own ``__init__`` still runs, with the same
+        keyword arguments as ``cls(**values)`` would pass.
+        """
+        stage = cls.__new__(cls)
+        token = _PRECHECKED.set(stage)
+        try:
+            stage.__init__(**values)
+        finally:
+            _PRECHECKED.reset(token)
+        return stage
 
     @classmethod
     def summary(cls) -> str:
@@ -161,3 +219,7 @@ class Stage:
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.values.items())
         return f"{type(self).__name__}({args})"
+
+
+#: Names a parameter may not have: the attributes and methods of :class:`Stage`.
+RESERVED_NAMES = frozenset({name for name in vars(Stage) if not name.startswith("_")} | {"values"})

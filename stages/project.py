@@ -21,6 +21,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from meshseg.algorithms.katz_tal import ETA
 from meshseg.algorithms.refine import PreparedMesh, prepare_refinement, refine_boundaries
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import face_centroids
@@ -87,17 +88,17 @@ def nearest_face_labels(
         the working mesh has no faces while the full mesh has some.
     """
     if isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1:
-        raise StageError(f"project: candidates={candidates!r} must be an integer >= 1")
+        raise StageError(f"candidates={candidates!r} must be an integer >= 1")
     labels = np.asarray(working_labels)
     n_work = len(working_mesh.faces)
     if labels.ndim != 1 or len(labels) != n_work:
         raise StageError(
-            f"project: got {labels.shape} labels for a working mesh of {n_work} faces; "
+            f"got {labels.shape} labels for a working mesh of {n_work} faces; "
             "the labels must come from segmenting that same working mesh"
         )
     if labels.size and not np.issubdtype(labels.dtype, np.integer):
         if not np.all(np.equal(np.mod(labels, 1), 0)):
-            raise StageError("project: working labels must be integers (one part id per face)")
+            raise StageError("working labels must be integers (one part id per face)")
     labels = labels.astype(np.int64)
     if same_mesh(working_mesh, full_mesh):
         return labels.copy()
@@ -106,7 +107,7 @@ def nearest_face_labels(
         return np.zeros(0, dtype=np.int64)
     if n_work == 0:
         raise StageError(
-            f"project: the working mesh has no faces, so none of the {n_full} faces "
+            f"the working mesh has no faces, so none of the {n_full} faces "
             "of the full mesh can be labelled; check the simplify stage's target"
         )
     start = time.perf_counter()
@@ -116,9 +117,7 @@ def nearest_face_labels(
     else:
         points = np.asarray(full_centroids, dtype=np.float64)
         if points.shape != (n_full, 3):
-            raise StageError(
-                f"project: got centroids of shape {points.shape} for {n_full} full faces"
-            )
+            raise StageError(f"got centroids of shape {points.shape} for {n_full} full faces")
     k = min(int(candidates), n_work)
     if k == 1:
         _, nearest = tree.query(points, workers=-1)
@@ -185,7 +184,7 @@ class ProjectStage(Stage):
         ),
         "eta": Param(
             float,
-            0.15,
+            ETA,
             "convex-edge factor of the cut costs' angular distance",
             low=0.0,
             high=1.0,

@@ -155,6 +155,66 @@ def test_stage_declarations_are_checked_when_the_class_is_made() -> None:
             scope = "everywhere"
 
 
+@pytest.mark.parametrize(
+    "name", ["run", "name", "params", "requires", "provides", "scope", "values", "from_checked"]
+)
+def test_parameters_named_like_stage_attributes_are_refused(name: str) -> None:
+    with pytest.raises(TypeError) as info:
+        type("Clash", (Stage,), {"params": {name: Param(int, 1, "x")}, "run": Dummy.run})
+    message = str(info.value)
+    assert f"Clash.params[{name!r}]: the name {name!r} is taken by the Stage interface" in message
+    assert "rename the parameter" in message
+
+
+def test_parameters_named_like_the_class_own_attributes_are_refused() -> None:
+    with pytest.raises(TypeError, match=r"Helper already has an attribute 'smooth'"):
+
+        class Helper(Stage):
+            """Has a method and a parameter of the same name."""
+
+            params = {"smooth": Param(int, 1, "rounds")}
+
+            def smooth(self, labels):
+                return labels
+
+    with pytest.raises(TypeError, match="must be a Python identifier"):
+        type("Dashed", (Stage,), {"params": {"min-area": Param(float, 0.1, "x")}})
+    with pytest.raises(TypeError, match="names starting with '_'"):
+        type("Private", (Stage,), {"params": {"_cache": Param(int, 1, "x")}})
+
+
+def test_a_clash_added_after_the_class_is_refused_at_registration() -> None:
+    class Later(Stage):
+        """Gets a bad parameter after it is made."""
+
+    Later.params = {"provides": Param(int, 1, "x")}
+    with pytest.raises(
+        PluginError, match=r"cannot register stage 'later': .*Later\.params\['provides'\]: the name"
+    ):
+        Registry(entry_points=False).register("later", Later)
+
+
+def test_a_clashing_plugin_is_one_config_problem(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "clashing_plugin.py").write_text(
+        "from meshseg import Param, Stage\n\n\n"
+        "class Clash(Stage):\n"
+        "    params = {'run': Param(int, 1, 'x')}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(ConfigError) as info:
+        config_from_data({"stages": ["clashing_plugin:Clash"]}, allow_code=True)
+    (problem,) = info.value.problems
+    assert "cannot import module 'clashing_plugin'" in str(problem)
+    assert "Clash.params['run']: the name 'run' is taken by the Stage interface" in str(problem)
+
+
+def test_built_in_stages_pass_the_name_check() -> None:
+    for name in default_registry.names():
+        cls = default_registry.get(name)
+        if cls.__module__.startswith("meshseg."):
+            Registry(entry_points=False).register(name, cls)
+
+
 def test_python_keyword_arguments_are_checked_like_yaml() -> None:
     with pytest.raises(ConfigError) as info:
         Dummy(rounds=0, colour="red")
