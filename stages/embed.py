@@ -1,8 +1,8 @@
 """Embed stage: leading eigenvectors of ``N = D^-1/2 W D^-1/2``, rows on the unit sphere.
 
 Liu & Zhang, section 3.2, steps 2-4: normalize the affinity, compute its k
-largest eigenvectors with ARPACK (never a dense full eigendecomposition: at
-4000 faces it is 20 times slower), and normalize each row of the eigenvector
+largest eigenvectors with ARPACK (never a dense full eigendecomposition,
+which costs O(n^3)), and normalize each row of the eigenvector
 matrix to unit length (not eigenvalue-scaled: the paper found scaling worse).
 
 With ``k: auto`` the number of segments comes from the paper's heuristic: pick

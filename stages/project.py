@@ -2,13 +2,10 @@
 
 Segmentation runs on a simplified working mesh; every face of the full mesh
 then takes the label of the working face whose centroid is nearest to its own
-(a KD-tree query: 0.1 s for 0.1 M faces, 0.3-0.6 s for 0.8 M). Measured against
-the exact closest-triangle label (working face closest to the full face's
-centroid) on 20k sampled faces of horse, igea and the 800k armadillo
-simplified to 2000-8000 faces with an 8-part labelling: 97.4-98.8 % agree; the
-disagreements lie along part boundaries. ``candidates=4`` takes the exactly
-closest of the 4 nearest-centroid faces instead: 99.6-99.7 % agree, about 5x
-slower (3 s for 0.8 M faces).
+(a KD-tree query, O(n log n)). It differs from the exact closest-triangle label
+(the working face closest to the full face's centroid) only along part
+boundaries. ``candidates=4`` takes the exactly closest of the 4
+nearest-centroid faces instead: closer to exact, and slower.
 """
 
 from __future__ import annotations

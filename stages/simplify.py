@@ -4,19 +4,17 @@ The spectral pipeline runs on a working mesh of a few thousand faces;
 :func:`simplify_mesh` produces it with one of two decimators:
 
 ``"fast-simplification"`` (default)
-    Fast Quadric Mesh Simplification; about 0.1-0.4 s for 0.1-0.3 M input
-    faces, 2-4 s for 0.8 M. Its collapse threshold is an absolute quadric
+    Fast Quadric Mesh Simplification. Its collapse threshold is an absolute quadric
     error, so the mesh is scaled to a unit bounding-box diagonal first
     (without that, a large-coordinate mesh stops far above the target).
 ``"pymeshlab"``
     MeshLab's quadric edge collapse with normal, topology and planar
-    preservation; 10-20x slower, topologically the safest.
+    preservation; much slower, topologically the safest.
 ``"meshoptimizer"``
     meshoptimizer's topology-preserving edge collapse (``meshopt_simplify``):
     it keeps a subset of the input vertices (no new positions), reaches the
     target in one pass at any size, and releases the GIL, so it overlaps
-    other work in a thread (no fork). About 1 s for 0.8 M input faces to
-    20k, 4-5 s for 3.2 M.
+    other work in a thread (no fork).
 
 Decimation can leave small defects that break the dual graph into pieces:
 fast-simplification in particular leaves "fins", two opposite copies of one
@@ -680,16 +678,15 @@ def simplify_mesh(
         Off by default. With a factor ``f > 1``, a mesh of more than
         ``f * target_faces`` faces is first decimated (and cleaned) to
         ``f * target_faces`` faces, and the target, with any retry, is
-        reached from there; if that fails, from the input as usual. On the
-        0.8M-face armadillo cleaning removes 9 % of a direct decimation, so
-        it is redone from the input (two 3 s decimations); with ``f = 5``
-        one full-size decimation and two of 20k faces (0.05 s) suffice. The
+        reached from there; if that fails, from the input as usual. When
+        cleaning removes too much of a direct decimation it is redone from
+        the input (two full-size decimations); with the prestep one
+        full-size decimation and the small ones from there suffice. The
         working mesh differs slightly from the direct one.
     prestep_backend : {"fast-simplification", "meshoptimizer"}, optional
         Decimator of the prestep (default: ``backend``); the rest runs with
-        ``backend`` as usual. meshoptimizer takes the 3.2M-face armadillo
-        to 20k faces about 5x faster than fast-simplification (one pass, no
-        rerun); the last step from 20k faces is then ``backend``'s.
+        ``backend`` as usual. meshoptimizer reaches the prestep's target in
+        one pass (no rerun); the last step is then ``backend``'s.
 
     Returns
     -------
@@ -705,17 +702,17 @@ def simplify_mesh(
     """
     del rng
     if backend not in BACKENDS:
-        raise StageError(f"simplify: unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+        raise StageError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
     if isinstance(target_faces, bool) or int(target_faces) != target_faces or target_faces < 4:
         raise StageError(
-            f"simplify: target_faces={target_faces!r} is too small; a closed mesh needs at "
+            f"target_faces={target_faces!r} is too small; a closed mesh needs at "
             "least 4 faces (use a few thousand for segmentation)"
         )
     if prestep is not None and not (np.isfinite(prestep) and prestep > 1):
-        raise StageError(f"simplify: prestep={prestep!r} must be a factor above 1, or None")
+        raise StageError(f"prestep={prestep!r} must be a factor above 1, or None")
     if prestep_backend not in (None, "fast-simplification", "meshoptimizer"):
         raise StageError(
-            f"simplify: unknown prestep_backend {prestep_backend!r}; choose "
+            f"unknown prestep_backend {prestep_backend!r}; choose "
             "fast-simplification or meshoptimizer"
         )
     target = int(target_faces)
@@ -774,7 +771,7 @@ def simplify_mesh(
         logger.info("simplify: done in %.2f s", time.perf_counter() - start)
         return result
     raise StageError(
-        f"simplify: decimating {n_in} faces to {target} breaks the mesh's connected "
+        f"decimating {n_in} faces to {target} breaks the mesh's connected "
         f"components with every backend ({' | '.join(report)}). Use a larger target_faces, "
         "or repair the input mesh (remove duplicate faces and non-manifold edges, e.g. in "
         "MeshLab) and try again"

@@ -5,8 +5,8 @@ the dual graph, each dual edge weighted by Katz & Tal's mix of geodesic and
 angular distance (:meth:`meshseg.mesh.geometry.DualGraph.katz_tal_weights`). The
 result is a dense ``(n, n)`` float32 matrix, symmetric with a zero diagonal.
 
-Running Dijkstra from every face costs about ``n`` times a full graph search
-(2 s at 4000 faces with scipy). Above a few hundred faces this module instead
+Running Dijkstra from every face costs about ``n`` times a full graph search.
+Above a few hundred faces this module instead
 cuts the graph into patches and computes the same distances exactly:
 
 1. *Partition.* Faces are grouped into compact cells (multi-source BFS from
@@ -34,7 +34,7 @@ Steps 4 and 5 are exact (a minimum over walks that includes a shortest path);
 the answer differs from plain Dijkstra only by float32 rounding (~1e-7
 relative). Work is done in a permuted order (separator first, then patch after
 patch) so every block is a contiguous slice, and rows and columns are put back
-in face order at the end. At 4000 faces this is ~6x less CPU than scipy.
+in face order at the end.
 
 With ``n_jobs > 1`` the steps after the partition are split over forked worker
 processes that write into one shared buffer (scipy's Dijkstra holds the GIL,

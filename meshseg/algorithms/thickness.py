@@ -7,8 +7,8 @@ creases between them look like, so the thickness of two parts tells them
 apart where the dihedral angles cannot (a leg that joins the body smoothly).
 
 Rays are traced by trimesh: with the ``embreex`` package (a meshseg
-dependency on the platforms it has wheels for) Intel's Embree does it in
-about 0.2 s for 4000 faces and 16 rays; without it trimesh's own ray tracer
+dependency on the platforms it has wheels for) Intel's Embree does it;
+without it trimesh's own ray tracer
 is used, which is much slower but gives the same distances.
 """
 
