@@ -17,7 +17,11 @@ class MeshError(MeshsegError):
     """A mesh file cannot be read or is unusable (names the file and what to do)."""
 
 
-class SegFileError(MeshsegError):
+class LabelError(MeshsegError):
+    """Segment labels (one integer per face) are malformed or do not match their mesh."""
+
+
+class SegFileError(LabelError):
     """A ``.seg`` label file is malformed or does not match its mesh."""
 
 

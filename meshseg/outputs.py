@@ -20,6 +20,7 @@ import numpy as np
 import trimesh
 
 from meshseg.io.atomic import write_output_set
+from meshseg.io.segfile import seg_text
 from meshseg.pipeline.state import OutputFile
 
 
@@ -32,17 +33,6 @@ def package_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
-
-
-def seg_text(labels: np.ndarray) -> str:
-    """Labels in the Princeton benchmark's ``.seg`` format: one integer per line."""
-    values = np.asarray(labels)
-    if values.size == 0:
-        return ""
-    # each distinct label is formatted once, then looked up per face
-    distinct, inverse = np.unique(values.astype(np.int64), return_inverse=True)
-    lines = np.array([f"{v}\n" for v in distinct.tolist()], dtype=object)
-    return "".join(lines[inverse.reshape(-1)].tolist())
 
 
 def colored_ply(mesh: trimesh.Trimesh, labels: np.ndarray) -> bytes:

@@ -20,6 +20,7 @@ import trimesh
 
 from meshseg.algorithms.segment_count import exact_count
 from meshseg.errors import ConfigError, MeshsegError, StageBugError, StageError
+from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import face_components
 from meshseg.pipeline.config import (
@@ -179,15 +180,6 @@ class Result:
     def k(self) -> int:
         """Number of segments."""
         return int(self.labels.max()) + 1 if len(self.labels) else 0
-
-
-def renumber(labels: np.ndarray) -> np.ndarray:
-    """Relabel to 0..k-1 in order of first appearance, shape (n,) int64."""
-    labels = np.asarray(labels)
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first)] = np.arange(len(first))
-    return rank[inverse.reshape(-1)]
 
 
 def _restore_outputs(

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from meshseg.errors import MeshsegError, SegFileError
+from meshseg.errors import LabelError, MeshsegError, SegFileError
 from meshseg.evaluation import metrics
 from meshseg.io.segfile import read_seg, write_seg
 
@@ -71,7 +71,7 @@ def test_read_seg_missing_empty_and_binary(tmp_path):
 def test_write_seg_rejects_bad_labels(tmp_path):
     path = tmp_path / "a.seg"
     for bad in (np.zeros((2, 2), int), np.array([0.5, 1.0]), np.array([0, -2]), np.array([])):
-        with pytest.raises(SegFileError):
+        with pytest.raises(LabelError):
             write_seg(path, bad)
     assert not path.exists()
     write_seg(path, np.array([1.0, 2.0]))
@@ -211,7 +211,7 @@ def test_length_mismatch_is_reported():
         metrics.rand_index_error(np.zeros(4, int), np.zeros(3, int))
     with pytest.raises(MeshsegError, match="weights"):
         metrics.hamming(A4, B4, np.ones(3))
-    with pytest.raises(SegFileError, match="integers"):
+    with pytest.raises(LabelError, match="integers"):
         metrics.rand_index_error(np.array([0.5, 1.0]), np.array([0, 1]))
 
 
@@ -280,7 +280,7 @@ def test_score_identity_is_zero_and_symmetric_metrics_are_symmetric():
 def test_score_checks_label_count_against_mesh():
     mesh = grid_box()
     n = len(mesh.faces)
-    with pytest.raises(SegFileError) as info:
+    with pytest.raises(LabelError) as info:
         metrics.score(mesh, np.zeros(n - 1, int), np.zeros(n, int))
     assert f"{n - 1} labels" in str(info.value) and f"{n} faces" in str(info.value)
 

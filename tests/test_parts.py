@@ -8,7 +8,7 @@ import trimesh
 
 from meshseg.algorithms.parts import FORCED, concavity, connected_pieces, merge_tree
 from meshseg.algorithms.thickness import shape_diameter
-from meshseg.errors import StageError
+from meshseg.errors import LabelError, StageError
 from meshseg.evaluation.metrics import rand_index_error
 from meshseg.mesh.geometry import dual_graph
 
@@ -104,7 +104,7 @@ def test_count_at_respects_its_bounds() -> None:
 def test_merge_tree_checks_its_inputs() -> None:
     mesh, truth = body_with_limbs(2, 800)
     graph = dual_graph(mesh)
-    with pytest.raises(StageError, match="labels for a mesh of"):
+    with pytest.raises(LabelError, match="labels but the dual graph has"):
         merge_tree(graph, mesh.area_faces, truth[:-1])
     with pytest.raises(StageError, match="thickness"):
         merge_tree(graph, mesh.area_faces, truth, thickness_weight=1.0)

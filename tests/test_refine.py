@@ -12,7 +12,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from meshseg.algorithms.refine import merge_islands, min_cut_source_side, refine_boundaries
-from meshseg.errors import MeshsegError
+from meshseg.errors import LabelError, MeshsegError
 from meshseg.mesh.geometry import dual_graph
 
 from shapes import body_with_limbs, t_shape
@@ -343,8 +343,8 @@ def test_refine_rejects_bad_parameters():
     labels = np.zeros(len(mesh.faces), dtype=np.int64)
     with pytest.raises(MeshsegError, match="labels"):
         refine_boundaries(mesh, labels[:-1])
-    with pytest.raises(MeshsegError, match="integers"):
-        refine_boundaries(mesh, labels.astype(float))
+    with pytest.raises(LabelError, match="integers"):
+        refine_boundaries(mesh, labels + 0.5)
     with pytest.raises(MeshsegError, match="band_width"):
         refine_boundaries(mesh, labels, band_width=0.0)
     with pytest.raises(MeshsegError, match="band_radius"):

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from meshseg.errors import StageError
+from meshseg.labels import as_labels, compact
 from meshseg.mesh.geometry import DualGraph, pair_components
 
 #: Score recorded for the forced merge of a piece under ``min_area``.
@@ -94,8 +95,7 @@ class MergeTree:
             if np.array_equal(nxt, parent):
                 break
             parent = nxt
-        _, compact = np.unique(parent[self.pieces], return_inverse=True)
-        return compact.astype(np.int64)
+        return compact(parent[self.pieces])[0]
 
     def count_at(self, threshold: float, k_min: int = 1, k_max: int | None = None) -> int:
         """Parts left when merging stops at the first boundary more salient than ``threshold``.
@@ -183,11 +183,9 @@ def merge_tree(
     MergeTree
     """
     n = graph.n_faces
-    labels = np.asarray(labels)
-    if labels.shape != (n,):
-        raise StageError(f"merge: {labels.shape} labels for a mesh of {n} faces")
+    labels = as_labels(labels, "labels", n, "the dual graph has {n} faces")
     if thickness_weight and thickness is None:
-        raise StageError("merge: a thickness weight needs the faces' thickness")
+        raise StageError("a thickness weight needs the faces' thickness")
     pairs = graph.pairs
     pieces = connected_pieces(pairs, labels)
     m = int(pieces.max()) + 1 if n else 0

@@ -43,6 +43,7 @@ import trimesh
 from scipy.sparse import csgraph
 
 from meshseg.errors import MeshsegError
+from meshseg.labels import as_labels
 from meshseg.mesh.geometry import DualGraph, face_adjacency, face_centroids, face_normals_and_area
 
 logger = logging.getLogger(__name__)
@@ -131,7 +132,7 @@ def _edge_data(
     if graph is not None:
         if graph.n_faces != n:
             raise MeshsegError(
-                f"refine: the dual graph has {graph.n_faces} faces but the mesh has {n}; "
+                f"the dual graph has {graph.n_faces} faces but the mesh has {n}; "
                 "pass the dual graph of this mesh"
             )
         pairs, edges, length = graph.pairs, graph.edges, graph.edge_length
@@ -160,18 +161,6 @@ def _by_face(n: int, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
     return indptr, neighbour, edge_id
-
-
-def _check_labels(labels: np.ndarray, n: int) -> np.ndarray:
-    labels = np.asarray(labels)
-    if labels.shape != (n,):
-        raise MeshsegError(
-            f"refine: got {labels.shape[0] if labels.ndim else 0} labels for a mesh of {n} "
-            "faces; pass one label per face"
-        )
-    if not np.issubdtype(labels.dtype, np.integer):
-        raise MeshsegError("refine: labels must be integers (one segment id per face)")
-    return labels.astype(np.int64, copy=True)
 
 
 def min_cut_source_side(capacity: sp.csr_matrix, source: int, sink: int) -> tuple[np.ndarray, int]:
@@ -456,24 +445,22 @@ def refine_boundaries(
         Refined labels.
     """
     n = len(mesh.faces)
-    labels = _check_labels(labels, n)
+    labels = as_labels(labels, "labels", n, "the mesh has {n} faces").copy()
     if not (np.isfinite(eta) and eta >= 0):
-        raise MeshsegError(f"refine: eta must be a non-negative number, got {eta!r}")
+        raise MeshsegError(f"eta must be a non-negative number, got {eta!r}")
     if band_radius is None:
         if not (np.isfinite(band_width) and band_width > 0):
             raise MeshsegError(
-                f"refine: band_width must be a positive fraction of sqrt(area), got {band_width!r}"
+                f"band_width must be a positive fraction of sqrt(area), got {band_width!r}"
             )
     elif not (np.isfinite(band_radius) and band_radius > 0):
-        raise MeshsegError(f"refine: band_radius must be positive, got {band_radius!r}")
+        raise MeshsegError(f"band_radius must be positive, got {band_radius!r}")
     if prior_scale is not None and not (np.isfinite(prior_scale) and prior_scale > 0):
-        raise MeshsegError(f"refine: prior_scale must be positive or None, got {prior_scale!r}")
+        raise MeshsegError(f"prior_scale must be positive or None, got {prior_scale!r}")
     if prepared is None:
         prepared = prepare_refinement(mesh, graph)
     elif prepared.mesh is not mesh or prepared.data.n_faces != n:
-        raise MeshsegError(
-            "refine: `prepared` was built for another mesh; pass prepare_refinement(mesh)"
-        )
+        raise MeshsegError("`prepared` was built for another mesh; pass prepare_refinement(mesh)")
     if band_radius is None:
         radius = float(band_width) * float(np.sqrt(prepared.area))
     else:
@@ -541,14 +528,13 @@ def _adjacency_pairs(
     if sp.issparse(obj):
         coo = sp.coo_matrix(obj)
         if coo.shape[0] != coo.shape[1]:
-            raise MeshsegError(f"merge_islands: adjacency must be square, got shape {coo.shape}")
+            raise MeshsegError(f"adjacency must be square, got shape {coo.shape}")
         keep = coo.row != coo.col
         pairs = np.stack([coo.row[keep], coo.col[keep]], axis=1).astype(np.int64)
         weights = np.abs(np.asarray(coo.data[keep], dtype=np.float64))
         return coo.shape[0], pairs, weights
     raise MeshsegError(
-        "merge_islands: pass a trimesh.Trimesh, a DualGraph or a sparse face adjacency, "
-        f"got {type(obj).__name__}"
+        f"pass a trimesh.Trimesh, a DualGraph or a sparse face adjacency, got {type(obj).__name__}"
     )
 
 
@@ -578,7 +564,7 @@ def merge_islands(
     (n,) int64
     """
     n, pairs, weights = _adjacency_pairs(mesh_or_adjacency)
-    labels = _check_labels(labels, n)
+    labels = as_labels(labels, "labels", n, "the mesh has {n} faces").copy()
     if n == 0:
         return labels
     i, j = pairs[:, 0], pairs[:, 1]

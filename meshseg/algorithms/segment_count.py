@@ -22,17 +22,11 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+from meshseg.labels import renumber
 from meshseg.mesh.geometry import face_adjacency, face_centroids
 
 #: At most this many face centroids per segment are compared when joining.
 SAMPLE_PER_SEGMENT = 400
-
-
-def _renumber(labels: np.ndarray) -> np.ndarray:
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first)] = np.arange(len(first))
-    return rank[inverse.reshape(-1)]
 
 
 def allocate_segments(k: int, fractions: np.ndarray) -> np.ndarray:
@@ -116,7 +110,7 @@ def join_closest(centroids: np.ndarray, labels: np.ndarray, k: int) -> np.ndarra
     k : int
         At least 1.
     """
-    labels = _renumber(labels)
+    labels = renumber(labels)
     count = int(labels.max()) + 1
     if count <= k:
         return labels
@@ -131,7 +125,7 @@ def join_closest(centroids: np.ndarray, labels: np.ndarray, k: int) -> np.ndarra
         (np.ones(len(keep)), (tree.row[keep], tree.col[keep])), shape=(count, count)
     )
     _, group = csgraph.connected_components(joins, directed=False)
-    return _renumber(group[labels])
+    return renumber(group[labels])
 
 
 def split_largest(mesh: trimesh.Trimesh, labels: np.ndarray, k: int) -> np.ndarray:
@@ -148,7 +142,7 @@ def split_largest(mesh: trimesh.Trimesh, labels: np.ndarray, k: int) -> np.ndarr
     k : int
         At most the number of faces.
     """
-    labels = _renumber(labels).copy()
+    labels = renumber(labels).copy()
     pairs, _ = face_adjacency(mesh.faces)
     area = np.asarray(mesh.area_faces)
     while int(labels.max()) + 1 < k:
@@ -179,7 +173,7 @@ def split_largest(mesh: trimesh.Trimesh, labels: np.ndarray, k: int) -> np.ndarr
             from_b = csgraph.shortest_path(graph, directed=False, unweighted=True, indices=b)
             second = from_b < from_a
         labels[members[second]] = count
-    return _renumber(labels)
+    return renumber(labels)
 
 
 def exact_count(mesh: trimesh.Trimesh, labels: np.ndarray, k: int) -> np.ndarray:
@@ -192,7 +186,7 @@ def exact_count(mesh: trimesh.Trimesh, labels: np.ndarray, k: int) -> np.ndarray
     k : int
         Between 1 and the number of faces.
     """
-    labels = _renumber(np.asarray(labels))
+    labels = renumber(np.asarray(labels))
     count = int(labels.max()) + 1
     if count > k:
         centroids = face_centroids(np.asarray(mesh.vertices), np.asarray(mesh.faces))

@@ -34,7 +34,8 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
-from meshseg.errors import MeshError, MeshsegError, SegFileError
+from meshseg.errors import LabelError, MeshError, MeshsegError
+from meshseg.labels import as_labels, compact
 
 logger = logging.getLogger(__name__)
 
@@ -78,32 +79,6 @@ class Contingency:
         return Contingency(self.cols, self.rows, self.values, self.col_sums, self.row_sums)
 
 
-def _as_labels(
-    labels: np.ndarray, name: str, n: int | None = None, other: str = "the mesh has {n} faces"
-) -> np.ndarray:
-    """Check a label array (against length ``n`` when given); return it as (n,) int64."""
-    values = np.asarray(labels)
-    if values.ndim != 1:
-        raise SegFileError(f"{name}: labels must be a 1-D array (one per face), got {values.shape}")
-    if values.dtype.kind == "f":
-        if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
-            raise SegFileError(f"{name}: labels must be integers, got non-integer values")
-    elif values.dtype.kind not in "iub":
-        raise SegFileError(f"{name}: labels must be integers, got dtype {values.dtype}")
-    if n is not None and len(values) != n:
-        raise SegFileError(
-            f"{name} has {len(values)} labels but {other.format(n=n)}; "
-            "use labels made for the same mesh, in its face order"
-        )
-    return values.astype(np.int64, copy=False)
-
-
-def _compact(labels: np.ndarray) -> tuple[np.ndarray, int]:
-    """Labels renumbered 0..k-1 (sorted label order) and k."""
-    uniq, inverse = np.unique(labels, return_inverse=True)
-    return inverse.reshape(-1).astype(np.int64, copy=False), len(uniq)
-
-
 def _table(
     ia: np.ndarray, ka: int, ib: np.ndarray, kb: int, weight_sets: Sequence[np.ndarray | None]
 ) -> list[Contingency]:
@@ -136,8 +111,8 @@ def _prepare_pair(
     a: np.ndarray, b: np.ndarray, weights: np.ndarray | None
 ) -> tuple[np.ndarray, int, np.ndarray, int, np.ndarray | None]:
     """Check two labelings (and optional weights) of the same faces; compact them."""
-    a = _as_labels(a, "first labeling")
-    b = _as_labels(b, "second labeling", len(a), "the first labeling has {n}")
+    a = as_labels(a, "first labeling")
+    b = as_labels(b, "second labeling", len(a), "the first labeling has {n}")
     if weights is not None:
         weights = np.asarray(weights, dtype=np.float64)
         if weights.shape != a.shape:
@@ -145,8 +120,8 @@ def _prepare_pair(
                 f"weights have shape {weights.shape} but there are {len(a)} labels; "
                 "give one weight per face"
             )
-    ia, ka = _compact(a)
-    ib, kb = _compact(b)
+    ia, ka = compact(a)
+    ib, kb = compact(b)
     return ia, ka, ib, kb, weights
 
 
@@ -343,21 +318,21 @@ class MeshScorer:
 
         Raises
         ------
-        SegFileError
+        LabelError
             The label count differs from the mesh's face count.
         """
         if isinstance(labels, Segmentation):
             if len(labels.labels) != self.n_faces:
-                raise SegFileError(
+                raise LabelError(
                     f"{name} has {len(labels.labels)} labels but the mesh has "
                     f"{self.n_faces} faces; prepare it on this mesh's scorer"
                 )
             return labels
-        values = _as_labels(labels, name, self.n_faces)
-        compact, k = _compact(values)
-        differ = compact[self._pairs[:, 0]] != compact[self._pairs[:, 1]]
+        values = as_labels(labels, name, self.n_faces)
+        ids, k = compact(values)
+        differ = ids[self._pairs[:, 0]] != ids[self._pairs[:, 1]]
         cut = np.unique(self._pair_edges[differ].reshape(-1))
-        return Segmentation(compact, k, cut)
+        return Segmentation(ids, k, cut)
 
     def _distance_to_cut(self, seg: Segmentation) -> np.ndarray:
         """Edge-path distance of every vertex to the nearest cut vertex of ``seg``."""

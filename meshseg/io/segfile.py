@@ -16,6 +16,7 @@ import numpy as np
 
 from meshseg.errors import SegFileError
 from meshseg.io.atomic import atomic_open
+from meshseg.labels import as_labels
 
 _INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
 #: Line breaks of a .seg file. Not str.splitlines(), which also breaks at form feeds,
@@ -126,6 +127,20 @@ def read_seg(
     return labels
 
 
+def seg_text(labels: np.ndarray) -> str:
+    """Labels in the Princeton benchmark's ``.seg`` format: one integer per line.
+
+    The text :func:`write_seg` writes; ``labels`` are not checked here.
+    """
+    values = np.asarray(labels)
+    if values.size == 0:
+        return ""
+    # each distinct label is formatted once, then looked up per face
+    distinct, inverse = np.unique(values.astype(np.int64), return_inverse=True)
+    lines = np.array([f"{v}\n" for v in distinct.tolist()], dtype=object)
+    return "".join(lines[inverse.reshape(-1)].tolist())
+
+
 def write_seg(path: str | os.PathLike[str], labels: np.ndarray) -> None:
     """Write ``labels`` as a ``.seg`` file (one label per line), atomically.
 
@@ -141,20 +156,11 @@ def write_seg(path: str | os.PathLike[str], labels: np.ndarray) -> None:
     SegFileError
         ``labels`` is not a non-empty 1-D array of non-negative integers.
     """
-    values = np.asarray(labels)
-    if values.ndim != 1 or len(values) == 0:
-        raise SegFileError(
-            f"{path}: labels must be a non-empty 1-D array (one per face), got shape {values.shape}"
-        )
-    if values.dtype.kind == "f":
-        if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
-            raise SegFileError(f"{path}: labels must be integers, got non-integer values")
-    elif values.dtype.kind not in "iub":
-        raise SegFileError(f"{path}: labels must be integers, got dtype {values.dtype}")
-    values = values.astype(np.int64)
+    values = as_labels(labels, str(path))
+    if len(values) == 0:
+        raise SegFileError(f"{path}: labels must be non-empty (one per face)")
     if values.min() < 0:
         face = int(np.flatnonzero(values < 0)[0])
         raise SegFileError(f"{path}: label of face {face} is {values[face]}; labels must be >= 0")
     with atomic_open(path, "w") as handle:
-        handle.write("\n".join(map(str, values.tolist())))
-        handle.write("\n")
+        handle.write(seg_text(values))

@@ -1,0 +1,73 @@
+"""Segment labels, one integer per face: checking and renumbering, in one place.
+
+Every function that takes labels from a caller (the metrics, refinement,
+merging, the ``.seg`` writer) checks them with :func:`as_labels`, so a bad
+array gets the same :class:`~meshseg.errors.LabelError` wherever it enters.
+Two numberings are in use: :func:`renumber` (0..k-1 in order of first
+appearance: what the pipeline returns, so labels do not depend on the ids a
+stage happened to use) and :func:`compact` (0..k-1 in sorted id order, for
+contingency tables and per-segment arrays).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from meshseg.errors import LabelError
+
+
+def as_labels(
+    labels: np.ndarray,
+    name: str = "labels",
+    n: int | None = None,
+    other: str = "the mesh has {n} faces",
+) -> np.ndarray:
+    """Check a label array (against length ``n`` when given); return it as (n,) int64.
+
+    Integer and boolean arrays are accepted, and float arrays whose values are
+    all whole numbers. The result is ``labels`` itself when it already is int64.
+
+    Parameters
+    ----------
+    labels : array-like
+    name : str
+        What the labels are, for the message.
+    n : int, optional
+        Required length (the number of faces).
+    other : str
+        What holds ``n`` faces, for the message; ``{n}`` is replaced.
+
+    Raises
+    ------
+    LabelError
+        Not a 1-D array of integers, or of another length than ``n``.
+    """
+    values = np.asarray(labels)
+    if values.ndim != 1:
+        raise LabelError(f"{name}: labels must be a 1-D array (one per face), got {values.shape}")
+    if values.dtype.kind == "f":
+        if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
+            raise LabelError(f"{name}: labels must be integers, got non-integer values")
+    elif values.dtype.kind not in "iub":
+        raise LabelError(f"{name}: labels must be integers, got dtype {values.dtype}")
+    if n is not None and len(values) != n:
+        raise LabelError(
+            f"{name} has {len(values)} labels but {other.format(n=n)}; "
+            "use labels made for the same mesh, in its face order"
+        )
+    return values.astype(np.int64, copy=False)
+
+
+def renumber(labels: np.ndarray) -> np.ndarray:
+    """Relabel to 0..k-1 in order of first appearance, shape (n,) int64."""
+    labels = np.asarray(labels)
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    return rank[inverse.reshape(-1)]
+
+
+def compact(labels: np.ndarray) -> tuple[np.ndarray, int]:
+    """Labels renumbered 0..k-1 in sorted id order, shape (n,) int64, and k."""
+    uniq, inverse = np.unique(labels, return_inverse=True)
+    return inverse.reshape(-1).astype(np.int64, copy=False), len(uniq)
