@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg.algorithms.katz_tal import ETA
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import dual_graph
 from meshseg.parallel import available_cpus, terminate_pool, worker_setup
@@ -154,7 +155,7 @@ class RecurseStage(Stage):
             low=0.0,
         ),
         "eta": Param(
-            float, 0.15, "convex-edge factor used to measure cut contrast", low=0.0, high=1.0
+            float, ETA, "convex-edge factor used to measure cut contrast", low=0.0, high=1.0
         ),
         "jobs": Param(
             int,

@@ -42,9 +42,17 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
+from meshseg.algorithms.katz_tal import ETA
 from meshseg.errors import MeshsegError
 from meshseg.labels import as_labels
-from meshseg.mesh.geometry import DualGraph, face_adjacency, face_centroids, face_normals_and_area
+from meshseg.mesh.geometry import (
+    DualGraph,
+    angular_distance,
+    edge_convexity,
+    face_adjacency,
+    face_centroids,
+    face_normals_and_area,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -54,8 +62,6 @@ _EDGE_CAP = 1_000_000
 _FLOW_CAP = 1_000_000_000
 # At most this many edges are used to estimate the mean angular distance.
 _MEAN_SAMPLE = 200_000
-# Tolerance of the convexity test, as trimesh's ``face_adjacency_convex``.
-_CONVEX_TOL = 1e-8
 
 
 @dataclass(frozen=True)
@@ -67,7 +73,7 @@ class _Edges:
     leading to faces ``neighbour[...]`` (duplicate face pairs are kept apart).
     ``vertices``, ``faces`` and ``normals`` are plain arrays (None when only
     the adjacency is needed), read once from the mesh: trimesh re-hashes its
-    arrays on every cached-property access, which costs seconds at 800k faces.
+    arrays on every cached-property access, which is slow on large meshes.
     """
 
     n_faces: int
@@ -106,14 +112,12 @@ class _Edges:
         cos = np.clip(np.einsum("ij,ij->i", n0, self.normals[f1]), -1.0, 1.0)
         # the vertex of f1 not on the shared edge (faces are non-degenerate here)
         other = self.faces[f1].sum(axis=1) - e[:, 0] - e[:, 1]
-        proj = np.einsum("ij,ij->i", n0, self.vertices[other] - self.vertices[e[:, 0]])
-        return cos, proj < _CONVEX_TOL
+        return cos, edge_convexity(self.vertices, self.normals, f0, e[:, 0], other)
 
     def angular(self, idx: np.ndarray, eta: float) -> np.ndarray:
         """Katz & Tal's angular distance of the edges ``idx`` (as ``DualGraph.angular``)."""
         cos, convex = self.cos_convex(idx)
-        base = np.clip(1.0 - cos, 0.0, 2.0)
-        return np.where(convex, eta * base, base)
+        return angular_distance(cos, convex, eta)
 
 
 def _edge_data(
@@ -244,8 +248,7 @@ class PreparedMesh:
 
     def mean_angular(self, eta: float) -> float:
         """Mean angular distance over the mesh (over a regular subsample on large meshes)."""
-        base = np.clip(1.0 - self.sample_cos, 0.0, 2.0)
-        ang = np.where(self.sample_convex, eta * base, base)
+        ang = angular_distance(self.sample_cos, self.sample_convex, eta)
         mean = float(ang.mean()) if len(ang) else 0.0
         return mean if mean > 0 else 1.0
 
@@ -389,7 +392,7 @@ def refine_boundaries(
     mesh: trimesh.Trimesh,
     labels: np.ndarray,
     band_width: float = 0.025,
-    eta: float = 0.15,
+    eta: float = ETA,
     *,
     band_radius: float | None = None,
     prior_scale: float | None = 0.3,

@@ -14,6 +14,63 @@ import scipy.sparse as sp
 import trimesh
 from scipy.sparse import csgraph
 
+#: A shared edge is convex when the far vertex of the second face lies less than this
+#: above the first face's plane: trimesh's ``face_adjacency_convex`` test (``tol.merge``).
+CONVEX_TOLERANCE = trimesh.tol.merge
+
+
+def angular_distance(cos_angle: np.ndarray, convex: np.ndarray, eta: float) -> np.ndarray:
+    """Katz & Tal's angular distance of dual edges: the one definition, shape (m,).
+
+    ``eta * (1 - cos a)`` on convex edges and ``1 - cos a`` on concave ones, so a
+    small ``eta`` makes concave creases count for more (defaults:
+    :mod:`meshseg.algorithms.katz_tal`).
+
+    Parameters
+    ----------
+    cos_angle : (m,) float
+        Cosine of the angle between the two face normals.
+    convex : (m,) bool
+        Convexity of each edge (:func:`edge_convexity`).
+    eta : float
+    """
+    base = np.clip(1.0 - cos_angle, 0.0, 2.0)
+    return np.where(convex, eta * base, base)
+
+
+def edge_convexity(
+    vertices: np.ndarray,
+    normals: np.ndarray,
+    first: np.ndarray,
+    edge_start: np.ndarray,
+    far_vertex: np.ndarray,
+) -> np.ndarray:
+    """Whether each shared edge is convex (or flat), as trimesh's ``face_adjacency_convex``.
+
+    The far vertex of the second face (off the shared edge) lies below the first
+    face's plane, up to :data:`CONVEX_TOLERANCE`.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float64
+    normals : (n, 3) float64
+        Unit face normals.
+    first : (m,) int
+        First face of each pair.
+    edge_start : (m,) int
+        A vertex of the shared edge.
+    far_vertex : (m,) int
+        The second face's vertex off the shared edge.
+
+    Returns
+    -------
+    (m,) bool
+    """
+    projection = np.dot(
+        (vertices[far_vertex] - vertices[edge_start]) * normals[first], [1.0, 1.0, 1.0]
+    )
+    return projection < CONVEX_TOLERANCE
+
 
 @dataclass(frozen=True)
 class DualGraph:
@@ -52,8 +109,7 @@ class DualGraph:
         ``eta * (1 - cos a)`` on convex edges and ``1 - cos a`` on concave
         ones, so a small ``eta`` makes concave creases count for more.
         """
-        base = np.clip(1.0 - self.cos_angle, 0.0, 2.0)
-        return np.where(self.convex, eta * base, base)
+        return angular_distance(self.cos_angle, self.convex, eta)
 
     def katz_tal_weights(self, delta: float, eta: float) -> np.ndarray:
         """Katz & Tal's distance between adjacent faces, shape (m,).
@@ -349,10 +405,7 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     # convex as trimesh's face_adjacency_convex: the second face's far vertex
     # lies below the first face's plane (up to tol.merge)
     other = _off_edge(faces, pairs[:, 1], edges)
-    projection = np.dot(
-        (vertices[other] - vertices[edges[:, 0]]) * normals[pairs[:, 0]], [1.0, 1.0, 1.0]
-    )
-    convex = projection < trimesh.tol.merge
+    convex = edge_convexity(vertices, normals, pairs[:, 0], edges[:, 0], other)
     geodesic = unfolded_centroid_distance(vertices, faces, pairs, edges)
     edge_length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
     return DualGraph(
