@@ -18,6 +18,7 @@ stages:
       min_faces: 2000       # large meshes: small parts are not worth splitting
       min_area: 0.02
       min_contrast: 0.0     # the merge stage's threshold decides
+      eta: 0.02             # cut contrast with distance's eta (project keeps its 0.15)
       stages:
         - simplify: {target_faces: 3000, prestep: 5.0, prestep_backend: meshoptimizer}  # each large part
         - distance: {delta: 0.03, eta: 0.02}

@@ -19,6 +19,8 @@ stages:
       min_faces: 200        # parts with fewer faces are leaves
       min_area: 0.01        # ... and so are those under 1% of the surface
       min_contrast: 0.0     # the merge stage's threshold decides whether a part splits
+      eta: 0.02             # cut contrast (reported in the tree) with distance's eta; project
+                            # keeps its own 0.15: refinement was tuned with it
       stages:               # run on each part as a mesh of its own
         - simplify: {target_faces: 2000}
         - distance: {delta: 0.03, eta: 0.02}

@@ -437,7 +437,7 @@ def status_faces(data: Path, mesh_id: int) -> int:
 
 
 def test_jobs_2_gives_the_numbers_of_jobs_1(data: Path, model_run, tmp_path: Path) -> None:
-    parallel = run_benchmark(data, CONFIG, tmp_path, k_from="model", jobs=2)
+    parallel = run_benchmark(data, CONFIG, tmp_path, k_from="model", n_jobs=2)
     for ours, theirs in zip(model_run.rows, parallel.rows, strict=True):
         assert ours["id"] == theirs["id"]
         for key in METRIC_KEYS:
@@ -452,7 +452,7 @@ def test_jobs_2_gives_the_numbers_of_jobs_1(data: Path, model_run, tmp_path: Pat
 
 
 def test_jobs_2_with_spawned_workers(data: Path, model_run, tmp_path: Path) -> None:
-    parallel = run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], jobs=2, mp_context="spawn")
+    parallel = run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], n_jobs=2, mp_context="spawn")
     for ours, theirs in zip(model_run.rows[:2], parallel.rows, strict=True):
         assert theirs["status"] == "ok"
         assert _close(ours["RI"], theirs["RI"]) and _close(ours["CD"], theirs["CD"])
@@ -549,7 +549,7 @@ def test_cli_errors(data: Path, tmp_path: Path, capsys) -> None:
 @pytest.mark.slow
 def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
     psb = shared_data / "psb"
-    result = run_benchmark(psb, "default", tmp_path, ids=[1, 81], jobs=2, render=True)
+    result = run_benchmark(psb, "default", tmp_path, ids=[1, 81], n_jobs=2, render=True)
     meta = bm.read_model_k(psb / bm.MODEL_K_FILE)
     reference = json.loads((psb / "human_loo_reference.json").read_text())
     assert result.exit_code == 0

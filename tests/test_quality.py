@@ -47,7 +47,7 @@ def test_the_default_config_scores_as_the_readme_says(
     shared_data: Path, tmp_path: Path, mode: str
 ) -> None:
     figures = readme_figures()
-    result = bm.run_benchmark(shared_data / "psb", "default", tmp_path, k_from=mode, jobs=2)
+    result = bm.run_benchmark(shared_data / "psb", "default", tmp_path, k_from=mode, n_jobs=2)
     overall = result.summary["overall"]
     assert result.succeeded == len(result.rows) == 38
     assert overall["meshseg"]["RI"] <= figures[mode] + SLACK

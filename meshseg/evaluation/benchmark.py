@@ -32,7 +32,7 @@ an integer
 
 k reaches the pipeline as the ``k`` override (:func:`meshseg.api.k_override`): the
 k of the stage that decides the number of segments (``embed``, or ``merge``).
-Meshes run one after another or, with ``jobs > 1``, in worker processes; a
+Meshes run one after another or, with ``n_jobs > 1``, in worker processes; a
 mesh that fails is reported with its error and the run goes on.
 """
 
@@ -1119,12 +1119,12 @@ def _context(name: str | None):
 
 def _run_tasks(
     tasks: Sequence[MeshTask],
-    jobs: int,
+    n_jobs: int,
     mp_context: str | None,
     blas_threads: int | None,
     done: Callable[[MeshOutcome], None],
 ) -> None:
-    if jobs <= 1 or len(tasks) <= 1:
+    if n_jobs <= 1 or len(tasks) <= 1:
         previous = {} if blas_threads is None else set_blas_threads(blas_threads)
         try:
             for task in tasks:
@@ -1133,7 +1133,7 @@ def _run_tasks(
             set_blas_threads(previous)
         return
     pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)),
+        max_workers=min(n_jobs, len(tasks)),
         mp_context=_context(mp_context),
         initializer=_worker_init,
         initargs=(blas_threads, os.getpid()),
@@ -1159,7 +1159,7 @@ def run_benchmark(
     config: Any,
     outdir: str | Path,
     k_from: str | int = "model",
-    jobs: int = 1,
+    n_jobs: int = 1,
     render: bool = False,
     ids: Iterable[int] | None = None,
     overrides: Sequence[str] = (),
@@ -1183,7 +1183,7 @@ def run_benchmark(
         Output folder (created).
     k_from : {"model", "segmentation", "auto"} or int
         Where each run's number of segments comes from (see the module doc).
-    jobs : int
+    n_jobs : int
         Meshes run at once, in worker processes when > 1.
     render : bool
         Also write ``contact_sheet.png``.
@@ -1204,7 +1204,7 @@ def run_benchmark(
         importing their modules; off by default.
     blas_threads : int or None
         BLAS threads while a mesh runs, in this process (restored afterwards)
-        or in each worker; the same for every ``jobs`` so the numbers do not
+        or in each worker; the same for every ``n_jobs`` so the numbers do not
         depend on it (see :func:`set_blas_threads`). None: leave the libraries'
         own setting.
 
@@ -1223,8 +1223,8 @@ def run_benchmark(
     started = datetime.now(UTC).isoformat(timespec="seconds")
     emit = progress or log.info
     mode = parse_k_from(k_from)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise MeshsegError(f"--jobs: {jobs!r}; give a number of processes of at least 1")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+        raise MeshsegError(f"--jobs: {n_jobs!r}; give a number of processes of at least 1")
     dataset = scan_dataset(data_dir, ids)
     outdir = check_output_dir(outdir)
 
@@ -1232,7 +1232,7 @@ def run_benchmark(
     spec = resolve_config(config, base, allow_code=allow_code)
     if isinstance(mode, int):
         resolve_config(config, [*base, *k_override(mode)], allow_code=allow_code)
-    forced = pool_overrides(spec, base) if jobs > 1 else []
+    forced = pool_overrides(spec, base) if n_jobs > 1 else []
     run_overrides = (*base, *forced)
     if forced:
         spec = resolve_config(config, list(run_overrides), allow_code=allow_code)
@@ -1254,7 +1254,7 @@ def run_benchmark(
     total = len(dataset.meshes)
     emit(
         f"meshseg benchmark: {total} meshes from {dataset.where}; k from {how}; "
-        f"{jobs} job{'s' if jobs > 1 else ''}"
+        f"{n_jobs} job{'s' if n_jobs > 1 else ''}"
         + (f"; {', '.join(forced)} inside workers" if forced else "")
     )
     tasks = [
@@ -1280,20 +1280,20 @@ def run_benchmark(
         outcome.labels, outcome.outputs, outcome.reports = {}, {}, {}  # written; keep the row
         emit(_progress_line(len(outcomes), total, outcome))
 
-    _run_tasks(tasks, jobs, mp_context, blas_threads, finished)
+    _run_tasks(tasks, n_jobs, mp_context, blas_threads, finished)
 
     rows = [outcomes[e.id].row for e in dataset.meshes]
     summary = summarize(rows)
     wall = time.perf_counter() - start
     info: dict[str, Any] = {
-        "command": command or _python_command(data_dir, config, outdir, k_from, jobs, render),
+        "command": command or _python_command(data_dir, config, outdir, k_from, n_jobs, render),
         "data_dir": dataset.where,
         "ids": [e.id for e in dataset.meshes],
         "k_from": mode,
         "k_from_text": how,
         "model_k_file": str(dataset.model_k_file) if use_meta else None,
-        "jobs": jobs,
-        "mp_context": _context(mp_context).get_start_method() if jobs > 1 else None,
+        "jobs": n_jobs,
+        "mp_context": _context(mp_context).get_start_method() if n_jobs > 1 else None,
         "blas_threads": blas_threads,
         "render": render,
         "overrides": list(base),
@@ -1357,11 +1357,11 @@ def _contact_sheet(outcomes: Sequence[MeshOutcome]) -> np.ndarray | None:
     return contact_sheet([o.images for o in shown], [o.caption for o in shown])
 
 
-def _python_command(data_dir, config, outdir, k_from, jobs, render) -> str:
+def _python_command(data_dir, config, outdir, k_from, n_jobs, render) -> str:
     cfg = config if isinstance(config, str | Path) else type(config).__name__
     return (
         f"run_benchmark({str(data_dir)!r}, {str(cfg)!r}, {str(outdir)!r}, "
-        f"k_from={k_from!r}, jobs={jobs}, render={render})"
+        f"k_from={k_from!r}, n_jobs={n_jobs}, render={render})"
     )
 
 
@@ -1444,7 +1444,7 @@ def cmd_benchmark(args: Any) -> int:
         args.config,
         args.outdir,
         k_from=args.k_from,
-        jobs=args.jobs,
+        n_jobs=args.jobs,
         render=args.render,
         ids=parse_ids(args.ids) if args.ids else None,
         overrides=args.overrides,
