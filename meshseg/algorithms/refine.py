@@ -48,10 +48,9 @@ from meshseg.labels import as_labels
 from meshseg.mesh.geometry import (
     DualGraph,
     angular_distance,
-    edge_convexity,
+    dual_graph,
     face_adjacency,
     face_centroids,
-    face_normals_and_area,
 )
 
 logger = logging.getLogger(__name__)
@@ -64,107 +63,17 @@ _FLOW_CAP = 1_000_000_000
 _MEAN_SAMPLE = 200_000
 
 
-@dataclass(frozen=True)
-class _Edges:
-    """Dual edges of a mesh, with a by-face layout and the arrays angles need.
-
-    ``indptr``, ``neighbour`` and ``edge_id`` are a CSR layout of the dual
-    edges by face: the edges of face ``f`` are ``edge_id[indptr[f]:indptr[f + 1]]``
-    leading to faces ``neighbour[...]`` (duplicate face pairs are kept apart).
-    ``vertices``, ``faces`` and ``normals`` are plain arrays (None when only
-    the adjacency is needed), read once from the mesh: trimesh re-hashes its
-    arrays on every cached-property access, which is slow on large meshes.
-    """
-
-    n_faces: int
-    pairs: np.ndarray
-    edges: np.ndarray
-    length: np.ndarray
-    indptr: np.ndarray
-    neighbour: np.ndarray
-    edge_id: np.ndarray
-    vertices: np.ndarray | None = None
-    faces: np.ndarray | None = None
-    normals: np.ndarray | None = None
-    graph: DualGraph | None = None
-
-    def incident(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Edges at ``nodes``: (position in ``nodes``, neighbour face, edge index), each (r,)."""
-        start = self.indptr[nodes]
-        count = self.indptr[nodes + 1] - start
-        pos = np.repeat(np.arange(len(nodes)), count)
-        offset = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
-        flat = np.repeat(start, count) + offset
-        return pos, self.neighbour[flat], self.edge_id[flat]
-
-    def cos_convex(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cosine of the dihedral angle and convexity of the edges ``idx``.
-
-        Convexity as trimesh's ``face_adjacency_convex``: the vertex of the
-        second face off the shared edge lies on or below the first face's plane.
-        """
-        if self.graph is not None:
-            return self.graph.cos_angle[idx], self.graph.convex[idx]
-        f0 = self.pairs[idx, 0]
-        f1 = self.pairs[idx, 1]
-        e = self.edges[idx]
-        n0 = self.normals[f0]
-        cos = np.clip(np.einsum("ij,ij->i", n0, self.normals[f1]), -1.0, 1.0)
-        # the vertex of f1 not on the shared edge (faces are non-degenerate here)
-        other = self.faces[f1].sum(axis=1) - e[:, 0] - e[:, 1]
-        return cos, edge_convexity(self.vertices, self.normals, f0, e[:, 0], other)
-
-    def angular(self, idx: np.ndarray, eta: float) -> np.ndarray:
-        """Katz & Tal's angular distance of the edges ``idx`` (as ``DualGraph.angular``)."""
-        cos, convex = self.cos_convex(idx)
-        return angular_distance(cos, convex, eta)
-
-
-def _edge_data(
-    mesh: trimesh.Trimesh, graph: DualGraph | None = None, geometry: bool = False
-) -> tuple[_Edges, float | None]:
-    """Collect the dual edges of ``mesh`` (from ``graph`` when given), and its area.
-
-    With ``geometry`` the vertex, face and normal arrays are read too, and
-    the surface area (None otherwise) comes from the same cross products.
-    """
+def _edge_data(mesh: trimesh.Trimesh, graph: DualGraph | None = None) -> DualGraph:
+    """The dual graph of ``mesh``: ``graph`` when given (checked), else a new lazy one."""
     n = len(mesh.faces)
-    vertices = faces = normals = area = None
-    if geometry or graph is None:
-        vertices = np.asarray(mesh.vertices, dtype=np.float64)
-        faces = np.asarray(mesh.faces, dtype=np.int64)
-    if graph is not None:
-        if graph.n_faces != n:
-            raise MeshsegError(
-                f"the dual graph has {graph.n_faces} faces but the mesh has {n}; "
-                "pass the dual graph of this mesh"
-            )
-        pairs, edges, length = graph.pairs, graph.edges, graph.edge_length
-        if geometry:
-            area = face_normals_and_area(vertices, faces)[1]
-    else:
-        pairs, edges = face_adjacency(faces)
-        length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
-        if geometry:
-            normals, area = face_normals_and_area(vertices, faces)
-    indptr, neighbour, edge_id = _by_face(n, pairs)
-    data = _Edges(
-        n, pairs, edges, length, indptr, neighbour, edge_id, vertices, faces, normals, graph
-    )
-    return data, area
-
-
-def _by_face(n: int, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """CSR layout (indptr (n + 1,), neighbour (2m,), edge_id (2m,)) of the pairs by face."""
-    ids = np.arange(len(pairs), dtype=np.int64)
-    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    # the order within a face's row does not matter; int32 sorts faster
-    order = np.argsort(rows.astype(np.int32))
-    neighbour = np.concatenate([pairs[:, 1], pairs[:, 0]])[order]
-    edge_id = np.concatenate([ids, ids])[order]
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return indptr, neighbour, edge_id
+    if graph is None:
+        return dual_graph(mesh)
+    if graph.n_faces != n:
+        raise MeshsegError(
+            f"the dual graph has {graph.n_faces} faces but the mesh has {n}; "
+            "pass the dual graph of this mesh"
+        )
+    return graph
 
 
 def min_cut_source_side(capacity: sp.csr_matrix, source: int, sink: int) -> tuple[np.ndarray, int]:
@@ -203,7 +112,7 @@ def min_cut_source_side(capacity: sp.csr_matrix, source: int, sink: int) -> tupl
     return side, int(result.flow_value)
 
 
-def _centroid_distance(data: _Edges, centroids: np.ndarray) -> np.ndarray:
+def _centroid_distance(data: DualGraph, centroids: np.ndarray) -> np.ndarray:
     """Centroid-to-centroid distance of every dual edge, (m,), never exactly zero."""
     dist = np.linalg.norm(centroids[data.pairs[:, 0]] - centroids[data.pairs[:, 1]], axis=1)
     # a zero weight would drop the edge from the sparse graph
@@ -226,7 +135,7 @@ class PreparedMesh:
         Surface area.
     centroids : (n, 3) float64
         Face centroids.
-    data : _Edges
+    data : DualGraph
         Dual edges with their by-face layout, normals and the mesh arrays.
     weight : (m,) float64
         Centroid-to-centroid length of each dual edge.
@@ -240,7 +149,7 @@ class PreparedMesh:
     mesh: trimesh.Trimesh
     area: float
     centroids: np.ndarray
-    data: _Edges
+    data: DualGraph
     weight: np.ndarray
     distance_graph: sp.csr_matrix
     sample_cos: np.ndarray
@@ -267,7 +176,8 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
     -------
     PreparedMesh
     """
-    data, area = _edge_data(mesh, graph, geometry=True)
+    data = _edge_data(mesh, graph)
+    area = data.area
     n = data.n_faces
     centroids = face_centroids(data.vertices, data.faces)
     weight = _centroid_distance(data, centroids)
@@ -321,7 +231,7 @@ def _refine_pair(
     a: int,
     b: int,
     region: _Region,
-    data: _Edges,
+    data: DualGraph,
     radius: float,
     eta: float,
     mean_ang: float,
@@ -354,9 +264,9 @@ def _refine_pair(
     local[nodes] = np.arange(p)
 
     u, nbr, edge = data.incident(nodes)
-    cap = 1.0 / (1.0 + data.angular(edge, eta) / mean_ang)
+    cap = 1.0 / (1.0 + data.angular(eta, edge) / mean_ang)
     if weight_by_length:
-        cap = cap * (data.length[edge] / mean_len)
+        cap = cap * (data.edge_length[edge] / mean_len)
     v = local[nbr]
     inner = v >= 0
     if prior_scale is not None:
@@ -433,9 +343,9 @@ def refine_boundaries(
         Multiply each edge capacity by its edge length over the mean edge
         length, so the cut cost measures length (independent of triangulation).
     graph : DualGraph, optional
-        The mesh's dual graph if the caller has it; otherwise only the face
-        adjacency is taken from the mesh and angles are computed for band
-        edges alone (much cheaper on large meshes than ``dual_graph``).
+        The mesh's dual graph if the caller has it; otherwise a new one, whose
+        geometry is computed lazily: angles for band edges alone, which on a
+        large mesh is far cheaper than all of them.
     merge : bool
         Run :func:`merge_islands` on the result.
     prepared : PreparedMesh, optional
@@ -485,7 +395,7 @@ def refine_boundaries(
         region = _region(prepared, labels, 2.0 * radius)
         counts = np.bincount(labels)
         mean_ang = prepared.mean_angular(eta)
-        mean_len = float(data.length.mean()) or 1.0
+        mean_len = float(data.edge_length.mean()) or 1.0
         total = 0
         for a, b in boundary_pairs:
             total += _refine_pair(
@@ -515,12 +425,10 @@ def refine_boundaries(
 
 
 def _adjacency_pairs(
-    mesh_or_adjacency: trimesh.Trimesh | DualGraph | sp.spmatrix | sp.sparray | _Edges,
+    mesh_or_adjacency: trimesh.Trimesh | DualGraph | sp.spmatrix | sp.sparray,
 ) -> tuple[int, np.ndarray, np.ndarray]:
     """(n, pairs (m, 2), weights (m,)) from any of the accepted adjacency forms."""
     obj = mesh_or_adjacency
-    if isinstance(obj, _Edges):
-        return obj.n_faces, obj.pairs, obj.length
     if isinstance(obj, DualGraph):
         return obj.n_faces, obj.pairs, obj.edge_length
     if isinstance(obj, trimesh.Trimesh):

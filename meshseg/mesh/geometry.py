@@ -7,7 +7,8 @@ and returns plain arrays, so stages, metrics and refinement use one definition.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -72,9 +73,15 @@ def edge_convexity(
     return projection < CONVEX_TOLERANCE
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DualGraph:
-    """Adjacent face pairs of a mesh with the geometry Katz & Tal's distance needs.
+    """Adjacent face pairs of a mesh, with the geometry Katz & Tal's distance needs, lazily.
+
+    Only the pairs and their shared edges are computed when the graph is built
+    (:func:`dual_graph`); every geometric array is computed on first use and
+    kept, so a caller that needs a few edges (boundary refinement on a large
+    mesh: :meth:`cos_convex` on a band) or none (merging by adjacency) does not
+    pay for all of them.
 
     Attributes
     ----------
@@ -84,6 +91,10 @@ class DualGraph:
         Indices of the two faces on each interior edge, ``pairs[:, 0] < pairs[:, 1]``.
     edges : (m, 2) int64
         The two vertex indices of the shared mesh edge.
+    vertices : (v, 3) float64
+    faces : (n, 3) int64
+        The mesh's arrays, read once (trimesh re-hashes its arrays on every
+        cached-property access).
     geodesic : (m,) float64
         Length of the shortest path between the two face centroids across
         the shared edge (the two faces unfolded into one plane).
@@ -93,23 +104,124 @@ class DualGraph:
         True where the shared edge is convex (or flat), False where concave.
     edge_length : (m,) float64
         Length of the shared edge.
+    normals : (n, 3) float64
+        Unit face normals (zero for a degenerate face); ``area`` the total area.
+    indptr, neighbour, edge_id
+        The dual edges by face, CSR layout: the edges of face ``f`` are
+        ``edge_id[indptr[f]:indptr[f + 1]]``, leading to faces ``neighbour[...]``.
     """
 
     n_faces: int
     pairs: np.ndarray
     edges: np.ndarray
-    geodesic: np.ndarray
-    cos_angle: np.ndarray
-    convex: np.ndarray
-    edge_length: np.ndarray
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
 
-    def angular(self, eta: float) -> np.ndarray:
-        """Katz & Tal's angular distance per edge, shape (m,).
+    @cached_property
+    def _normals_and_area(self) -> tuple[np.ndarray, float]:
+        return face_normals_and_area(self.vertices, self.faces)
+
+    @property
+    def normals(self) -> np.ndarray:
+        """Unit face normals, (n, 3) float64."""
+        return self._normals_and_area[0]
+
+    @property
+    def area(self) -> float:
+        """Total area of the faces."""
+        return self._normals_and_area[1]
+
+    @cached_property
+    def cos_angle(self) -> np.ndarray:
+        return self._cos(slice(None))
+
+    @cached_property
+    def convex(self) -> np.ndarray:
+        return self._convex(slice(None))
+
+    @cached_property
+    def geodesic(self) -> np.ndarray:
+        return unfolded_centroid_distance(self.vertices, self.faces, self.pairs, self.edges)
+
+    @cached_property
+    def edge_length(self) -> np.ndarray:
+        v = self.vertices
+        return np.linalg.norm(v[self.edges[:, 0]] - v[self.edges[:, 1]], axis=1)
+
+    def _cos(self, idx) -> np.ndarray:
+        normals = self.normals
+        pairs = self.pairs[idx]
+        cos_angle = np.clip(
+            np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]), -1, 1
+        )
+        # a zero-area face has no normal: let it join its neighbours at no angular cost
+        has_normal = np.linalg.norm(normals, axis=1) > 0.5
+        cos_angle[~(has_normal[pairs[:, 0]] & has_normal[pairs[:, 1]])] = 1.0
+        return cos_angle
+
+    def _convex(self, idx) -> np.ndarray:
+        # convex as trimesh's face_adjacency_convex: the second face's far vertex
+        # lies below the first face's plane (up to tol.merge)
+        pairs, edges = self.pairs[idx], self.edges[idx]
+        other = _off_edge(self.faces, pairs[:, 1], edges)
+        return edge_convexity(self.vertices, self.normals, pairs[:, 0], edges[:, 0], other)
+
+    def cos_convex(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`cos_angle` and :attr:`convex` of the edges ``idx`` only.
+
+        Taken from the full arrays once they exist; otherwise computed for
+        these edges alone (the same arithmetic, edge by edge).
+        """
+        cached = self.__dict__
+        cos = cached["cos_angle"][idx] if "cos_angle" in cached else self._cos(idx)
+        convex = cached["convex"][idx] if "convex" in cached else self._convex(idx)
+        return cos, convex
+
+    @cached_property
+    def _by_face(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pairs = self.pairs
+        ids = np.arange(len(pairs), dtype=np.int64)
+        rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        # the order within a face's row does not matter; int32 sorts faster
+        order = np.argsort(rows.astype(np.int32))
+        neighbour = np.concatenate([pairs[:, 1], pairs[:, 0]])[order]
+        edge_id = np.concatenate([ids, ids])[order]
+        indptr = np.zeros(self.n_faces + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=self.n_faces), out=indptr[1:])
+        return indptr, neighbour, edge_id
+
+    @property
+    def indptr(self) -> np.ndarray:
+        return self._by_face[0]
+
+    @property
+    def neighbour(self) -> np.ndarray:
+        return self._by_face[1]
+
+    @property
+    def edge_id(self) -> np.ndarray:
+        return self._by_face[2]
+
+    def incident(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Edges at ``nodes``: (position in ``nodes``, neighbour face, edge index), each (r,)."""
+        indptr, neighbour, edge_id = self._by_face
+        start = indptr[nodes]
+        count = indptr[nodes + 1] - start
+        pos = np.repeat(np.arange(len(nodes)), count)
+        offset = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        flat = np.repeat(start, count) + offset
+        return pos, neighbour[flat], edge_id[flat]
+
+    def angular(self, eta: float, idx: np.ndarray | None = None) -> np.ndarray:
+        """Katz & Tal's angular distance per edge (of the edges ``idx``), shape (m,).
 
         ``eta * (1 - cos a)`` on convex edges and ``1 - cos a`` on concave
-        ones, so a small ``eta`` makes concave creases count for more.
+        ones (:func:`angular_distance`), so a small ``eta`` makes concave
+        creases count for more.
         """
-        return angular_distance(self.cos_angle, self.convex, eta)
+        if idx is None:
+            return angular_distance(self.cos_angle, self.convex, eta)
+        return angular_distance(*self.cos_convex(idx), eta)
 
     def katz_tal_weights(self, delta: float, eta: float) -> np.ndarray:
         """Katz & Tal's distance between adjacent faces, shape (m,).
@@ -378,7 +490,7 @@ def _off_edge(faces: np.ndarray, which: np.ndarray, edges: np.ndarray) -> np.nda
 
 
 def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
-    """Build the dual graph of ``mesh`` with Katz & Tal's per-edge geometry.
+    """Build the dual graph of ``mesh``; its per-edge geometry is computed on first use.
 
     Only edges shared by exactly two faces become dual edges (as
     :attr:`trimesh.Trimesh.face_adjacency`, which this reproduces exactly,
@@ -397,26 +509,7 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     pairs, edges = face_adjacency(faces)
-    normals = face_normals(vertices, faces)
-    cos_angle = np.clip(np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]), -1, 1)
-    # a zero-area face has no normal: let it join its neighbours at no angular cost
-    has_normal = np.linalg.norm(normals, axis=1) > 0.5
-    cos_angle[~(has_normal[pairs[:, 0]] & has_normal[pairs[:, 1]])] = 1.0
-    # convex as trimesh's face_adjacency_convex: the second face's far vertex
-    # lies below the first face's plane (up to tol.merge)
-    other = _off_edge(faces, pairs[:, 1], edges)
-    convex = edge_convexity(vertices, normals, pairs[:, 0], edges[:, 0], other)
-    geodesic = unfolded_centroid_distance(vertices, faces, pairs, edges)
-    edge_length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
-    return DualGraph(
-        n_faces=len(faces),
-        pairs=pairs,
-        edges=edges,
-        geodesic=geodesic,
-        cos_angle=cos_angle,
-        convex=convex,
-        edge_length=edge_length,
-    )
+    return DualGraph(n_faces=len(faces), pairs=pairs, edges=edges, vertices=vertices, faces=faces)
 
 
 def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
