@@ -13,9 +13,9 @@ from meshseg.cli import main
 from meshseg.errors import ConfigError
 from meshseg.evaluation.metrics import rand_index_error
 from meshseg.io.atomic import write_files_atomic
+from meshseg.outputs import format_tree, hierarchy_levels
 from meshseg.pipeline.config import config_from_data
 from meshseg.pipeline.runner import Pipeline
-from meshseg.outputs import format_tree, hierarchy_levels
 from meshseg.stages.recurse import cut_contrast
 
 from shapes import limbs_with_joints
