@@ -115,9 +115,11 @@ stages:
 
 def test_requirement_not_provided_by_an_earlier_stage(tmp_path: Path) -> None:
     path = write(tmp_path, "stages:\n  - distance\n  - embed\n  - seed\n  - kmeans\n")
+    # embed's automatic k also needs the kernel's distance_power, which affinity provides
     assert problems_of(path) == [
-        f"{path}:3: stages[1]: stage 'embed' requires 'affinity', which no earlier stage "
+        f"{path}:3: stages[1]: stage 'embed' requires {field!r}, which no earlier stage "
         "provides; add a stage that provides it before this one (provided by: affinity)"
+        for field in ("affinity", "distance_power")
     ]
 
 
