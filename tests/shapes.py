@@ -523,3 +523,13 @@ def bead_chain(
     return _resolve_edge(
         lambda e: _revolved_shape(pieces, e), target_faces, edge_length, max(radii)
     )
+
+
+def limbs_off_file(folder, n_limbs: int = 4, target_faces: int = 2500):
+    """Write :func:`body_with_limbs` as ``folder/limbs.off``; returns ``(path, labels)``."""
+    from pathlib import Path
+
+    mesh, labels = body_with_limbs(n_limbs, target_faces)
+    path = Path(folder) / "limbs.off"
+    path.write_text(trimesh.exchange.off.export_off(mesh))
+    return path, labels

@@ -15,17 +15,15 @@ from meshseg.evaluation.metrics import score_many
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg, write_seg
 
-from shapes import body_with_limbs
+from shapes import limbs_off_file
 
 FAST = ["--set", "simplify.target_faces=1500"]
 
 
 @pytest.fixture(scope="module")
 def mesh_file(tmp_path_factory) -> Path:
-    mesh, truth = body_with_limbs(4, 2500)
     folder = tmp_path_factory.mktemp("mesh")
-    path = folder / "limbs.off"
-    path.write_text(trimesh.exchange.off.export_off(mesh))
+    path, truth = limbs_off_file(folder, 4, 2500)
     write_seg(folder / "truth.seg", truth)
     return path
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from shapes import body_with_limbs
+from shapes import limbs_off_file
 
 TIMEOUT = 120
 
@@ -121,10 +121,7 @@ broken = brokenplug:Broken
 
 @pytest.fixture(scope="module")
 def mesh_file(tmp_path_factory) -> Path:
-    mesh, _ = body_with_limbs(3, 600)
-    path = tmp_path_factory.mktemp("mesh") / "limbs.off"
-    path.write_text(trimesh.exchange.off.export_off(mesh))
-    return path
+    return limbs_off_file(tmp_path_factory.mktemp("mesh"), 3, 600)[0]
 
 
 @pytest.fixture(scope="module")

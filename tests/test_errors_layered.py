@@ -24,7 +24,7 @@ from meshseg.pipeline.config import config_from_data, load_config
 from meshseg.pipeline.runner import Pipeline
 from meshseg.stages.distance import DistanceStage
 
-from shapes import body_with_limbs
+from shapes import limbs_off_file
 
 PLUGIN = '''
 from meshseg import Param, Stage, State
@@ -47,10 +47,7 @@ TAIL = "  - distance\n  - affinity\n  - embed: {k: 3}\n  - seed\n  - kmeans\n"
 
 @pytest.fixture(scope="module")
 def mesh_file(tmp_path_factory) -> Path:
-    mesh, _ = body_with_limbs(4, 600)
-    path = tmp_path_factory.mktemp("mesh") / "limbs.off"
-    path.write_text(trimesh.exchange.off.export_off(mesh))
-    return path
+    return limbs_off_file(tmp_path_factory.mktemp("mesh"), 4, 600)[0]
 
 
 @pytest.fixture

@@ -23,13 +23,12 @@ import time
 from pathlib import Path
 
 import pytest
-import trimesh
 
 from meshseg.cli import main
 from meshseg.errors import MeshsegError
 from meshseg.io.atomic import check_output_set, read_manifest, write_files_atomic, write_output_set
 
-from shapes import body_with_limbs
+from shapes import limbs_off_file
 
 FAST = ["--set", "simplify.target_faces=800", "-q"]
 TIMEOUT = 120  # seconds for any subprocess
@@ -72,10 +71,7 @@ sys.exit(main(spec["argv"]))
 
 @pytest.fixture(scope="module")
 def mesh_file(tmp_path_factory) -> Path:
-    mesh, _ = body_with_limbs(4, 2500)
-    path = tmp_path_factory.mktemp("mesh") / "limbs.off"
-    path.write_text(trimesh.exchange.off.export_off(mesh))
-    return path
+    return limbs_off_file(tmp_path_factory.mktemp("mesh"), 4, 2500)[0]
 
 
 @pytest.fixture(scope="module")

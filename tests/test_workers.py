@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from shapes import body_with_limbs
+from shapes import body_with_limbs, limbs_off_file
 
 TIMEOUT = 120
 
@@ -69,10 +69,7 @@ PLACES = {
 
 @pytest.fixture(scope="module")
 def mesh_file(tmp_path_factory) -> Path:
-    mesh, _ = body_with_limbs(4, 3000)
-    path = tmp_path_factory.mktemp("mesh") / "limbs.off"
-    path.write_text(trimesh.exchange.off.export_off(mesh))
-    return path
+    return limbs_off_file(tmp_path_factory.mktemp("mesh"), 4, 3000)[0]
 
 
 def group_members(pgid: int) -> list[int]:
