@@ -40,8 +40,9 @@ import trimesh
 
 from meshseg.algorithms.parts import merge_tree
 from meshseg.algorithms.thickness import shape_diameter
-from meshseg.evaluation.benchmark import category_of, fold_of, model_k, scan_dataset
+from meshseg.evaluation.dataset import category_of, fold_of, scan_dataset
 from meshseg.evaluation.metrics import rand_index_error
+from meshseg.evaluation.plan import model_k
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.mesh.geometry import dual_graph

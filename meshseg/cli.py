@@ -19,7 +19,7 @@ from meshseg import __version__
 from meshseg.api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
 from meshseg.cli_options import add_override_options
 from meshseg.errors import MeshsegError, PluginError
-from meshseg.evaluation.benchmark import add_benchmark_parser
+from meshseg.evaluation.command import add_benchmark_parser
 from meshseg.io.atomic import (
     check_output_dir,
     committed_files,

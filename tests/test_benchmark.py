@@ -16,11 +16,27 @@ from meshseg import Param, Stage
 from meshseg.api import resolve_config
 from meshseg.cli import main
 from meshseg.errors import MeshsegError
+from meshseg.evaluation.contact_sheet import SHEET_SIZE, SHEET_VIEWS
+from meshseg.evaluation.dataset import (
+    MODEL_K_FILE,
+    MeshEntry,
+    category_of,
+    fold_of,
+    parse_ids,
+    read_model_k,
+    scan_dataset,
+)
 from meshseg.evaluation.metrics import METRIC_KEYS, MeshScorer, human_consistency, score_many
+from meshseg.evaluation.plan import model_k, parse_k_from, plan_ks
+from meshseg.evaluation.report import category_table, markdown_table
+from meshseg.evaluation.row import empty_row
+from meshseg.evaluation.run import pool_overrides
+from meshseg.evaluation.summary import summarize
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.mesh.geometry import dual_graph
 from meshseg.outputs import seg_text
+from meshseg.parallel import set_blas_threads
 from meshseg.pipeline.stage import COMPONENT_SCOPE
 
 from shapes import bead_chain, body_with_limbs, dumbbell
@@ -133,87 +149,87 @@ def _close(a: float, b: float) -> bool:
 
 
 def test_category_of_follows_the_benchmark_blocks() -> None:
-    assert bm.category_of(1) == "Human"
-    assert bm.category_of(20) == "Human"
-    assert bm.category_of(21) == "Cup"
-    assert bm.category_of(121) == "Octopus"
-    assert bm.category_of(141) == "Table"
-    assert bm.category_of(261) == "Spring"
-    assert bm.category_of(400) == "FourLeg"
-    assert bm.category_of(0) == "unknown"
-    assert bm.category_of(401) == "unknown"
+    assert category_of(1) == "Human"
+    assert category_of(20) == "Human"
+    assert category_of(21) == "Cup"
+    assert category_of(121) == "Octopus"
+    assert category_of(141) == "Table"
+    assert category_of(261) == "Spring"
+    assert category_of(400) == "FourLeg"
+    assert category_of(0) == "unknown"
+    assert category_of(401) == "unknown"
 
 
 def test_model_k_takes_the_mode_then_closest_to_median_then_smaller() -> None:
-    assert bm.model_k([5, 4, 5]) == 5
-    assert bm.model_k([3, 2]) == 2  # tie, both 0.5 from the median: smaller
-    assert bm.model_k([2, 2, 4, 4]) == 2
-    assert bm.model_k([1, 3, 3, 5, 5, 9]) == 3  # median 4: tie again
+    assert model_k([5, 4, 5]) == 5
+    assert model_k([3, 2]) == 2  # tie, both 0.5 from the median: smaller
+    assert model_k([2, 2, 4, 4]) == 2
+    assert model_k([1, 3, 3, 5, 5, 9]) == 3  # median 4: tie again
     # PSB mesh 9: modes 6 and 16, median 12 -> 16 (as the benchmark's table says)
-    assert bm.model_k([3, 6, 6, 6, 7, 10, 10, 12, 13, 15, 16, 16, 16, 20, 52]) == 16
-    assert bm.model_k([7, 10, 10, 11, 11, 12, 12, 13, 13, 15, 16, 16, 17]) == 12
+    assert model_k([3, 6, 6, 6, 7, 10, 10, 12, 13, 15, 16, 16, 16, 20, 52]) == 16
+    assert model_k([7, 10, 10, 11, 11, 12, 12, 13, 13, 15, 16, 16, 17]) == 12
     with pytest.raises(MeshsegError, match="no human segmentations"):
-        bm.model_k([])
+        model_k([])
 
 
 def test_plan_ks_for_every_mode() -> None:
     counts = [5, 4, 5]
-    assert bm.plan_ks(counts, "segmentation") == ([5, 4, 5], "segmentation")
-    assert bm.plan_ks(counts, "model") == ([5, 5, 5], "model")
-    assert bm.plan_ks(counts, "model", meta_k=7) == ([7, 7, 7], "meta")
-    assert bm.plan_ks(counts, "auto") == ([None, None, None], "auto")
-    assert bm.plan_ks(counts, 3) == ([3, 3, 3], "fixed")
+    assert plan_ks(counts, "segmentation") == ([5, 4, 5], "segmentation")
+    assert plan_ks(counts, "model") == ([5, 5, 5], "model")
+    assert plan_ks(counts, "model", meta_k=7) == ([7, 7, 7], "meta")
+    assert plan_ks(counts, "auto") == ([None, None, None], "auto")
+    assert plan_ks(counts, 3) == ([3, 3, 3], "fixed")
 
 
 def test_parse_k_from_and_ids() -> None:
-    assert bm.parse_k_from("Model") == "model"
-    assert bm.parse_k_from("6") == 6
-    assert bm.parse_k_from(4) == 4
+    assert parse_k_from("Model") == "model"
+    assert parse_k_from("6") == 6
+    assert parse_k_from(4) == 4
     for bad in ("0", "many", -2, True):
         with pytest.raises(MeshsegError, match="--k-from"):
-            bm.parse_k_from(bad)
-    assert bm.parse_ids("1, 21,40-42") == [1, 21, 40, 41, 42]
+            parse_k_from(bad)
+    assert parse_ids("1, 21,40-42") == [1, 21, 40, 41, 42]
     for bad in ("x", "5-3", ",", "1.5"):
         with pytest.raises(MeshsegError, match="--ids"):
-            bm.parse_ids(bad)
+            parse_ids(bad)
 
 
 def test_read_model_k_skips_zero_lines_and_names_bad_lines(tmp_path: Path) -> None:
     path = tmp_path / "nseg.txt"
     path.write_text("5\n0\n\n7\n")
-    assert bm.read_model_k(path) == {1: 5, 4: 7}
+    assert read_model_k(path) == {1: 5, 4: 7}
     path.write_text("5\nseven\n")
     with pytest.raises(MeshsegError, match=r"nseg.txt:2: 'seven'"):
-        bm.read_model_k(path)
+        read_model_k(path)
 
 
 def test_scan_dataset_names_what_is_missing(tmp_path: Path) -> None:
     with pytest.raises(MeshsegError, match="not found"):
-        bm.scan_dataset(tmp_path / "nothing")
+        scan_dataset(tmp_path / "nothing")
     with pytest.raises(MeshsegError, match=r"no off/ folder"):
-        bm.scan_dataset(tmp_path)
+        scan_dataset(tmp_path)
     (tmp_path / "off").mkdir()
     with pytest.raises(MeshsegError, match=r"no seg/Benchmark/ folder"):
-        bm.scan_dataset(tmp_path)
+        scan_dataset(tmp_path)
     (tmp_path / "seg" / "Benchmark").mkdir(parents=True)
     with pytest.raises(MeshsegError, match=r"holds no <id>.off files"):
-        bm.scan_dataset(tmp_path)
+        scan_dataset(tmp_path)
     (tmp_path / "off" / "3.off").write_text("OFF\n")
     (tmp_path / "off" / "notes.off").write_text("OFF\n")
     folder = tmp_path / "seg" / "Benchmark" / "3"
     folder.mkdir()
     for name in ("3_10.seg", "3_2.seg", "4_0.seg", "3_x.seg"):
         (folder / name).write_text("0\n")
-    found = bm.scan_dataset(tmp_path)
+    found = scan_dataset(tmp_path)
     assert [m.id for m in found.meshes] == [3]
     assert [p.name for p in found.meshes[0].segs] == ["3_2.seg", "3_10.seg"]
     assert found.model_k is None
     with pytest.raises(MeshsegError, match=r"--ids: no mesh file .* id\(s\) 5"):
-        bm.scan_dataset(tmp_path, ids=[3, 5])
+        scan_dataset(tmp_path, ids=[3, 5])
 
 
 def _row(mesh_id, status="ok", ri=0.1, human_ri=0.05, cd=0.2, seconds=1.0, **extra):
-    row = bm.empty_row(bm.MeshEntry(mesh_id, Path(f"{mesh_id}.off"), ()))
+    row = empty_row(MeshEntry(mesh_id, Path(f"{mesh_id}.off"), ()))
     row.update(status=status, faces=1000)
     if status != "failed":
         row.update({k: ri for k in METRIC_KEYS}, CD=cd, seconds=seconds)
@@ -232,7 +248,7 @@ def test_summarize_means_over_scored_meshes_and_defined_values() -> None:
         _row(21, ri=0.5, seconds=1.0, status="partial"),
         _row(999, ri=0.7),
     ]
-    summary = bm.summarize(rows)
+    summary = summarize(rows)
     assert list(summary["categories"]) == ["Human", "Cup", "unknown"]
     human = summary["categories"]["Human"]
     assert (human["meshes"], human["ok"], human["failed"], human["scored"]) == (3, 2, 1, 2)
@@ -249,15 +265,15 @@ def test_summarize_means_over_scored_meshes_and_defined_values() -> None:
 
 
 def test_markdown_table_is_the_readme_table() -> None:
-    summary = bm.summarize([_row(1, ri=0.1234, cd=0.5), _row(2, ri=0.2, cd=0.25)])
-    lines = bm.markdown_table(summary).splitlines()
+    summary = summarize([_row(1, ri=0.1234, cd=0.5), _row(2, ri=0.2, cd=0.25)])
+    lines = markdown_table(summary).splitlines()
     assert lines[0] == "|  | 1-RI | HD | GCE | LCE | CD | seconds/mesh |"
     assert lines[1] == "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"
     assert lines[2] == "| meshseg | 0.162 | 0.162 | 0.162 | 0.162 | 0.375 | 1.00 |"
     assert lines[3] == "| human | 0.050 | 0.050 | 0.050 | 0.050 | 0.050 |  |"
     assert lines[4] == "| one segment | 0.900 | 0.900 | 0.900 | 0.900 | n/a |  |"
     assert len(lines) == 5
-    table = bm.category_table(summary, "human")
+    table = category_table(summary, "human")
     assert "| Human | 2 | 0.050 |" in table
     assert table.splitlines()[-1].startswith("| all | 2 |")
 
@@ -312,7 +328,7 @@ def test_model_run_summary_files(model_run) -> None:
         assert _num(summary[("all", "human")][key]) == pytest.approx(human, rel=1e-12)
     assert summary[("all", "meshseg")]["scored"] == "3"
     md = (out / "summary.md").read_text()
-    assert bm.markdown_table(model_run.summary) in md
+    assert markdown_table(model_run.summary) in md
     overall = model_run.summary["overall"]
     assert f"| meshseg | {overall['meshseg']['RI']:.3f} |" in md
     assert "## Per category: human" in md and "| Cup | 1 |" in md
@@ -460,15 +476,15 @@ def test_jobs_2_with_spawned_workers(data: Path, model_run, tmp_path: Path) -> N
 
 def test_pool_overrides_respect_the_users_setting() -> None:
     spec = resolve_config(CONFIG, allow_code=True)
-    assert bm.pool_overrides(spec, []) == ["stages[0].n_jobs=1"]
-    assert bm.pool_overrides(spec, ["stages[0].n_jobs=2"]) == []
-    assert bm.pool_overrides(spec, ["test_benchmark:DualDistance.n_jobs=2"]) == []
+    assert pool_overrides(spec, []) == ["stages[0].n_jobs=1"]
+    assert pool_overrides(spec, ["stages[0].n_jobs=2"]) == []
+    assert pool_overrides(spec, ["test_benchmark:DualDistance.n_jobs=2"]) == []
 
 
 def _blas_threads_in_worker() -> tuple[dict[str, int], dict[str, int], dict[str, int]]:
-    before = bm.set_blas_threads(1)
-    during = bm.set_blas_threads(before)
-    after = bm.set_blas_threads(before)
+    before = set_blas_threads(1)
+    during = set_blas_threads(before)
+    after = set_blas_threads(before)
     return before, during, after
 
 
@@ -492,9 +508,9 @@ def test_render_writes_a_contact_sheet(data: Path, tmp_path: Path) -> None:
     run_benchmark(data, CONFIG, tmp_path, ids=[1, 21], render=True)
     with Image.open(tmp_path / "contact_sheet.png") as image:
         width, height = image.size
-    views = len(bm.SHEET_VIEWS)
-    assert width >= 2 * views * bm.SHEET_SIZE and width < 2 * views * bm.SHEET_SIZE + 100
-    assert 2 * bm.SHEET_SIZE < height < 2 * bm.SHEET_SIZE + 200  # two rows with captions
+    views = len(SHEET_VIEWS)
+    assert width >= 2 * views * SHEET_SIZE and width < 2 * views * SHEET_SIZE + 100
+    assert 2 * SHEET_SIZE < height < 2 * SHEET_SIZE + 200  # two rows with captions
 
 
 def test_cli_runs_and_writes_files(data: Path, tmp_path: Path, capsys) -> None:
@@ -550,7 +566,7 @@ def test_cli_errors(data: Path, tmp_path: Path, capsys) -> None:
 def test_two_psb_meshes_end_to_end(shared_data: Path, tmp_path: Path) -> None:
     psb = shared_data / "psb"
     result = run_benchmark(psb, "default", tmp_path, ids=[1, 81], n_jobs=2, render=True)
-    meta = bm.read_model_k(psb / bm.MODEL_K_FILE)
+    meta = read_model_k(psb / MODEL_K_FILE)
     reference = json.loads((psb / "human_loo_reference.json").read_text())
     assert result.exit_code == 0
     assert result.info["worker_overrides"] == ["stages[1].n_jobs=1"]  # the distance stage
@@ -608,10 +624,10 @@ def test_several_folders_make_one_data_set_with_two_folds(tmp_path: Path) -> Non
     for root, ids in ((tmp_path / "a", (1, 2)), (tmp_path / "b", (3, 4))):
         for i in ids:
             _write_mesh(root, i, body, [gt, _merged(gt, 4, 0)])
-    data = bm.scan_dataset([tmp_path / "a", tmp_path / "b"])
+    data = scan_dataset([tmp_path / "a", tmp_path / "b"])
     assert [e.id for e in data.meshes] == [1, 2, 3, 4]
     assert data.roots == [tmp_path / "a", tmp_path / "b"]
-    assert [bm.fold_of(i, [1, 2, 3, 4]) for i in (1, 2, 3, 4)] == ["A", "A", "B", "B"]
+    assert [fold_of(i, [1, 2, 3, 4]) for i in (1, 2, 3, 4)] == ["A", "A", "B", "B"]
     result = run_benchmark(
         [tmp_path / "a", tmp_path / "b"], CONFIG, tmp_path / "out", k_from="model"
     )
@@ -627,4 +643,4 @@ def test_several_folders_make_one_data_set_with_two_folds(tmp_path: Path) -> Non
 
     (tmp_path / "b" / "off" / "1.off").write_text((tmp_path / "a" / "off" / "1.off").read_text())
     with pytest.raises(MeshsegError, match="mesh id 1 is in both"):
-        bm.scan_dataset([tmp_path / "a", tmp_path / "b"])
+        scan_dataset([tmp_path / "a", tmp_path / "b"])

@@ -1,0 +1,106 @@
+"""The ``meshseg benchmark`` command: its argument parser and what it runs.
+
+:func:`add_benchmark_parser` adds the subcommand to :mod:`meshseg.cli`'s
+parser; :func:`cmd_benchmark` runs
+:func:`meshseg.evaluation.benchmark.run_benchmark` with the arguments,
+prints progress and a closing line on stderr and gives the exit code. Only
+the parser is built at start-up: the benchmark itself is imported when the
+command runs.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from meshseg.cli_options import add_override_options
+
+
+def add_benchmark_parser(sub: Any) -> None:
+    """Add the ``benchmark`` subcommand to the ``meshseg`` argument parser's subparsers."""
+    parser = sub.add_parser(
+        "benchmark",
+        help="segment and score a Princeton-style data set",
+        description="Segment every mesh of a Princeton-style folder (off/<id>.off, "
+        "seg/Benchmark/<id>/<id>_<j>.seg) with a config and score it against the human "
+        "segmentations; writes per_mesh.csv, summary.md, summary.csv, run.json and seg/.",
+    )
+    parser.add_argument(
+        "data_dir",
+        metavar="DATA_DIR",
+        nargs="+",
+        help="Princeton-style data folder; several make one data set (e.g. psb psb-extra)",
+    )
+    parser.add_argument(
+        "-c", "--config", default="default", help="YAML config file or shipped config name"
+    )
+    parser.add_argument("-o", "--outdir", required=True, help="output folder")
+    parser.add_argument(
+        "--k-from",
+        default="model",
+        metavar="segmentation|model|auto|N",
+        help="number of segments: one run per human segment count (segmentation), the most "
+        "common human count (model, default), the config's choice (auto), or N",
+    )
+    parser.add_argument("--jobs", type=int, default=1, help="meshes segmented at once")
+    parser.add_argument(
+        "--render", action="store_true", help="also write contact_sheet.png (ours | human)"
+    )
+    parser.add_argument("--ids", default=None, help="only these mesh ids, e.g. 1,21,40-42")
+    add_override_options(parser, " for every run")
+    parser.set_defaults(func=cmd_benchmark)
+
+
+def _command_line(args: Any) -> str:
+    """The command line of ``args``, as ``run.json`` records it."""
+    import shlex
+
+    parts = ["meshseg", "benchmark", *map(str, args.data_dir), "-c", str(args.config)]
+    parts += ["-o", str(args.outdir), "--k-from", str(args.k_from), "--jobs", str(args.jobs)]
+    if args.render:
+        parts.append("--render")
+    if args.ids:
+        parts += ["--ids", args.ids]
+    for item in args.overrides:
+        parts += ["--set", item]
+    if args.seed is not None:
+        parts += ["--seed", str(args.seed)]
+    if getattr(args, "allow_code", False):
+        parts.append("--allow-code")
+    return shlex.join(parts)
+
+
+def cmd_benchmark(args: Any) -> int:
+    """Run ``meshseg benchmark``; progress on stderr, exit 0 when any mesh was scored."""
+    from meshseg.evaluation.benchmark import run_benchmark
+    from meshseg.evaluation.dataset import parse_ids
+    from meshseg.evaluation.report import fmt
+
+    def show(line: str) -> None:
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+    result = run_benchmark(
+        args.data_dir[0] if len(args.data_dir) == 1 else args.data_dir,
+        args.config,
+        args.outdir,
+        k_from=args.k_from,
+        n_jobs=args.jobs,
+        render=args.render,
+        ids=parse_ids(args.ids) if args.ids else None,
+        overrides=args.overrides,
+        seed=args.seed,
+        progress=show,
+        command=_command_line(args),
+        allow_code=args.allow_code,
+    )
+    overall = result.summary["overall"]
+    show(
+        f"meshseg benchmark: {result.succeeded}/{len(result.rows)} meshes scored in "
+        f"{result.wall_seconds:.1f} s; 1-RI {fmt(overall['meshseg']['RI'])} "
+        f"(human {fmt(overall['human']['RI'])}, one segment "
+        f"{fmt(overall['one_segment']['RI'])}); wrote {result.outdir}/summary.md"
+    )
+    if not result.succeeded:
+        show("meshseg benchmark: every mesh failed; see per_mesh.csv for the errors")
+    return result.exit_code

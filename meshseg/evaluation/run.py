@@ -1,0 +1,321 @@
+"""The per-mesh work, one after another or in a process pool.
+
+:func:`run_mesh` reads one mesh and its human segmentations, runs the config
+once per planned k (:func:`meshseg.evaluation.plan.plan_ks`, each k reaching
+the pipeline as the ``k`` override of :func:`meshseg.api.k_override`), scores
+the labels against the human segmentations
+(:class:`meshseg.evaluation.metrics.MeshScorer`) and, for the contact sheet,
+renders them. It never raises: a failure becomes the row's error, and the run
+goes on. :func:`run_tasks` runs the meshes in this process or, with
+``n_jobs > 1``, in forked or spawned workers (:mod:`meshseg.parallel`), where
+:func:`pool_overrides` keeps the stages' own pools at one process.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from meshseg.api import k_override, resolve_config
+from meshseg.errors import MeshsegError
+from meshseg.evaluation.contact_sheet import SHEET_SIZE, SHEET_VIEWS, render_pair
+from meshseg.evaluation.dataset import MeshEntry
+from meshseg.evaluation.metrics import MeshScorer, mean_scores
+from meshseg.evaluation.plan import model_k, plan_ks, segment_count
+from meshseg.evaluation.row import FAILED, OK, PARTIAL, empty_row, error_text, ks_text
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
+from meshseg.outputs import hierarchy_levels
+from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
+from meshseg.pipeline.config import PipelineSpec
+from meshseg.pipeline.runner import Pipeline, RunHooks
+
+log = logging.getLogger("meshseg")
+
+#: Stage parameters that size a stage's own process pool; forced to 1 inside workers.
+POOL_PARAMS: tuple[str, ...] = ("n_jobs",)
+
+
+@dataclass(frozen=True)
+class MeshTask:
+    """Everything a worker needs to benchmark one mesh (picklable)."""
+
+    entry: MeshEntry
+    k_from: str | int
+    meta_k: int | None
+    config: Any
+    overrides: tuple[str, ...]
+    render: bool = False
+    views: tuple[str, ...] = SHEET_VIEWS
+    size: int = SHEET_SIZE
+    allow_code: bool = False
+
+
+@dataclass
+class MeshOutcome:
+    """What benchmarking one mesh produced.
+
+    Attributes
+    ----------
+    row : dict
+        The mesh's ``per_mesh.csv`` row (see :data:`meshseg.evaluation.row.ROW_FIELDS`).
+    labels : dict of (int or None) to (n,) int64
+        Our labels of each run, by requested k.
+    main_k : int or None
+        The run written to ``seg/<id>.seg`` and shown on the contact sheet.
+    levels : list of (n,) int64
+        Labels of each tree level of the first run, for hierarchical configs.
+    images : list of (H, W, 3) uint8, optional
+        Ours and the matched human segmentation, for the contact sheet.
+    caption : str
+    outputs : dict of (int or None) to dict
+        What the stages added to each run's output set (tree, levels...), by requested k.
+    reports : dict of (int or None) to dict
+        Each run's report, by requested k.
+    """
+
+    row: dict[str, Any]
+    labels: dict[int | None, np.ndarray] = field(default_factory=dict)
+    main_k: int | None = None
+    images: list[np.ndarray] | None = None
+    levels: list[np.ndarray] = field(default_factory=list)
+    caption: str = ""
+    outputs: dict[int | None, dict[str, Any]] = field(default_factory=dict)
+    reports: dict[int | None, dict[str, Any]] = field(default_factory=dict)
+
+
+def run_mesh(task: MeshTask) -> MeshOutcome:
+    """Segment and score one mesh; never raises (a failure becomes the row's error).
+
+    Parameters
+    ----------
+    task : MeshTask
+
+    Returns
+    -------
+    MeshOutcome
+    """
+    entry = task.entry
+    row = empty_row(entry)
+    outcome = MeshOutcome(row)
+    try:
+        _benchmark_mesh(task, outcome)
+    except Exception as exc:  # any failure is reported in the table, the run goes on
+        log.debug("mesh %s failed", entry.id, exc_info=True)
+        row["status"] = FAILED
+        row["error"] = error_text(exc)
+    return outcome
+
+
+def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
+    entry, row = task.entry, outcome.row
+    tick = time.perf_counter()
+    mesh = load_mesh(entry.off)
+    n = len(mesh.faces)
+    row["faces"] = n
+    if not entry.segs:
+        raise MeshsegError(
+            f"no human segmentations for mesh {entry.id}: "
+            f"seg/Benchmark/{entry.id}/{entry.id}_<j>.seg not found"
+        )
+    gts = [read_seg(p, n, mesh_name=entry.off.name) for p in entry.segs]
+    row["load_seconds"] = time.perf_counter() - tick
+    counts = [segment_count(g) for g in gts]
+    row["human_k"] = task.meta_k if task.meta_k is not None else model_k(counts)
+    ks, source = plan_ks(counts, task.k_from, task.meta_k)
+    runs = list(dict.fromkeys(sorted(ks, key=lambda k: -1 if k is None else k)))
+    row["k"] = ks_text(runs)
+    row["k_source"] = source
+
+    seconds = 0.0
+    stage_seconds: dict[str, float] = {}
+    errors: dict[int | None, str] = {}
+    for k in runs:
+        try:
+            spec = resolve_config(
+                task.config, [*task.overrides, *k_override(k)], allow_code=task.allow_code
+            )
+            result = Pipeline.from_spec(spec).run(
+                mesh.copy(), hooks=RunHooks(), source=str(entry.off)
+            )
+        except Exception as exc:
+            log.debug("mesh %s k=%s failed", entry.id, k, exc_info=True)
+            errors[k] = error_text(exc)
+            continue
+        outcome.labels[k] = result.labels
+        outcome.outputs[k] = result.outputs  # what the stages added (tree, levels...)
+        outcome.reports[k] = {**result.report, "mesh": str(entry.off)}
+        if k == runs[0]:
+            outcome.levels = hierarchy_levels(result.outputs)
+        seconds += float(result.report["seconds"])
+        for record in result.report["stages"]:
+            name = str(record["stage"])
+            stage_seconds[name] = stage_seconds.get(name, 0.0) + float(record["seconds"])
+    if not outcome.labels:
+        only = next(iter(errors.values()))
+        raise MeshsegError(
+            only
+            if len(errors) == 1
+            else "; ".join(f"k={ks_text([k])}: {msg}" for k, msg in errors.items())
+        )
+    row["seconds"] = seconds
+    row["stage_seconds"] = stage_seconds
+    row["segments"] = ks_text(segment_count(outcome.labels[k]) for k in outcome.labels)
+
+    tick = time.perf_counter()
+    scorer = MeshScorer(mesh)
+    prepared = [scorer.prepare(g, str(p)) for g, p in zip(gts, entry.segs, strict=True)]
+    ours = {k: scorer.prepare(labels, "our labels") for k, labels in outcome.labels.items()}
+    pairs = [(ours[k], g) for k, g in zip(ks, prepared, strict=True) if k in ours]
+    row.update(mean_scores([scorer.score(a, b) for a, b in pairs]))
+    if len(prepared) >= 2:
+        human = scorer.human_consistency(prepared)
+        row.update({f"human_{k}": v for k, v in human.items()})
+    one = scorer.score_many(np.zeros(n, dtype=np.int64), prepared)
+    row.update({f"one_segment_{k}": v for k, v in one.items()})
+    row["levels"] = [
+        {
+            "segments": segment_count(level),
+            **scorer.score_many(scorer.prepare(level, f"level {depth}"), prepared),
+        }
+        for depth, level in enumerate(outcome.levels, start=1)
+    ]
+    row["score_seconds"] = time.perf_counter() - tick
+
+    if errors:
+        row["status"] = PARTIAL
+        row["error"] = "; ".join(
+            f"k={ks_text([k])} failed ({sum(1 for x in ks if x == k)} human segmentations "
+            f"left out): {msg}"
+            for k, msg in errors.items()
+        )
+    else:
+        row["status"] = OK
+    main_k = model_k(counts) if task.k_from == "segmentation" else ks[0]
+    if main_k not in outcome.labels:
+        main_k = next(iter(outcome.labels))
+    outcome.main_k = main_k
+    if task.render:
+        try:
+            outcome.images, outcome.caption = render_pair(
+                mesh,
+                outcome.labels[outcome.main_k],
+                gts,
+                counts,
+                [p.stem for p in entry.segs],
+                row,
+                task.views,
+                task.size,
+            )
+        except Exception as exc:  # a picture is not worth the scores
+            log.warning("mesh %s: rendering failed: %s", entry.id, error_text(exc))
+            outcome.images = None
+            note = f"not on the contact sheet: rendering failed: {error_text(exc)}"
+            row["error"] = f"{row['error']}; {note}" if row["error"] else note
+
+
+def pool_overrides(spec: PipelineSpec, overrides: Sequence[str]) -> list[str]:
+    """``stages[i].n_jobs=1`` for every stage with its own process pool.
+
+    Used inside benchmark workers, where the meshes already keep the cores
+    busy. A parameter the user set with an override is left alone.
+    """
+    given = {o.partition("=")[0].strip() for o in overrides}
+    extra = []
+    for i, stage in enumerate(spec.stages):
+        for param in POOL_PARAMS:
+            if param in stage.cls.params and not (
+                f"{stage.name}.{param}" in given or f"stages[{i}].{param}" in given
+            ):
+                extra.append(f"stages[{i}].{param}=1")
+    return extra
+
+
+def progress_line(done: int, total: int, outcome: MeshOutcome) -> str:
+    """The progress line of a finished mesh: ``[done/total] id category faces  k  1-RI  s``."""
+    row = outcome.row
+    width = len(str(total))
+    faces = row["faces"]
+    shown = "?" if faces is None else (f"{faces / 1000:.1f}k" if faces >= 1000 else str(faces))
+    head = f"[{done:>{width}}/{total}] {row['id']} {row['category']} {shown} faces"
+    if row["status"] == FAILED:
+        return f"{head}  FAILED: {row['error']}"
+    segs = row["segments"].replace(";", ",")
+    line = f"{head}  k={segs}  1-RI {row['RI']:.3f}  {row['seconds']:.1f} s"
+    if row["status"] == PARTIAL:
+        line += f"  PARTIAL: {row['error']}"
+    return line
+
+
+def _worker_init(threads: int | None, parent: int | None = None) -> None:
+    if parent is not None:
+        worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
+    if threads is not None:
+        changed = set_blas_threads(threads)
+        log.debug("benchmark worker: BLAS threads %d in %s", threads, list(changed))
+
+
+def start_context(name: str | None) -> multiprocessing.context.BaseContext:
+    """The multiprocessing context of ``name``; None: fork where available, else spawn."""
+    if name is None:
+        name = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    return multiprocessing.get_context(name)
+
+
+def run_tasks(
+    tasks: Sequence[MeshTask],
+    n_jobs: int,
+    mp_context: str | None,
+    blas_threads: int | None,
+    done: Callable[[MeshOutcome], None],
+) -> None:
+    """Run :func:`run_mesh` on every task, calling ``done`` with each outcome as it finishes.
+
+    Parameters
+    ----------
+    tasks : sequence of MeshTask
+    n_jobs : int
+        Worker processes; 1 (or a single task): in this process, in order.
+    mp_context : {"fork", "spawn", "forkserver"}, optional
+        Start method of the workers (see :func:`start_context`).
+    blas_threads : int or None
+        BLAS threads while a mesh runs (restored afterwards in this process).
+    done : callable
+        Called in this process; a worker that dies gives a ``failed`` row.
+    """
+    if n_jobs <= 1 or len(tasks) <= 1:
+        previous = {} if blas_threads is None else set_blas_threads(blas_threads)
+        try:
+            for task in tasks:
+                done(run_mesh(task))
+        finally:
+            set_blas_threads(previous)
+        return
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=min(n_jobs, len(tasks)),
+        mp_context=start_context(mp_context),
+        initializer=_worker_init,
+        initargs=(blas_threads, os.getpid()),
+    )
+    try:
+        futures = {pool.submit(run_mesh, task): task for task in tasks}
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                outcome = future.result()
+            except Exception as exc:  # a worker process died (killed, out of memory)
+                row = empty_row(futures[future].entry)
+                row["error"] = f"worker process failed: {error_text(exc)}"
+                outcome = MeshOutcome(row)
+            done(outcome)
+    except BaseException:  # interrupted: stop the workers, the meshes still running too
+        terminate_pool(pool)
+        raise
+    pool.shutdown()
