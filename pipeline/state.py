@@ -119,9 +119,16 @@ class FullMeshMemo:
             self.get(name, compute)
 
     def clear(self) -> None:
-        """Forget every value (the runner does so when the run ends, to free memory)."""
+        """Forget every value (the runner does so when the run ends, to free memory).
+
+        That includes the face adjacency the input check kept for the mesh
+        (:func:`meshseg.mesh.geometry.remember_adjacency`).
+        """
+        from meshseg.mesh.geometry import forget_adjacency
+
         self._values.clear()
         self._wanted.clear()
+        forget_adjacency(self.mesh)
 
     def __contains__(self, name: object) -> bool:
         return name in self._values

@@ -387,3 +387,29 @@ def test_repairs_are_printed_by_the_cli_and_kept_in_the_report(capsys, tmp_path:
 
     report = json.loads((tmp_path / "twice.json").read_text())
     assert report["input"]["duplicate_faces"] == 2
+
+
+def test_the_check_keeps_the_adjacency_and_components_of_the_mesh_it_returns():
+    # dual_graph and face_components reuse them (no second edge sort on a large mesh);
+    # they must equal what those compute, also after faces are flipped or set aside
+    from meshseg.mesh import geometry
+    from meshseg.mesh.check import check_mesh
+
+    rng = np.random.default_rng(0)
+    sphere = trimesh.creation.icosphere(2)
+    faces = sphere.faces.copy()
+    flip = rng.random(len(faces)) < 0.3
+    faces[flip] = faces[flip][:, [0, 2, 1]]
+    box = trimesh.creation.box().apply_translation([5, 0, 0])
+    dust = trimesh.creation.icosphere(0).apply_scale(0.01).apply_translation([-5, 0, 0])
+    joined = trimesh.util.concatenate([trimesh.Trimesh(sphere.vertices, faces), box, dust])
+    for mesh in (sphere, joined, trimesh.Trimesh(joined.vertices, np.r_[joined.faces, faces[:3]])):
+        checked = check_mesh(mesh)
+        known = geometry.known_adjacency(checked.mesh)
+        assert known is not None
+        pairs, edges = geometry.face_adjacency(checked.mesh.faces)
+        assert np.array_equal(known[0], pairs) and np.array_equal(known[1], edges)
+        components = geometry.pair_components(len(checked.mesh.faces), pairs)
+        assert np.array_equal(known[2], components)
+        geometry.forget_adjacency(checked.mesh)
+        assert geometry.known_adjacency(checked.mesh) is None

@@ -7,6 +7,7 @@ and returns plain arrays, so stages, metrics and refinement use one definition.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -155,9 +156,14 @@ class DualGraph:
             np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]), -1, 1
         )
         # a zero-area face has no normal: let it join its neighbours at no angular cost
-        has_normal = np.linalg.norm(normals, axis=1) > 0.5
+        has_normal = self._has_normal
         cos_angle[~(has_normal[pairs[:, 0]] & has_normal[pairs[:, 1]])] = 1.0
         return cos_angle
+
+    @cached_property
+    def _has_normal(self) -> np.ndarray:
+        """(n,) bool: the face has a unit normal (not degenerate); once, not per :meth:`_cos`."""
+        return np.einsum("ij,ij->i", self.normals, self.normals) > 0.25
 
     def _convex(self, idx) -> np.ndarray:
         # convex as trimesh's face_adjacency_convex: the second face's far vertex
@@ -508,8 +514,48 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     """
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    pairs, edges = face_adjacency(faces)
+    known = known_adjacency(mesh)
+    pairs, edges = known[:2] if known is not None else face_adjacency(faces)
     return DualGraph(n_faces=len(faces), pairs=pairs, edges=edges, vertices=vertices, faces=faces)
+
+
+# id(mesh) -> (weak reference, hash of its faces, pairs, edges, components)
+_ADJACENCY: dict[int, tuple] = {}
+
+
+def remember_adjacency(
+    mesh: trimesh.Trimesh, pairs: np.ndarray, edges: np.ndarray, components: np.ndarray
+) -> None:
+    """Keep the face adjacency and components of ``mesh`` for later calls on it.
+
+    The input check computes them for the mesh the stages see; later calls
+    on the same mesh object then reuse them instead of sorting its edges
+    again (about 1.5 s per call at 3.2M faces). They must be what
+    :func:`face_adjacency` and :func:`pair_components` give for its faces.
+    They are dropped when the mesh is freed, when its faces change (trimesh's
+    hash of them) or by :func:`forget_adjacency`.
+    """
+    key = id(mesh)
+    ref = weakref.ref(mesh, lambda _ref, key=key: _ADJACENCY.pop(key, None))
+    _ADJACENCY[key] = (ref, hash(mesh.faces), pairs, edges, components)
+
+
+def forget_adjacency(mesh: trimesh.Trimesh) -> None:
+    """Drop what :func:`remember_adjacency` kept for ``mesh`` (frees its memory)."""
+    entry = _ADJACENCY.get(id(mesh))
+    if entry is not None and entry[0]() is mesh:
+        del _ADJACENCY[id(mesh)]
+
+
+def known_adjacency(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(pairs, edges, components) kept by :func:`remember_adjacency` for ``mesh``, or None."""
+    entry = _ADJACENCY.get(id(mesh))
+    if entry is None or entry[0]() is not mesh:
+        return None
+    if entry[1] != hash(mesh.faces):  # changed in place since
+        del _ADJACENCY[id(mesh)]
+        return None
+    return entry[2], entry[3], entry[4]
 
 
 def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -567,5 +613,8 @@ def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
     Components are numbered by their smallest face index, so the numbering
     does not depend on anything but the mesh.
     """
+    known = known_adjacency(mesh)
+    if known is not None:
+        return known[2].copy()
     pairs, _ = face_adjacency(mesh.faces)
     return pair_components(len(mesh.faces), pairs)
