@@ -172,6 +172,25 @@ def test_min_cut_matches_brute_force_on_random_graphs():
         assert _cut_capacity(cap, side) == best
 
 
+def test_min_cut_source_side_is_scipys_smallest_source_side():
+    # Boykov-Kolmogorov (PyMaxflow) gives the same side as scipy's Dinic and a BFS of the
+    # residual graph, node for node: the smallest source side, whatever the flow found
+    from meshseg.algorithms.refine import _min_cut_scipy
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        p = int(rng.integers(3, 40))
+        m = int(rng.integers(1, 5 * p))
+        u, v, c = rng.integers(0, p, m), rng.integers(0, p, m), rng.integers(0, 5, m)
+        cap = sp.csr_matrix((c, (u, v)), shape=(p, p))
+        cap.setdiag(0)
+        cap.eliminate_zeros()
+        side, value = min_cut_source_side(cap, 0, p - 1)
+        expected, expected_value = _min_cut_scipy(sp.csr_matrix(cap, dtype=np.int32), 0, p - 1)
+        assert value == expected_value
+        assert side.tolist() == expected.tolist()
+
+
 # ---------------------------------------------------------------------------
 # merge_islands
 

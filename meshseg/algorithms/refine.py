@@ -98,6 +98,40 @@ def min_cut_source_side(capacity: sp.csr_matrix, source: int, sink: int) -> tupl
     cap = sp.csr_matrix(capacity, dtype=np.int32)
     cap.sum_duplicates()
     cap.eliminate_zeros()
+    try:
+        import maxflow
+    except ImportError:  # PyMaxflow is a dependency; scipy gives the same cut, ~7x slower
+        return _min_cut_scipy(cap, source, sink)
+    p = cap.shape[0]
+    coo = cap.tocoo()
+    u, v, c = coo.row.astype(np.int64), coo.col.astype(np.int64), coo.data.astype(np.int64)
+    if source == sink:
+        raise MeshsegError("the source and the sink must be different nodes")
+    # Boykov-Kolmogorov on the reversed graph (source and sink swapped, every arc turned
+    # around): at the end its sink tree is exactly the nodes that reach its sink, the
+    # original source, in the residual graph, i.e. the nodes reachable from the source
+    # in the original one: the same (unique, smallest) source side scipy's BFS gives.
+    graph = maxflow.GraphInt(p, len(c))
+    graph.add_nodes(p)
+    direct = int(c[(u == source) & (v == sink)].sum())
+    inner = (u != source) & (u != sink) & (v != source) & (v != sink)
+    if inner.any():
+        graph.add_edges(v[inner], u[inner], c[inner], np.zeros(int(inner.sum()), dtype=np.int64))
+    out_s = (u == source) & (v != sink) & (v != source)
+    into_t = (v == sink) & (u != source) & (u != sink)
+    # arcs source -> x become x -> (new sink); arcs x -> sink become (new source) -> x
+    if into_t.any():
+        graph.add_grid_tedges(u[into_t], c[into_t], np.zeros(int(into_t.sum()), dtype=np.int64))
+    if out_s.any():
+        graph.add_grid_tedges(v[out_s], np.zeros(int(out_s.sum()), dtype=np.int64), c[out_s])
+    value = int(graph.maxflow()) + direct
+    side = graph.get_grid_segments(np.arange(p)).astype(bool)
+    side[source], side[sink] = True, False
+    return side, value
+
+
+def _min_cut_scipy(cap: sp.csr_matrix, source: int, sink: int) -> tuple[np.ndarray, int]:
+    """:func:`min_cut_source_side` by scipy's Dinic and a BFS of the residual graph."""
     result = csgraph.maximum_flow(cap, source, sink, method="dinic")
     # residual capacity cap - flow on every arc, both directions
     flow = result.flow.tocsr().astype(np.int64)
