@@ -23,6 +23,8 @@ This module ties the steps together; each has its own module:
     the columns and statuses of a mesh's ``per_mesh.csv`` row.
 :mod:`meshseg.evaluation.run`
     the per-mesh work (read, segment, score, render) and the process pool.
+:mod:`meshseg.evaluation.score`
+    one mesh's scores: ours, the human and the one-segment baselines.
 :mod:`meshseg.evaluation.summary`
     per-category, per-fold and overall means.
 :mod:`meshseg.evaluation.report`

@@ -4,7 +4,7 @@
 once per planned k (:func:`meshseg.evaluation.plan.plan_ks`, each k reaching
 the pipeline as the ``k`` override of :func:`meshseg.api.k_override`), scores
 the labels against the human segmentations
-(:class:`meshseg.evaluation.metrics.MeshScorer`) and, for the contact sheet,
+(:func:`meshseg.evaluation.score.score_mesh`) and, for the contact sheet,
 renders them. It never raises: a failure becomes the row's error, and the run
 goes on. :func:`run_tasks` runs the meshes in this process or, with
 ``n_jobs > 1``, in forked or spawned workers (:mod:`meshseg.parallel`), where
@@ -28,9 +28,9 @@ from meshseg.api import k_override, resolve_config
 from meshseg.errors import MeshsegError
 from meshseg.evaluation.contact_sheet import SHEET_SIZE, SHEET_VIEWS, render_pair
 from meshseg.evaluation.dataset import MeshEntry
-from meshseg.evaluation.metrics import MeshScorer, mean_scores
 from meshseg.evaluation.plan import model_k, plan_ks, segment_count
 from meshseg.evaluation.row import FAILED, OK, PARTIAL, empty_row, error_text, ks_text
+from meshseg.evaluation.score import score_mesh
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.outputs import hierarchy_levels
@@ -171,23 +171,9 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
     row["segments"] = ks_text(segment_count(outcome.labels[k]) for k in outcome.labels)
 
     tick = time.perf_counter()
-    scorer = MeshScorer(mesh)
-    prepared = [scorer.prepare(g, str(p)) for g, p in zip(gts, entry.segs, strict=True)]
-    ours = {k: scorer.prepare(labels, "our labels") for k, labels in outcome.labels.items()}
-    pairs = [(ours[k], g) for k, g in zip(ks, prepared, strict=True) if k in ours]
-    row.update(mean_scores([scorer.score(a, b) for a, b in pairs]))
-    if len(prepared) >= 2:
-        human = scorer.human_consistency(prepared)
-        row.update({f"human_{k}": v for k, v in human.items()})
-    one = scorer.score_many(np.zeros(n, dtype=np.int64), prepared)
-    row.update({f"one_segment_{k}": v for k, v in one.items()})
-    row["levels"] = [
-        {
-            "segments": segment_count(level),
-            **scorer.score_many(scorer.prepare(level, f"level {depth}"), prepared),
-        }
-        for depth, level in enumerate(outcome.levels, start=1)
-    ]
+    row.update(
+        score_mesh(mesh, gts, [str(p) for p in entry.segs], outcome.labels, ks, outcome.levels)
+    )
     row["score_seconds"] = time.perf_counter() - tick
 
     if errors:
