@@ -119,7 +119,20 @@ def duplicate_faces(faces: np.ndarray) -> np.ndarray:
     """
     if len(faces) < 2:
         return np.zeros(len(faces), dtype=bool)
-    first, _ = group_rows(np.sort(faces, axis=1))
+    # each row's vertices in order, by min/max (np.sort along rows of 3 is far slower)
+    a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
+    low = np.minimum(np.minimum(a, b), c)
+    high = np.maximum(np.maximum(a, b), c)
+    rows = np.stack([low, a + b + c - low - high, high], axis=1)
+    # distinct hashes mean distinct rows: one plain sort settles the usual case
+    mixed = rows.astype(np.uint64)
+    key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    key ^= mixed[:, 2]
+    key.sort()
+    if not (key[1:] == key[:-1]).any():
+        return np.zeros(len(faces), dtype=bool)
+    first, _ = group_rows(rows)
     duplicate = np.ones(len(faces), dtype=bool)
     duplicate[first] = False
     return duplicate
