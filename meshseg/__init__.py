@@ -3,23 +3,56 @@
 >>> import meshseg
 >>> result = meshseg.segment("horse.off", k=6)        # doctest: +SKIP
 >>> result.labels.shape, result.report["k"]           # doctest: +SKIP
+
+``import meshseg`` loads only the error types: ``segment`` and the framework's
+names (``Pipeline``, ``Stage``, ``State``, ``Param``, ...) are imported on first
+use, so the command line and a plugin pay only for what they use.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from meshseg.errors import ConfigError, MeshError, MeshsegError, PluginError, StageError
 
 __version__ = "0.1.0"
 
-from meshseg.api import segment
-from meshseg.errors import ConfigError, MeshError, MeshsegError, PluginError, StageError
-from meshseg.pipeline import (
-    Param,
-    Pipeline,
-    Registry,
-    Result,
-    RunHooks,
-    Stage,
-    State,
-    default_registry,
-    register_stage,
-)
+#: Public name -> module that defines it, imported on first access (PEP 562).
+_LAZY = {
+    "segment": "meshseg.api",
+    "Param": "meshseg.pipeline.params",
+    "Pipeline": "meshseg.pipeline.runner",
+    "Registry": "meshseg.pipeline.registry",
+    "Result": "meshseg.pipeline.runner",
+    "RunHooks": "meshseg.pipeline.runner",
+    "Stage": "meshseg.pipeline.stage",
+    "State": "meshseg.pipeline.state",
+    "default_registry": "meshseg.pipeline.registry",
+    "register_stage": "meshseg.pipeline.registry",
+}
+
+if TYPE_CHECKING:
+    from meshseg.api import segment
+    from meshseg.pipeline.params import Param
+    from meshseg.pipeline.registry import Registry, default_registry, register_stage
+    from meshseg.pipeline.runner import Pipeline, Result, RunHooks
+    from meshseg.pipeline.stage import Stage
+    from meshseg.pipeline.state import State
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'meshseg' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "ConfigError",

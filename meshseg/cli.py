@@ -32,7 +32,6 @@ from meshseg.outputs import format_tree, package_versions, write_outputs
 from meshseg.parallel import Terminated, sigterm_raises, stop_children
 from meshseg.pipeline.registry import default_registry
 from meshseg.pipeline.runner import Pipeline, RunHooks
-from meshseg.render import encode_png
 
 log = logging.getLogger("meshseg")
 
@@ -238,7 +237,7 @@ def _load_raw(path: str):
 def cmd_render(args: argparse.Namespace) -> int:
     """Draw a mesh colored by the labels in a .seg file."""
     from meshseg.io.segfile import read_seg
-    from meshseg.render import render_mesh_labels
+    from meshseg.render import encode_png, render_mesh_labels
 
     mesh = load_mesh(args.mesh)
     labels = read_seg(args.labels, len(mesh.faces))

@@ -30,14 +30,17 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
-from PIL import Image, ImageDraw, ImageFont
 
 from meshseg.errors import MeshsegError
 from meshseg.io.atomic import write_bytes_atomic
 from meshseg.resources import check_memory
+
+if TYPE_CHECKING:  # Pillow is imported by the functions that draw or encode
+    from PIL import ImageFont
 
 logger = logging.getLogger(__name__)
 
@@ -735,6 +738,8 @@ def _font(size: int) -> tuple[ImageFont.FreeTypeFont | ImageFont.ImageFont, bool
     DejaVu Sans when the system has it (it has the em dash); else Pillow's
     built-in font, scalable when Pillow has FreeType, whose glyphs stop at Latin-1.
     """
+    from PIL import ImageFont
+
     try:
         return ImageFont.truetype("DejaVuSans.ttf", size), False
     except OSError:
@@ -816,6 +821,8 @@ def contact_sheet(
             x += w + gap
         offsets.append(top)
         top += height
+    from PIL import Image, ImageDraw
+
     pil = Image.fromarray(sheet)
     draw = ImageDraw.Draw(pil)
     ink = (0, 0, 0) if int(bg.astype(int).sum()) > 384 else (255, 255, 255)
@@ -827,6 +834,8 @@ def contact_sheet(
 
 def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of an (H, W), (H, W, 3) or (H, W, 4) uint8 image."""
+    from PIL import Image
+
     arr = _check_image(image, "image")
     buffer = io.BytesIO()
     Image.fromarray(np.ascontiguousarray(arr)).save(buffer, format="PNG", optimize=False)

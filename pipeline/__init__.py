@@ -3,13 +3,50 @@
 Nothing here knows about a particular algorithm. Stages (:mod:`meshseg.stages`)
 are built on it, and the command line, the Python API, the benchmark and the
 renderer sit on top of both.
+
+The names below are imported from their modules on first use, so importing one
+module of the framework (``meshseg.pipeline.config``, say) does not load the
+runner and the mesh code it needs.
 """
 
-from meshseg.pipeline.params import Param
-from meshseg.pipeline.registry import Registry, default_registry, register_stage
-from meshseg.pipeline.runner import Pipeline, Result, RunHooks
-from meshseg.pipeline.stage import Stage
-from meshseg.pipeline.state import State
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: Public name -> module that defines it, imported on first access (PEP 562).
+_LAZY = {
+    "Param": "meshseg.pipeline.params",
+    "Pipeline": "meshseg.pipeline.runner",
+    "Registry": "meshseg.pipeline.registry",
+    "Result": "meshseg.pipeline.runner",
+    "RunHooks": "meshseg.pipeline.runner",
+    "Stage": "meshseg.pipeline.stage",
+    "State": "meshseg.pipeline.state",
+    "default_registry": "meshseg.pipeline.registry",
+    "register_stage": "meshseg.pipeline.registry",
+}
+
+if TYPE_CHECKING:
+    from meshseg.pipeline.params import Param
+    from meshseg.pipeline.registry import Registry, default_registry, register_stage
+    from meshseg.pipeline.runner import Pipeline, Result, RunHooks
+    from meshseg.pipeline.stage import Stage
+    from meshseg.pipeline.state import State
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'meshseg.pipeline' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "Param",
