@@ -48,13 +48,16 @@ def kmeans(
     centers = np.array(initial, dtype=np.float64)
     k = len(centers)
     labels = np.zeros(len(points), dtype=np.int64)
+    columns = np.ascontiguousarray(points.T)
     iterations = 0
     for iterations in range(1, max_iter + 1):  # noqa: B007 - reported to the caller
         dist = _sq_distances(points, centers)
         labels = np.argmin(dist, axis=1)
         counts = np.bincount(labels, minlength=k)
-        sums = np.zeros_like(centers)
-        np.add.at(sums, labels, points)
+        # per-center sums, added in point order as np.add.at would (the same bits), faster
+        sums = np.empty_like(centers)
+        for j, column in enumerate(columns):
+            sums[:, j] = np.bincount(labels, weights=column, minlength=k)
         new = np.where(counts[:, None] > 0, sums / np.maximum(counts, 1)[:, None], centers)
         for empty in np.flatnonzero(counts == 0):
             far = int(np.argmax(dist[np.arange(len(points)), labels]))
