@@ -29,7 +29,7 @@ from meshseg.io.atomic import (
 )
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import format_tree, package_versions, write_outputs
-from meshseg.parallel import Terminated, sigterm_raises, stop_children
+from meshseg.parallel import Terminated, run_blas_threads, sigterm_raises, stop_children
 from meshseg.pipeline.registry import default_registry
 from meshseg.pipeline.runner import Pipeline, RunHooks
 
@@ -97,7 +97,8 @@ def cmd_segment(args: argparse.Namespace) -> int:
         sys.stderr.write(f"meshseg: {mesh_path.name}: {len(mesh.faces)} faces\n")
     pipeline = Pipeline.from_spec(spec)
     hooks = RunHooks() if args.quiet else TerminalProgress(total=len(pipeline.stages))
-    result = pipeline.run(mesh, hooks=hooks, source=str(mesh_path))
+    with run_blas_threads(1):  # one BLAS thread: see meshseg.parallel.run_blas_threads
+        result = pipeline.run(mesh, hooks=hooks, source=str(mesh_path))
     if not args.quiet:
         for repair in result.report["input"]["repairs"]:
             sys.stderr.write(f"meshseg: {mesh_path.name}: {repair}\n")

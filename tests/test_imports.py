@@ -104,3 +104,19 @@ def test_segment_run_loads_only_what_it_uses(tmp_path: Path, faces: int) -> None
     # fast-simplification only when the mesh is above the 4000-face target
     assert ("fast_simplification" in loaded) == (faces > 4000)
     assert {"meshseg.stages.distance", "meshseg.stages.merge"} <= loaded
+
+
+def test_segment_runs_with_one_blas_thread_unless_the_user_set_one(monkeypatch) -> None:
+    from meshseg import parallel
+
+    for name in parallel.BLAS_THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    libraries = parallel._blas_libraries()
+    before = {path: int(get()) for path, _, get in libraries}
+    with parallel.run_blas_threads(1):
+        assert all(int(get()) == 1 for _, _, get in libraries)
+    assert {path: int(get()) for path, _, get in libraries} == before
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    with parallel.run_blas_threads(1) as previous:
+        assert previous == {}
+        assert {path: int(get()) for path, _, get in libraries} == before
