@@ -21,7 +21,9 @@ Meshes: the example shipped with meshseg (``meshseg segment --example``,
 from it by one more ``trimesh`` subdivision, cached in
 ``$MESHSEG_BENCH_CACHE`` or the temp folder (made once, about 10 s). The
 new totals are checked against the targets: 800k faces under 4 s, 3.2M
-faces under 10 s and 2 GB.
+faces under 10 s and 2 GB, and printed beside the figures recorded before
+the full-mesh work of issue 10 (:data:`RECORDED`). The first row, ``check
+etc.``, is the time outside read, stages and write: mostly the input check.
 
     .venv/bin/python bench/bench_scale.py
     MESHSEG_DATA=/work/shared/data .venv/bin/python bench/bench_scale.py --repeat 3
@@ -47,6 +49,27 @@ BIG_NAME = "armadillo_subdiv3_3200k.ply"
 OLD_OVERRIDES = ["simplify.prestep_backend=fast-simplification"]
 #: (faces, seconds, GB): a mesh of about ``faces`` faces should take at most this (new)
 TARGETS = ((800_000, 4.0, None), (3_200_000, 10.0, 2.0))
+#: the new config's figures before issue 10's full-mesh work (reused input-check
+#: adjacency, PyMaxflow cuts, one-sort duplicate test): (faces, total s, peak GB), one
+#: run each at load 4-5, printed beside this run's
+RECORDED = ((800_000, 8.5, 0.527), (3_200_000, 44.8, 1.60))
+#: name of the row for the time outside the stages: the input check, mapping labels back
+REST_ROW = "check etc."
+
+
+def with_rest(run: dict) -> dict:
+    """``run`` with a first stage row: its total less read, write and the stages.
+
+    That is mostly the input check (``meshseg.mesh.check.check_mesh``), which
+    runs on the full mesh before the first stage, and mapping the labels back.
+    """
+    rest = run["total"][0] - run["read"][0] - run["write"][0]
+    rest -= sum(row[2] for row in run["stages"])
+    cpu = run["total"][1] - run["read"][1] - run["write"][1]
+    cpu -= sum(row[3] for row in run["stages"] if row[3] is not None)
+    # rounding of the per-stage CPU clocks can leave a small negative rest
+    row = [REST_ROW, run["faces"], max(rest, 0.0), max(cpu, 0.0), False]
+    return dict(run, stages=[row, *run["stages"]])
 
 
 def cache_dir() -> Path:
@@ -122,6 +145,9 @@ def verdicts(results: dict[str, dict[str, dict]]) -> list[str]:
             if gigabytes is not None:
                 ok &= run["peak_mb"] < 1024 * gigabytes
                 text += f", peak {run['peak_mb'] / 1024:.2f} GB (target {gigabytes:g} GB)"
+            for size, before, peak in RECORDED:
+                if abs(run["faces"] - size) <= 0.1 * size:
+                    text += f"; before: {before:g} s, {peak:.2f} GB"
             out.append(("met:    " if ok else "MISSED: ") + text)
     return out
 
@@ -135,7 +161,7 @@ def main() -> None:
     for name, path in meshes():
         plans = {"old": OLD_OVERRIDES, "new": []}
         results[name] = {
-            label: best([run_child(path, "default", o) for _ in range(args.repeat)])
+            label: best([with_rest(run_child(path, "default", o)) for _ in range(args.repeat)])
             for label, o in plans.items()
         }
         print(with_ratios(table(name, results[name])), flush=True)
