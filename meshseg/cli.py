@@ -17,6 +17,7 @@ from pathlib import Path
 
 from meshseg import __version__
 from meshseg.api import EXAMPLE_MESH, config_path, k_override, resolve_config, shipped_configs
+from meshseg.batch.command import add_batch_parser
 from meshseg.cli_options import add_override_options
 from meshseg.errors import MeshsegError, PluginError
 from meshseg.evaluation.command import add_benchmark_parser
@@ -308,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     ren.set_defaults(func=cmd_render)
 
     add_benchmark_parser(sub)
+    add_batch_parser(sub)
     return parser
 
 

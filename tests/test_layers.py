@@ -20,6 +20,7 @@ LAYERS = {
     "meshseg.cli_options": 3,
     "meshseg.api": 3,
     "meshseg.evaluation": 3,
+    "meshseg.batch": 3,
     "meshseg.render": 3,
     "meshseg.outputs": 3,
     "meshseg.testing": 3,

@@ -1,0 +1,362 @@
+"""Running a batch's meshes: one mesh in a worker, many on an executor, under a memory budget.
+
+* :func:`run_one` segments one mesh and writes its outputs as one atomic set
+  (:func:`meshseg.outputs.write_outputs`); it never raises, a failure comes
+  back as a ``failed`` result with a one-line error.
+* :func:`estimate_peak` plans a mesh's peak memory from its face count and the
+  config; :func:`next_task` starts a mesh only when the running ones' estimates
+  and its own fit in the budget (a mesh that alone exceeds it runs alone).
+* :class:`Executor` is what the coordinator runs tasks on: ``submit``,
+  ``wait_first`` and ``close``, with :meth:`Executor.map_unordered` (the
+  scheduling loop) on top. :class:`LocalExecutor` is a process pool on this
+  machine; an executor for a Dask cluster implements the same three methods.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import functools
+import hashlib
+import json
+import logging
+import multiprocessing
+import os
+import resource
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from meshseg.api import resolve_config
+from meshseg.errors import MeshsegError
+from meshseg.io.atomic import read_manifest
+from meshseg.io.meshes import load_mesh
+from meshseg.outputs import package_versions, write_outputs
+from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
+from meshseg.pipeline.config import PipelineSpec
+from meshseg.pipeline.runner import Pipeline, RunHooks
+
+log = logging.getLogger("meshseg")
+
+#: Resident memory of a worker before it reads a mesh (Python, numpy, scipy, trimesh).
+BASE_BYTES = 150 << 20
+#: Bytes per face of the input mesh: the mesh, its check and repair, the dual graph on the
+#: full mesh, the projection and boundary refinement, the output files.
+FULL_MESH_BYTES_PER_FACE = 3000
+
+
+@dataclass(frozen=True)
+class BatchTask:
+    """What a worker needs to segment one mesh (picklable: paths and the config's name).
+
+    Attributes
+    ----------
+    rel : str
+        The mesh's key in the results store.
+    path : str
+        The mesh file.
+    outdir : str
+        The folder of its outputs.
+    config : str
+        Config file or shipped config name, resolved in the worker with
+        ``overrides`` (``--set``, ``--seed``) and ``allow_code``.
+    estimate : int
+        Planned peak bytes (:func:`estimate_peak`).
+    """
+
+    rel: str
+    path: str
+    outdir: str
+    config: str
+    overrides: tuple[str, ...] = ()
+    allow_code: bool = False
+    render: bool = False
+    estimate: int = 0
+
+    @property
+    def stem(self) -> str:
+        return Path(self.path).stem
+
+
+def config_hash(spec: PipelineSpec, overrides: Sequence[str], render: bool = False) -> str:
+    """SHA-256 of the config as run: its data (overrides applied), the overrides, the seed.
+
+    Canonical JSON (sorted keys, no spaces), so the same config hashes the same
+    whichever file or name it came from; ``render`` is included because it
+    changes the output set.
+    """
+    material = {
+        "config": spec.data,
+        "overrides": list(overrides),
+        "seed": spec.seed,
+        "render": bool(render),
+    }
+    text = json.dumps(material, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# --------------------------------------------------------------------------- memory planning
+
+
+def estimate_peak(spec: PipelineSpec, faces: int) -> int:
+    """Planned peak bytes of one worker running ``spec`` on a mesh of ``faces`` faces.
+
+    A worker's base, a cost per face of the input mesh, and the largest
+    working array: the dense distance path's matrices
+    (:data:`~meshseg.stages.distance.DENSE_BYTES_PER_PAIR` per face pair of the
+    working mesh, after ``simplify``; nothing when the mesh is above
+    ``distance.max_faces``, which is refused at once) or a Nyström
+    embedding (:data:`~meshseg.stages.embed.NYSTROM_BYTES_PER_ENTRY` per face
+    and landmark). Sub-pipelines (``recurse``) count with their largest stage.
+    """
+    return BASE_BYTES + FULL_MESH_BYTES_PER_FACE * faces + _working_peak(spec, faces)
+
+
+def _working_peak(spec: PipelineSpec, faces: int) -> int:
+    from meshseg.stages.distance import DENSE_BYTES_PER_PAIR, DistanceStage
+    from meshseg.stages.embed import NYSTROM_BYTES_PER_ENTRY, EmbedStage
+    from meshseg.stages.simplify import SimplifyStage
+
+    working, peak = faces, 0
+    for stage in spec.stages:
+        values = stage.values
+        if issubclass(stage.cls, SimplifyStage):
+            working = min(working, int(values["target_faces"]))
+        elif issubclass(stage.cls, DistanceStage):
+            if working <= int(values["max_faces"]):
+                peak = max(peak, DENSE_BYTES_PER_PAIR * working * working)
+        elif issubclass(stage.cls, EmbedStage) and values.get("method") == "nystrom":
+            landmarks = min(int(values["landmarks"]), working)
+            peak = max(peak, NYSTROM_BYTES_PER_ENTRY * working * landmarks)
+        for nested in stage.nested.values():
+            peak = max(peak, _working_peak(nested, working))
+    return peak
+
+
+def next_task(
+    pending: Sequence[Any], running: Sequence[int], budget: int | None, cost: Callable[[Any], int]
+) -> int | None:
+    """Index of the pending task to start now, or None to wait for a running one.
+
+    The first pending task whose ``cost`` fits beside the running ones' in
+    ``budget`` (bytes; None: no limit). With nothing running, the first
+    pending task starts whatever its cost: a mesh that alone exceeds the
+    budget runs alone.
+    """
+    if not pending:
+        return None
+    if budget is None or not running:
+        return 0
+    room = budget - sum(running)
+    for index, task in enumerate(pending):
+        if cost(task) <= room:
+            return index
+    return None
+
+
+# --------------------------------------------------------------------------- executors
+
+
+class Executor:
+    """Where a batch's tasks run. Subclasses implement :meth:`submit`, :meth:`wait_first`
+    and :meth:`close`; :meth:`map_unordered` is the scheduling loop on top of them.
+
+    Attributes
+    ----------
+    jobs : int
+        Tasks that may run at once.
+    """
+
+    jobs: int = 1
+
+    def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
+        """Start ``fn(task)``; returns a future (``.result()`` gives or raises its outcome)."""
+        raise NotImplementedError
+
+    def wait_first(self, futures: Iterable[Any]) -> set[Any]:
+        """Block until at least one of ``futures`` is finished; return the finished ones."""
+        raise NotImplementedError
+
+    def close(self, cancel: bool = False) -> None:
+        """Release the workers; ``cancel`` stops running tasks at once."""
+
+    def map_unordered(
+        self,
+        fn: Callable[[Any], Any],
+        tasks: Iterable[Any],
+        *,
+        budget: int | None = None,
+        cost: Callable[[Any], int] = lambda task: 0,
+        started: Callable[[Any], None] | None = None,
+    ) -> Iterator[tuple[Any, Any]]:
+        """Run ``fn`` on every task, at most :attr:`jobs` at once and within ``budget``.
+
+        Yields ``(task, outcome)`` as tasks finish, in any order; ``outcome`` is
+        ``fn``'s return value, or the exception that ended the task (a worker
+        that died). ``started(task)`` is called just before a task is submitted.
+        Leaving the loop early (an error, Ctrl-C) closes the executor with
+        ``cancel=True``.
+        """
+        pending = list(tasks)
+        running: dict[Any, Any] = {}
+        try:
+            while pending or running:
+                while pending and len(running) < self.jobs:
+                    index = next_task(pending, [cost(t) for t in running.values()], budget, cost)
+                    if index is None:
+                        break
+                    task = pending.pop(index)
+                    if started is not None:
+                        started(task)
+                    running[self.submit(fn, task)] = task
+                for future in self.wait_first(list(running)):
+                    task = running.pop(future)
+                    try:
+                        outcome = future.result()
+                    except Exception as exc:  # the worker died (killed, out of memory)
+                        outcome = exc
+                        self.recover()
+                    yield task, outcome
+        except BaseException:
+            self.close(cancel=True)
+            raise
+        self.close()
+
+    def recover(self) -> None:
+        """Called after a task's worker died; an executor may replace broken workers."""
+
+
+def _worker_init(parent: int) -> None:
+    worker_setup(parent)  # dies with the coordinator, even when that is killed with SIGKILL
+    set_blas_threads(1)  # one BLAS thread per worker: the workers share the cores
+
+
+class LocalExecutor(Executor):
+    """A process pool on this machine (forked workers where available, else spawned).
+
+    Every worker dies with the coordinator (``PR_SET_PDEATHSIG``) and runs one
+    BLAS thread. A worker that dies (killed, out of memory) breaks the pool;
+    the tasks running in it come back as their exception and a new pool takes
+    the remaining ones.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs = max(1, int(jobs))
+        self._pool: concurrent.futures.ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> concurrent.futures.ProcessPoolExecutor:
+        if self._pool is None:
+            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=self.jobs,
+                mp_context=multiprocessing.get_context(method),
+                initializer=_worker_init,
+                initargs=(os.getpid(),),
+            )
+        return self._pool
+
+    def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
+        return self._get_pool().submit(fn, task)
+
+    def wait_first(self, futures: Iterable[Any]) -> set[Any]:
+        done, _ = concurrent.futures.wait(
+            list(futures), return_when=concurrent.futures.FIRST_COMPLETED
+        )
+        return set(done)
+
+    def recover(self) -> None:
+        pool = self._pool
+        if pool is not None and getattr(pool, "_broken", False):
+            terminate_pool(pool)
+            self._pool = None
+
+    def close(self, cancel: bool = False) -> None:
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        if cancel:
+            terminate_pool(pool)
+        else:
+            pool.shutdown()
+
+
+# --------------------------------------------------------------------------- one mesh
+
+
+def error_line(exc: BaseException) -> str:
+    """One line for a failure: a user error's message, else ``Type: message``."""
+    text = str(exc) if isinstance(exc, MeshsegError) else f"{type(exc).__name__}: {exc}"
+    return " ".join(text.split()) or type(exc).__name__
+
+
+@functools.lru_cache(maxsize=8)
+def _spec(config: str, overrides: tuple[str, ...], allow_code: bool) -> PipelineSpec:
+    return resolve_config(config, list(overrides), allow_code=allow_code)
+
+
+def _reset_peak() -> bool:
+    """Reset this process's peak resident set (Linux ``clear_refs``); False where it cannot."""
+    try:
+        with open("/proc/self/clear_refs", "w") as handle:
+            handle.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss() -> int:
+    """Peak resident bytes of this process (``VmHWM``, else ``ru_maxrss``)."""
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def run_one(task: BatchTask) -> dict[str, Any]:
+    """Segment one mesh and write its outputs; never raises.
+
+    Returns
+    -------
+    dict
+        ``status`` (``done`` or ``failed``), ``error`` (one line), ``faces``,
+        ``k``, ``seconds``, ``stage_seconds``, ``total_seconds``, ``peak_memory``
+        (the process's peak resident bytes while it ran this mesh), ``worker``
+        (``hostname:pid``) and ``run_id`` (of the output set's manifest).
+    """
+    start = time.perf_counter()
+    _reset_peak()
+    out: dict[str, Any] = {"worker": f"{os.uname().nodename}:{os.getpid()}", "status": "failed"}
+    try:
+        spec = _spec(task.config, task.overrides, task.allow_code)
+        mesh = load_mesh(task.path)
+        out["faces"] = len(mesh.faces)
+        read_seconds = time.perf_counter() - start
+        result = Pipeline.from_spec(spec).run(mesh, hooks=RunHooks(), source=task.path)
+        report = dict(result.report)
+        report["mesh"] = task.path
+        report["read_seconds"] = round(read_seconds, 4)
+        report["versions"] = package_versions()
+        written = write_outputs(
+            task.outdir, task.stem, mesh, result, render=task.render, report=report, started=start
+        )
+        manifest = read_manifest(written[-1]) or {}
+        stage_seconds: dict[str, float] = {}
+        for record in result.report["stages"]:
+            name = str(record["stage"])
+            stage_seconds[name] = round(stage_seconds.get(name, 0.0) + record["seconds"], 4)
+        out.update(
+            status="done",
+            k=int(result.k),
+            seconds=float(result.report["seconds"]),
+            stage_seconds=stage_seconds,
+            run_id=manifest.get("run_id"),
+        )
+    except Exception as exc:  # one failing mesh never stops the batch
+        log.debug("%s failed", task.path, exc_info=True)
+        out["error"] = error_line(exc)
+    out["total_seconds"] = round(time.perf_counter() - start, 4)
+    out["peak_memory"] = _peak_rss()
+    return out
