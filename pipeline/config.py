@@ -739,7 +739,7 @@ def _shown_path(path: Path) -> str:
 def _bug_text(name: str, origin: StageSource, method: str, exc: BaseException) -> str:
     return (
         f"stage {name!r} ({_origin_text(origin)}) raised {type(exc).__name__} in {method}: "
-        f"{' '.join(str(exc).split())}; {_blame(origin.package)}"
+        f"{' '.join(str(exc).split())}; {whose_bug(origin.package)}"
     )
 
 
@@ -758,7 +758,7 @@ def origin_text(name: str, package: str, target: str) -> str:
     return f"package {package}, {target}"
 
 
-def _blame(package: str) -> str:
+def whose_bug(package: str) -> str:
     """Whose bug a stage's failure is, and what to do (the end of a StageBugError message)."""
     if package == "meshseg":
         return "this is a bug in meshseg, not in your input: please report it (-v logs details)"

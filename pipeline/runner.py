@@ -26,11 +26,11 @@ from meshseg.mesh.geometry import face_components
 from meshseg.pipeline.config import (
     PipelineSpec,
     StageSpec,
-    _blame,
     check_stage_flow,
     config_from_data,
     load_config,
     origin_text,
+    whose_bug,
 )
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
@@ -249,7 +249,7 @@ class Pipeline:
                 log.debug("building %s failed", entry.location(), exc_info=True)
                 raise StageBugError(
                     f"{entry.location(name=False)}: {_described(entry)} failed to build: "
-                    f"{_exception_text(exc)}; {_blame(entry.package)}"
+                    f"{_exception_text(exc)}; {whose_bug(entry.package)}"
                 ) from exc
         return cls(stages, seed=spec.seed, spec=spec)
 
@@ -417,23 +417,25 @@ class Pipeline:
             log.debug("%s raised", where, exc_info=True)
             raise StageBugError(
                 f"{here}: {_described(entry)} raised {_exception_text(exc)}; "
-                f"{_blame(entry.package)}"
+                f"{whose_bug(entry.package)}"
             ) from exc
         if not isinstance(result, State):
             raise StageBugError(
                 f"{here}: {_described(entry)} returned {type(result).__name__} from run(), "
-                f"not a State; {_blame(entry.package)}"
+                f"not a State; {whose_bug(entry.package)}"
             )
         missing = [name for name in type(stage).provides if not _filled(result, name)]
         if missing:
             raise StageBugError(
                 f"{here}: {_described(entry)} declares that it provides "
                 f"{', '.join(map(repr, missing))} but left "
-                f"{'it' if len(missing) == 1 else 'them'} empty; {_blame(entry.package)}"
+                f"{'it' if len(missing) == 1 else 'them'} empty; {whose_bug(entry.package)}"
             )
         problem = _output_problem(before, result)
         if problem:
-            raise StageBugError(f"{here}: {_described(entry)} {problem}; {_blame(entry.package)}")
+            raise StageBugError(
+                f"{here}: {_described(entry)} {problem}; {whose_bug(entry.package)}"
+            )
         return result
 
     def _run_one(

@@ -157,7 +157,7 @@ class RecurseStage(Stage):
         "eta": Param(
             float, ETA, "convex-edge factor used to measure cut contrast", low=0.0, high=1.0
         ),
-        "jobs": Param(
+        "n_jobs": Param(
             int,
             "auto",
             "processes that split the segments of one level at once ('auto': one per CPU "
@@ -241,7 +241,7 @@ class RecurseStage(Stage):
         state.notes["nodes"] = len(nodes)
         # wall seconds spent splitting the segments of each level (index 0: the root)
         state.notes["per_level_seconds"] = level_seconds
-        state.notes["jobs"] = jobs
+        state.notes["n_jobs"] = jobs
         return state
 
     @staticmethod
@@ -267,8 +267,8 @@ class RecurseStage(Stage):
         return made
 
     def _jobs(self, n_faces: int) -> int:
-        if self.jobs != "auto":
-            return int(self.jobs)
+        if self.n_jobs != "auto":
+            return int(self.n_jobs)
         return available_cpus() if n_faces >= PARALLEL_MIN_FACES else 1
 
     def _may_split(self, node: Node, total_area: float) -> bool:

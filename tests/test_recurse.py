@@ -199,8 +199,8 @@ def test_cli_writes_tree_and_levels(tmp_path: Path, jointed, capsys) -> None:
 
 def test_parallel_levels_give_the_same_tree(jointed, tree_result) -> None:
     mesh, _, _ = jointed
-    serial = meshseg.segment(mesh, config(jobs=1))
-    forked = meshseg.segment(mesh, config(jobs=2))
+    serial = meshseg.segment(mesh, config(n_jobs=1))
+    forked = meshseg.segment(mesh, config(n_jobs=2))
     np.testing.assert_array_equal(serial.labels, forked.labels)
 
     def timeless(nodes):

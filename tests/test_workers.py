@@ -61,7 +61,7 @@ PLACES = {
     "recurse": (
         "meshseg.stages.recurse",
         {"distance_min": 10**9},
-        ["-c", "hierarchical", "--set", "recurse.jobs=2", "--set", "recurse.max_depth=2"],
+        ["-c", "hierarchical", "--set", "recurse.n_jobs=2", "--set", "recurse.max_depth=2"],
         2,
     ),
 }
@@ -181,7 +181,7 @@ def test_a_real_hierarchical_run_stopped_by_sigterm_leaves_no_worker(
     big.write_text(trimesh.exchange.off.export_off(mesh))
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "meshseg.cli", "segment", str(big), "-o", str(out), "-q"]
-    proc = start([*argv, "-c", "hierarchical", "--set", "recurse.jobs=2"])
+    proc = start([*argv, "-c", "hierarchical", "--set", "recurse.n_jobs=2"])
     try:
         wait_for_workers(proc, 2)  # the pool's two workers
         os.kill(proc.pid, signal.SIGTERM)
