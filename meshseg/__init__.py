@@ -11,10 +11,10 @@ use, so the command line and a plugin pay only for what they use.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from meshseg.errors import ConfigError, MeshError, MeshsegError, PluginError, StageError
+from meshseg.lazy import lazy_names
 
 __version__ = "0.1.0"
 
@@ -41,17 +41,7 @@ if TYPE_CHECKING:
     from meshseg.pipeline.state import State
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'meshseg' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later lookups skip __getattr__
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, globals(), _LAZY)
 
 
 __all__ = [

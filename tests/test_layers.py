@@ -30,6 +30,7 @@ LAYERS = {
     "meshseg.mesh": 0,
     "meshseg.io": 0,
     "meshseg.errors": 0,
+    "meshseg.lazy": 0,
     "meshseg.labels": 0,
     "meshseg.parallel": 0,
     "meshseg.resources": 0,
