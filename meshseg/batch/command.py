@@ -26,6 +26,7 @@ from meshseg.batch.engine import (
     error_line,
     estimate_peak,
     run_one,
+    shipped_config,
 )
 from meshseg.batch.inputs import collect_inputs, face_count_hint, file_sha256
 from meshseg.batch.store import (
@@ -71,6 +72,21 @@ def add_batch_parser(sub: Any) -> None:
     bat.add_argument("--summary", metavar="OUTDIR", help="print the results of a batch folder")
     bat.add_argument("--csv", metavar="FILE", help="with --summary: export every row as CSV")
     bat.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    dask = bat.add_argument_group(
+        "Dask cluster (pip install 'meshseg[dask]'; inputs and -o must be the same paths on "
+        "every worker)"
+    )
+    where = dask.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run on it: tcp://host:8786")
+    where.add_argument(
+        "--scheduler-file", metavar="FILE", help="run on the scheduler that wrote FILE"
+    )
+    where.add_argument(
+        "--local-cluster",
+        type=int,
+        metavar="N",
+        help="run on a Dask LocalCluster of N worker processes on this machine",
+    )
     add_override_options(bat, " for every mesh")
     bat.set_defaults(func=cmd_batch)
 
@@ -87,6 +103,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
         raise MeshsegError("give the output folder with -o OUTDIR")
     if args.jobs is not None and args.jobs < 1:
         raise MeshsegError(f"--jobs {args.jobs}: give 1 or more")
+    if args.local_cluster is not None and args.local_cluster < 1:
+        raise MeshsegError(f"--local-cluster {args.local_cluster}: give 1 or more")
+    if _on_dask(args):
+        from meshseg.batch.dask_executor import import_distributed
+
+        import_distributed()  # without Dask: how to install it, before any work
+    if args.scheduler_file and not Path(args.scheduler_file).is_file():
+        raise MeshsegError(f"--scheduler-file {args.scheduler_file}: no such file")
     overrides = list(args.overrides) + ([] if args.seed is None else [f"seed={args.seed}"])
     spec = resolve_config(args.config, overrides, allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir))
@@ -101,8 +125,35 @@ def cmd_batch(args: argparse.Namespace) -> int:
             store.close()
 
 
+def _on_dask(args: argparse.Namespace) -> bool:
+    return bool(args.scheduler or args.scheduler_file or args.local_cluster)
+
+
+def _executor(args: argparse.Namespace, tasks: list[BatchTask]) -> Executor:
+    """A :class:`LocalExecutor`, or with a scheduler option a connected DaskExecutor."""
+    if not _on_dask(args):
+        return LocalExecutor(min(args.jobs or available_cpus(), max(1, len(tasks))))
+    from meshseg.batch.dask_executor import DaskExecutor
+
+    executor = DaskExecutor(
+        args.scheduler,
+        scheduler_file=args.scheduler_file,
+        local_cluster=args.local_cluster,
+        jobs=args.jobs,
+    )
+    if tasks:
+        try:
+            executor.wait_for_workers(1)
+        except BaseException:
+            executor.close(cancel=True)
+            raise
+    return executor
+
+
 def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> int:
     rows = store.rows()
+    shipped = shipped_config(spec)
+    base_dir = "" if spec.base_dir is None else str(Path(spec.base_dir).resolve())
     tasks: list[BatchTask] = []
     plan: dict[str, dict[str, Any]] = {}
     skipped_done = skipped_failed = 0
@@ -133,6 +184,9 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
             allow_code=bool(args.allow_code),
             render=bool(args.render),
             estimate=estimate_peak(spec, face_count_hint(item.path)),
+            config_data=shipped,
+            config_source=spec.source,
+            base_dir=base_dir,
         )
         tasks.append(task)
         plan[item.rel] = {
@@ -142,21 +196,27 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
             "config_hash": chash,
             "estimate": task.estimate,
         }
-    jobs = min(args.jobs or available_cpus(), max(1, len(tasks)))
-    budget = available_memory()
+    executor = _executor(args, tasks)
+    jobs = executor.jobs
+    # the memory gate is this machine's: Dask workers keep to their own --memory-limit
+    budget = None if _on_dask(args) else available_memory()
     if not args.quiet:
         note = [f"{len(items)} meshes", f"{len(tasks)} to run"]
         if skipped_done:
             note.append(f"{skipped_done} done before")
         if skipped_failed:
             note.append(f"{skipped_failed} failed before (--retry-failed reruns them)")
-        limit = "no memory limit known" if budget is None else f"memory {gigabytes(budget)}"
-        stream.write(f"meshseg batch: {', '.join(note)}; {jobs} jobs, {limit}\n")
+        if _on_dask(args):
+            where = f"Dask scheduler {getattr(executor, 'address', '?')}"
+            limit = f"{jobs} worker threads"
+        else:
+            where = f"{jobs} jobs"
+            limit = "no memory limit known" if budget is None else f"memory {gigabytes(budget)}"
+        stream.write(f"meshseg batch: {', '.join(note)}; {where}, {limit}\n")
         stream.flush()
     batch = store.start_batch(str(args.config), chash, jobs, sys.argv[1:])
     progress = Progress(len(tasks), stream, quiet=args.quiet)
     failed = 0
-    executor: Executor = LocalExecutor(jobs)
     try:
         for task, outcome in executor.map_unordered(
             run_one,

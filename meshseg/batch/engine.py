@@ -9,7 +9,8 @@
 * :class:`Executor` is what the coordinator runs tasks on: ``submit``,
   ``wait_first`` and ``close``, with :meth:`Executor.map_unordered` (the
   scheduling loop) on top. :class:`LocalExecutor` is a process pool on this
-  machine; an executor for a Dask cluster implements the same three methods.
+  machine; :class:`~meshseg.batch.dask_executor.DaskExecutor` runs them on a
+  Dask cluster with the same methods.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from meshseg.io.atomic import read_manifest
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
 from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
-from meshseg.pipeline.config import PipelineSpec
+from meshseg.pipeline.config import PipelineSpec, config_from_data
 from meshseg.pipeline.runner import Pipeline, RunHooks
 
 log = logging.getLogger("meshseg")
@@ -49,7 +50,7 @@ FULL_MESH_BYTES_PER_FACE = 3000
 
 @dataclass(frozen=True)
 class BatchTask:
-    """What a worker needs to segment one mesh (picklable: paths and the config's name).
+    """What a worker needs to segment one mesh (picklable: paths and the config as data).
 
     Attributes
     ----------
@@ -60,8 +61,15 @@ class BatchTask:
     outdir : str
         The folder of its outputs.
     config : str
-        Config file or shipped config name, resolved in the worker with
-        ``overrides`` (``--set``, ``--seed``) and ``allow_code``.
+        Config file or shipped config name as given (shown, and resolved in the
+        worker with ``overrides`` and ``allow_code`` when ``config_data`` is empty).
+    config_data : str
+        The resolved config as canonical JSON (:func:`shipped_config`: overrides
+        applied, sub-pipeline files inlined). When set, the worker checks this
+        data and never reads a config file, so a remote worker needs neither the
+        file nor the coordinator's shipped configs.
+    config_source, base_dir : str
+        The config's source (for the report) and the folder it was read from.
     estimate : int
         Planned peak bytes (:func:`estimate_peak`).
     """
@@ -74,6 +82,9 @@ class BatchTask:
     allow_code: bool = False
     render: bool = False
     estimate: int = 0
+    config_data: str = ""
+    config_source: str = ""
+    base_dir: str = ""
 
     @property
     def stem(self) -> str:
@@ -182,6 +193,10 @@ class Executor:
     def close(self, cancel: bool = False) -> None:
         """Release the workers; ``cancel`` stops running tasks at once."""
 
+    def result(self, future: Any) -> Any:
+        """A finished future's outcome (raises the task's exception); taken once per task."""
+        return future.result()
+
     def map_unordered(
         self,
         fn: Callable[[Any], Any],
@@ -214,7 +229,7 @@ class Executor:
                 for future in self.wait_first(list(running)):
                     task = running.pop(future)
                     try:
-                        outcome = future.result()
+                        outcome = self.result(future)
                     except Exception as exc:  # the worker died (killed, out of memory)
                         outcome = exc
                         self.recover()
@@ -291,9 +306,53 @@ def error_line(exc: BaseException) -> str:
     return " ".join(text.split()) or type(exc).__name__
 
 
+def shipped_config(spec: PipelineSpec) -> str:
+    """``spec``'s data as canonical JSON for the workers, sub-pipeline files inlined.
+
+    The data has the overrides applied already; a sub-pipeline given as a file
+    name (``recurse: {stages: parts.yaml}``) is replaced by that file's stage
+    list, so the JSON is the whole config and a worker reads no config file.
+    """
+    return json.dumps(_inline(spec), sort_keys=True, separators=(",", ":"))
+
+
+def _inline(spec: PipelineSpec) -> dict[str, Any]:
+    data = json.loads(json.dumps(spec.data, default=str))
+    entries = data.get("stages")
+    if not isinstance(entries, list) or len(entries) != len(spec.stages):
+        return data
+    for entry, stage in zip(entries, spec.stages, strict=True):
+        if not stage.nested or not isinstance(entry, dict) or len(entry) != 1:
+            continue
+        params = next(iter(entry.values()))
+        if not isinstance(params, dict):
+            continue
+        for name, nested in stage.nested.items():
+            if isinstance(params.get(name), str):  # a file: its stages, inlined
+                params[name] = _inline(nested).get("stages", [])
+    return data
+
+
 @functools.lru_cache(maxsize=8)
-def _spec(config: str, overrides: tuple[str, ...], allow_code: bool) -> PipelineSpec:
-    return resolve_config(config, list(overrides), allow_code=allow_code)
+def _spec(
+    config: str,
+    overrides: tuple[str, ...],
+    allow_code: bool,
+    data: str = "",
+    source: str = "",
+    base_dir: str = "",
+) -> PipelineSpec:
+    if not data:
+        return resolve_config(config, list(overrides), allow_code=allow_code)
+    return config_from_data(
+        json.loads(data),
+        None,
+        source or "<batch>",
+        (),
+        None,
+        Path(base_dir) if base_dir else None,
+        allow_code=allow_code,
+    )
 
 
 def _reset_peak() -> bool:
@@ -330,7 +389,14 @@ def run_one(task: BatchTask) -> dict[str, Any]:
     _reset_peak()
     out: dict[str, Any] = {"worker": f"{os.uname().nodename}:{os.getpid()}", "status": "failed"}
     try:
-        spec = _spec(task.config, task.overrides, task.allow_code)
+        spec = _spec(
+            task.config,
+            task.overrides,
+            task.allow_code,
+            task.config_data,
+            task.config_source,
+            task.base_dir,
+        )
         mesh = load_mesh(task.path)
         out["faces"] = len(mesh.faces)
         read_seconds = time.perf_counter() - start

@@ -1,0 +1,187 @@
+"""A batch on a Dask cluster: ``meshseg batch --scheduler ...`` (``pip install meshseg[dask]``).
+
+The coordinator (the ``meshseg batch`` process) plans the batch, submits one
+task per mesh with ``client.submit(run_one, task, pure=False, key=...)`` and
+takes the results back as rows as they finish
+(``distributed.wait(..., return_when="FIRST_COMPLETED")``); it alone writes the
+SQLite store. A task is the mesh's file path, its output folder and the
+resolved config *data* (no config file or shipped config name is read on a
+worker), so:
+
+* every worker must have meshseg installed (the same version: labels depend on it),
+  and the stages the config names (plugins; ``module:Class`` modules with
+  ``--allow-code``);
+* the input paths and the ``-o`` folder must be the same paths on every worker
+  and on the coordinator (a shared file system): the workers write the outputs
+  there, renamed into place whole.
+
+A worker that dies is Dask's business: the scheduler reruns its tasks on the
+other workers (up to ``distributed.scheduler.allowed-failures`` times, then the
+task fails with ``KilledWorker`` and the mesh is recorded failed). The
+coordinator sees each submitted future finish once, so a retried mesh is one
+row and one attempt.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from meshseg.batch.engine import Executor, run_one
+from meshseg.errors import MeshsegError
+
+INSTALL_HINT = "Dask is not installed; install it with: pip install 'meshseg[dask]'"
+
+_BLAS_SET = False
+
+
+def import_distributed() -> Any:
+    """``dask.distributed``, or a one-line user error saying how to install it."""
+    try:
+        import distributed
+    except ImportError:
+        raise MeshsegError(INSTALL_HINT) from None
+    return distributed
+
+
+def run_on_worker(task: Any) -> dict[str, Any]:
+    """:func:`~meshseg.batch.engine.run_one` on a Dask worker, with one BLAS thread.
+
+    The BLAS thread count changes the last bits of eigenvectors (and so,
+    rarely, labels); one thread per worker, as the local workers run, keeps
+    the labels equal to a local batch's.
+    """
+    global _BLAS_SET
+    if not _BLAS_SET:
+        from meshseg.parallel import set_blas_threads
+
+        set_blas_threads(1)
+        _BLAS_SET = True
+    return run_one(task)
+
+
+class DaskExecutor(Executor):
+    """Tasks on a Dask cluster, through a ``distributed.Client``.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        The scheduler's address (``tcp://host:8786``).
+    scheduler_file : str, optional
+        A scheduler file (``dask scheduler --scheduler-file FILE``).
+    local_cluster : int, optional
+        Start a ``LocalCluster`` of that many worker processes (one thread
+        each) on this machine instead, closed with the executor.
+    jobs : int, optional
+        Most tasks submitted at once; default the cluster's worker threads
+        (looked up again as workers come and go).
+    client : distributed.Client, optional
+        Use this client (not closed with the executor).
+    """
+
+    #: Seconds between looks at the cluster's thread count.
+    REFRESH_SECONDS = 5.0
+
+    def __init__(
+        self,
+        scheduler: str | None = None,
+        *,
+        scheduler_file: str | None = None,
+        local_cluster: int | None = None,
+        jobs: int | None = None,
+        client: Any = None,
+        timeout: float = 30.0,
+    ) -> None:
+        distributed = import_distributed()
+        self._distributed = distributed
+        self._cluster = None
+        self._own_client = client is None
+        if client is None:
+            try:
+                if local_cluster:
+                    logging.getLogger("distributed").setLevel(logging.WARNING)
+                    self._cluster = distributed.LocalCluster(
+                        n_workers=int(local_cluster),
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
+                    client = distributed.Client(self._cluster, timeout=timeout)
+                elif scheduler_file:
+                    client = distributed.Client(scheduler_file=scheduler_file, timeout=timeout)
+                else:
+                    client = distributed.Client(scheduler, timeout=timeout)
+            except (OSError, TimeoutError, ValueError) as exc:
+                where = scheduler or scheduler_file or "a local cluster"
+                text = " ".join(str(exc).split())
+                raise MeshsegError(f"cannot reach the Dask scheduler {where}: {text}") from None
+        self.client = client
+        self._max_jobs = jobs
+        self._jobs = 1
+        self._looked = -1e9
+        self._futures: set[Any] = set()
+
+    @property
+    def address(self) -> str:
+        return str(self.client.scheduler.address)
+
+    @property
+    def jobs(self) -> int:  # type: ignore[override]
+        now = time.monotonic()
+        if now - self._looked >= self.REFRESH_SECONDS:
+            self._looked = now
+            threads = sum(self.client.nthreads().values())
+            self._jobs = max(1, threads)
+        return self._jobs if self._max_jobs is None else min(self._jobs, self._max_jobs)
+
+    def wait_for_workers(self, n: int = 1, timeout: float = 60.0) -> None:
+        try:
+            self.client.wait_for_workers(n, timeout=timeout)
+        except TimeoutError:
+            raise MeshsegError(
+                f"the Dask scheduler {self.address} has no workers after {timeout:.0f} s; "
+                "start some with: dask worker " + self.address
+            ) from None
+        self._looked = -1e9
+
+    def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
+        if fn is run_one:
+            fn = run_on_worker
+        name = getattr(task, "rel", "task")
+        future = self.client.submit(fn, task, pure=False, key=f"meshseg-{name}-{uuid.uuid4().hex}")
+        self._futures.add(future)
+        return future
+
+    def wait_first(self, futures: Iterable[Any]) -> set[Any]:
+        done, _ = self._distributed.wait(list(futures), return_when="FIRST_COMPLETED")
+        self._futures -= set(done)
+        return set(done)
+
+    def result(self, future: Any) -> Any:
+        """The outcome, then the future released at once.
+
+        A result the client still holds is recomputed when the worker keeping
+        it dies; that would run the mesh again and overwrite its outputs
+        after the row was recorded. Released, the scheduler forgets the task.
+        """
+        try:
+            return future.result()
+        finally:
+            self._futures.discard(future)
+            future.release()
+
+    def close(self, cancel: bool = False) -> None:
+        futures, self._futures = list(self._futures), set()
+        if cancel and futures:
+            try:
+                self.client.cancel(futures, force=True)
+            except Exception:  # the scheduler may be gone already
+                pass
+        if self._own_client:
+            self.client.close()
+            if self._cluster is not None:
+                self._cluster.close()
+                self._cluster = None

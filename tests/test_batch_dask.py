@@ -1,0 +1,169 @@
+"""``meshseg batch --scheduler``: a real Dask LocalCluster on loopback (issue 11).
+
+Labels equal a local batch's byte for byte, the rows name the Dask workers,
+and a worker killed mid-run loses nothing: every mesh is done, once.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import trimesh
+
+from meshseg.batch.store import STORE_NAME
+from meshseg.cli import main
+from meshseg.io.atomic import check_output_set, read_manifest
+
+try:
+    import distributed
+except ImportError:  # the [dask] extra is not installed: only the install hint is tested
+    distributed = None
+
+needs_dask = pytest.mark.skipif(distributed is None, reason="dask[distributed] not installed")
+
+CONFIG = ["-c", "paper"]
+
+
+def capsule(count: int) -> trimesh.Trimesh:
+    return trimesh.creation.capsule(height=1.0 + count / 20, radius=0.4, count=[count, count])
+
+
+def rows(outdir: Path) -> dict[str, dict]:
+    db = sqlite3.connect(outdir / STORE_NAME)
+    db.row_factory = sqlite3.Row
+    try:
+        return {r["rel"]: dict(r) for r in db.execute("SELECT * FROM meshes")}
+    finally:
+        db.close()
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(
+        n_workers=2,
+        processes=True,
+        threads_per_worker=1,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        with distributed.Client(cluster) as client:
+            client.wait_for_workers(2, timeout=60)
+            yield cluster, client
+
+
+@pytest.fixture(scope="module")
+def meshes(tmp_path_factory) -> tuple[Path, list[str]]:
+    """Ten meshes of ~2000-3400 faces (about half a second each), one in a sub-folder."""
+    src = tmp_path_factory.mktemp("dask_in")
+    (src / "sub").mkdir()
+    rels = []
+    for i in range(10):
+        rel = f"sub/m{i:02d}.off" if i == 3 else f"m{i:02d}.off"
+        capsule(32 + i).export(src / rel)
+        rels.append(rel)
+    return src, sorted(rels)
+
+
+def test_without_dask_scheduler_says_how_to_install_it(capsys, tmp_path, monkeypatch) -> None:
+    capsule(10).export(tmp_path / "a.off")
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed: ImportError
+    code = main(["batch", str(tmp_path / "a.off"), "-o", str(tmp_path / "o"), "--scheduler", "x"])
+    err = capsys.readouterr().err
+    assert code == 2 and "pip install 'meshseg[dask]'" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+@needs_dask
+def test_labels_equal_a_local_run_and_rows_name_the_dask_workers(
+    capsys, cluster, meshes, tmp_path
+) -> None:
+    cl, client = cluster
+    src, rels = meshes
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    assert main(["batch", str(src), *CONFIG, "-o", str(local), "--jobs", "2", "-q"]) == 0
+    code = main(["batch", str(src), *CONFIG, "-o", str(dask), "--scheduler", cl.scheduler_address])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert f"Dask scheduler {cl.scheduler_address}" in err
+    for rel in rels:
+        seg = Path(rel).with_suffix(".seg")
+        assert (dask / seg).read_bytes() == (local / seg).read_bytes(), rel
+    worker_pids = set(client.run(os.getpid).values())
+    found = rows(dask)
+    assert sorted(found) == rels
+    assert {row["status"] for row in found.values()} == {"done"}
+    pids = {int(row["worker"].rsplit(":", 1)[1]) for row in found.values()}
+    assert pids <= worker_pids and os.getpid() not in pids
+
+    # re-run through the cluster: everything is done already, nothing is submitted
+    missing = str(tmp_path / "no-such-file.json")
+    assert main(["batch", str(src), *CONFIG, "-o", str(dask), "--scheduler-file", missing]) == 2
+    assert "no-such-file.json" in capsys.readouterr().err
+    code = main(["batch", str(src), *CONFIG, "-o", str(dask), "--scheduler", cl.scheduler_address])
+    assert code == 0 and "0 to run, 10 done before" in capsys.readouterr().err
+
+
+@needs_dask
+def test_a_worker_killed_mid_run_loses_nothing_and_counts_each_mesh_once(
+    capsys, cluster, meshes, tmp_path
+) -> None:
+    cl, client = cluster
+    src, rels = meshes
+    out = tmp_path / "out"
+    killed: list[int] = []
+    running_at_kill: list[str] = []
+    stop = threading.Event()
+
+    def kill_a_busy_worker() -> None:
+        deadline = time.monotonic() + 60
+        while not stop.is_set() and time.monotonic() < deadline:
+            done = 0
+            if (out / STORE_NAME).is_file():
+                try:
+                    done = sum(r["status"] == "done" for r in rows(out).values())
+                except sqlite3.OperationalError:
+                    pass
+            busy = {w: keys for w, keys in client.processing().items() if keys} if done else {}
+            if busy:
+                address, keys = next(iter(busy.items()))
+                pid = client.run(os.getpid, workers=[address])[address]
+                os.kill(pid, signal.SIGKILL)  # the nanny starts a new worker
+                killed.append(pid)
+                running_at_kill.extend(
+                    str(k).rsplit("-", 1)[0].removeprefix("meshseg-") for k in keys
+                )
+                return
+            time.sleep(0.02)
+
+    killer = threading.Thread(target=kill_a_busy_worker)
+    killer.start()
+    try:
+        code = main(
+            ["batch", str(src), *CONFIG, "-o", str(out), "--scheduler", cl.scheduler_address]
+        )
+    finally:
+        stop.set()
+        killer.join()
+    err = capsys.readouterr().err
+    assert killed, "no worker was killed while it ran a mesh"
+    assert code == 0, err
+    found = rows(out)
+    assert sorted(found) == rels  # one row per mesh
+    assert all(row["status"] == "done" for row in found.values())
+    assert all(row["attempts"] == 1 for row in found.values())  # Dask's retry is one attempt
+    # what the killed worker was running was run again on another one
+    rerun = [rel for rel in running_at_kill if not found[rel]["worker"].endswith(f":{killed[0]}")]
+    assert rerun, (running_at_kill, killed, found)
+    assert "10 done, 0 failed" in err
+    for rel in rels:  # every output set is whole and is the run its row records
+        folder, stem = (out / rel).parent, Path(rel).stem
+        assert not check_output_set(folder, f"{stem}.json"), rel
+        assert read_manifest(folder / f"{stem}.json")["run_id"] == found[rel]["run_id"]
+    client.wait_for_workers(2, timeout=60)  # the nanny's replacement is back
