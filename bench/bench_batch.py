@@ -1,14 +1,16 @@
-"""Benchmark ``meshseg batch`` on the Princeton subset (issue 11): 1 job against 2.
+"""Benchmark ``meshseg batch`` on the Princeton subset (issue 11): 1 and 2 jobs, and Dask.
 
 Runs the 38 meshes of ``$MESHSEG_DATA/psb/off`` through ``meshseg batch`` as a
-process, once per job count, each into a fresh output folder, and prints wall
-time, meshes per minute and the speed-up over one job side by side, with the
-load average before and after (the machine may be shared). Each run must
-finish with every mesh ``done``, and the labels of every job count must be
-byte-identical.
+process, once per job count and once on a 2-worker Dask ``LocalCluster``
+(``--scheduler``; the cluster is started first, its start-up is printed
+apart), each into a fresh output folder, and prints wall time, meshes per
+minute and the speed-up over one job side by side, with the load average
+before and after (the machine may be shared). Each run must finish with every
+mesh ``done``, and the labels of every run must be byte-identical.
 
     MESHSEG_DATA=/path/to/shared/data .venv/bin/python bench/bench_batch.py
     .venv/bin/python bench/bench_batch.py --data /path/to/psb/off --jobs 1 2 4 -c paper
+    .venv/bin/python bench/bench_batch.py --dask-workers 0   # no Dask column
 
 Without ``--data``, ``MESHSEG_DATA`` must be set; set but missing, it fails loudly.
 """
@@ -38,9 +40,10 @@ def psb_folder(given: str | None) -> Path:
     return path
 
 
-def run(folder: Path, out: Path, jobs: int, config: str) -> float:
+def run(folder: Path, out: Path, jobs: int, config: str, scheduler: str = "") -> float:
     cmd = [sys.executable, "-m", "meshseg.cli", "batch", str(folder), "-c", config]
-    cmd += ["-o", str(out), "--jobs", str(jobs)]
+    cmd += ["-o", str(out)]
+    cmd += ["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)]
     tick = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - tick
@@ -59,30 +62,58 @@ def main() -> None:
     parser.add_argument("--data", help="folder of meshes (default: $MESHSEG_DATA/psb/off)")
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2])
     parser.add_argument("-c", "--config", default="default")
+    parser.add_argument(
+        "--dask-workers",
+        type=int,
+        default=2,
+        help="worker processes of the Dask LocalCluster column (0: none; needs meshseg[dask])",
+    )
     args = parser.parse_args()
     folder = psb_folder(args.data)
     meshes = sorted(folder.glob("*.off"))
     print(f"{len(meshes)} meshes from {folder}, config {args.config}, {os.cpu_count()} CPUs")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    walls: dict[int, float] = {}
+    walls: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="bench_batch.") as tmp:
         for jobs in args.jobs:
-            walls[jobs] = run(folder, Path(tmp) / f"jobs{jobs}", jobs, args.config)
-        first = args.jobs[0]
-        for jobs in args.jobs[1:]:
+            name = f"{jobs} job{'s' if jobs > 1 else ''}"
+            walls[name] = run(folder, Path(tmp) / name, jobs, args.config)
+        if args.dask_workers:
+            name = f"dask {args.dask_workers}w"
+            walls[name] = run_dask(folder, Path(tmp) / name, args.dask_workers, args.config)
+        first, *others = walls
+        for name in others:
             for mesh in meshes:
-                a = (Path(tmp) / f"jobs{first}" / f"{mesh.stem}.seg").read_bytes()
-                b = (Path(tmp) / f"jobs{jobs}" / f"{mesh.stem}.seg").read_bytes()
+                a = (Path(tmp) / first / f"{mesh.stem}.seg").read_bytes()
+                b = (Path(tmp) / name / f"{mesh.stem}.seg").read_bytes()
                 if a != b:
-                    raise SystemExit(
-                        f"bench_batch: {mesh.name}: labels differ, jobs {first}/{jobs}"
-                    )
+                    raise SystemExit(f"bench_batch: {mesh.name}: labels differ, {first}/{name}")
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print(f"\n{'jobs':>4}  {'wall s':>8}  {'meshes/min':>10}  {'speed-up':>8}")
-    for jobs, wall in walls.items():
+    print(f"\n{'run':>9}  {'wall s':>8}  {'meshes/min':>10}  {'speed-up':>8}")
+    for name, wall in walls.items():
         rate = 60 * len(meshes) / wall
-        print(f"{jobs:>4}  {wall:8.1f}  {rate:10.1f}  {walls[args.jobs[0]] / wall:7.2f}x")
-    print("labels: identical for every job count")
+        print(f"{name:>9}  {wall:8.1f}  {rate:10.1f}  {walls[first] / wall:7.2f}x")
+    print("labels: identical for every run")
+
+
+def run_dask(folder: Path, out: Path, workers: int, config: str) -> float:
+    """``meshseg batch --scheduler`` on a LocalCluster of ``workers`` one-thread processes."""
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        raise SystemExit(
+            "bench_batch: the Dask column needs pip install 'meshseg[dask]' (or --dask-workers 0)"
+        ) from None
+    tick = time.perf_counter()
+    with LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        print(f"dask: {workers}-worker LocalCluster up in {time.perf_counter() - tick:.1f} s")
+        return run(folder, out, workers, config, scheduler=cluster.scheduler_address)
 
 
 if __name__ == "__main__":

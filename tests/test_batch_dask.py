@@ -167,3 +167,30 @@ def test_a_worker_killed_mid_run_loses_nothing_and_counts_each_mesh_once(
         assert not check_output_set(folder, f"{stem}.json"), rel
         assert read_manifest(folder / f"{stem}.json")["run_id"] == found[rel]["run_id"]
     client.wait_for_workers(2, timeout=60)  # the nanny's replacement is back
+
+
+def test_the_shipped_config_is_whole_data_a_worker_checks_without_the_files(tmp_path) -> None:
+    from meshseg.api import resolve_config
+    from meshseg.batch.engine import _spec, shipped_config
+
+    (tmp_path / "parts.yaml").write_text(
+        "stages:\n  - simplify: {target_faces: 500}\n  - distance\n  - affinity\n"
+        "  - embed: {k: 4}\n  - seed\n  - kmeans\n  - project\n"
+    )
+    (tmp_path / "top.yaml").write_text(
+        "seed: 3\nstages:\n  - simplify: {target_faces: 1000}\n  - distance\n  - affinity\n"
+        "  - embed: {k: 5}\n  - seed\n  - kmeans\n  - project\n"
+        "  - recurse: {max_depth: 2, stages: parts.yaml}\n"
+    )
+    spec = resolve_config(str(tmp_path / "top.yaml"), ["embed.k=6", "seed=7"])
+    shipped = shipped_config(spec)
+    assert "parts.yaml" not in shipped
+    for name in ("top.yaml", "parts.yaml"):
+        (tmp_path / name).unlink()  # a remote worker has neither file
+    worker = _spec("top.yaml", (), False, shipped, spec.source, "/nonexistent")
+    assert worker.seed == spec.seed == 7
+
+    def flat(s):
+        return [(st.name, st.values, {k: flat(n) for k, n in st.nested.items()}) for st in s.stages]
+
+    assert flat(worker) == flat(spec)
