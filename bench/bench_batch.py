@@ -2,11 +2,12 @@
 
 Runs the 38 meshes of ``$MESHSEG_DATA/psb/off`` through ``meshseg batch`` as a
 process, once per job count and once on a 2-worker Dask ``LocalCluster``
-(``--scheduler``; the cluster is started first, its start-up is printed
-apart), each into a fresh output folder, and prints wall time, meshes per
-minute and the speed-up over one job side by side, with the load average
-before and after (the machine may be shared). Each run must finish with every
-mesh ``done``, and the labels of every run must be byte-identical.
+(``--scheduler``; the cluster is started first, as ``--local-cluster`` starts
+one, and its start-up is printed apart), each into a fresh output folder,
+and prints wall time, meshes per minute and the speed-up over one job side
+by side, with the load average before and after (the machine may be shared).
+Each run must finish with every mesh ``done``, and the labels of every run
+must be byte-identical.
 
     MESHSEG_DATA=/path/to/shared/data .venv/bin/python bench/bench_batch.py
     .venv/bin/python bench/bench_batch.py --data /path/to/psb/off --jobs 1 2 4 -c paper
@@ -99,19 +100,15 @@ def main() -> None:
 def run_dask(folder: Path, out: Path, workers: int, config: str) -> float:
     """``meshseg batch --scheduler`` on a LocalCluster of ``workers`` one-thread processes."""
     try:
-        from distributed import LocalCluster
+        import distributed  # noqa: F401
     except ImportError:
         raise SystemExit(
             "bench_batch: the Dask column needs pip install 'meshseg[dask]' (or --dask-workers 0)"
         ) from None
+    from meshseg.batch.dask_executor import start_local_cluster
+
     tick = time.perf_counter()
-    with LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-    ) as cluster:
+    with start_local_cluster(workers, host="127.0.0.1") as cluster:
         print(f"dask: {workers}-worker LocalCluster up in {time.perf_counter() - tick:.1f} s")
         return run(folder, out, workers, config, scheduler=cluster.scheduler_address)
 

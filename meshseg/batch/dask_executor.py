@@ -63,6 +63,27 @@ def run_on_worker(task: Any) -> dict[str, Any]:
     return run_one(task)
 
 
+#: Dask config of the workers meshseg starts: no statistical profiler (it samples the
+#: task's stack every 10 ms; off, the 38 PSB meshes ran ~10 % faster on 2 workers).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
+
+def start_local_cluster(workers: int, **kwargs: Any) -> Any:
+    """A ``LocalCluster`` of ``workers`` one-thread processes, profiler off, no dashboard."""
+    import dask
+
+    distributed = import_distributed()
+    options = {
+        "n_workers": workers,
+        "threads_per_worker": 1,
+        "processes": True,
+        "dashboard_address": None,
+        **kwargs,
+    }
+    with dask.config.set(WORKER_CONFIG):
+        return distributed.LocalCluster(**options)
+
+
 class DaskExecutor(Executor):
     """Tasks on a Dask cluster, through a ``distributed.Client``.
 
@@ -103,12 +124,7 @@ class DaskExecutor(Executor):
             try:
                 if local_cluster:
                     logging.getLogger("distributed").setLevel(logging.WARNING)
-                    self._cluster = distributed.LocalCluster(
-                        n_workers=int(local_cluster),
-                        threads_per_worker=1,
-                        processes=True,
-                        dashboard_address=None,
-                    )
+                    self._cluster = start_local_cluster(int(local_cluster))
                     client = distributed.Client(self._cluster, timeout=timeout)
                 elif scheduler_file:
                     client = distributed.Client(scheduler_file=scheduler_file, timeout=timeout)
