@@ -13,32 +13,29 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from meshseg import pipeline as _pipeline
 from meshseg.errors import ConfigError, MeshError, MeshsegError, PluginError, StageError
 from meshseg.lazy import lazy_names
 
 __version__ = "0.1.0"
 
-#: Public name -> module that defines it, imported on first access (PEP 562).
-_LAZY = {
-    "segment": "meshseg.api",
-    "Param": "meshseg.pipeline.params",
-    "Pipeline": "meshseg.pipeline.runner",
-    "Registry": "meshseg.pipeline.registry",
-    "Result": "meshseg.pipeline.runner",
-    "RunHooks": "meshseg.pipeline.runner",
-    "Stage": "meshseg.pipeline.stage",
-    "State": "meshseg.pipeline.state",
-    "default_registry": "meshseg.pipeline.registry",
-    "register_stage": "meshseg.pipeline.registry",
-}
+#: Public name -> module that defines it, imported on first access (PEP 562); the
+#: framework's names come through meshseg.pipeline, which loads them lazily in turn.
+_LAZY = {"segment": "meshseg.api", **{name: "meshseg.pipeline" for name in _pipeline.__all__}}
 
 if TYPE_CHECKING:
     from meshseg.api import segment
-    from meshseg.pipeline.params import Param
-    from meshseg.pipeline.registry import Registry, default_registry, register_stage
-    from meshseg.pipeline.runner import Pipeline, Result, RunHooks
-    from meshseg.pipeline.stage import Stage
-    from meshseg.pipeline.state import State
+    from meshseg.pipeline import (
+        Param,
+        Pipeline,
+        Registry,
+        Result,
+        RunHooks,
+        Stage,
+        State,
+        default_registry,
+        register_stage,
+    )
 
 
 __getattr__, __dir__ = lazy_names(__name__, globals(), _LAZY)

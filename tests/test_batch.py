@@ -18,11 +18,7 @@ from meshseg.batch.engine import Executor, next_task
 from meshseg.batch.store import STORE_NAME
 from meshseg.cli import main
 
-CONFIG = ["-c", "paper"]
-
-
-def capsule(count: int) -> trimesh.Trimesh:
-    return trimesh.creation.capsule(height=1.0 + count / 20, radius=0.4, count=[count, count])
+from batch_helpers import CONFIG, capsule, rows
 
 
 def make_tree(root: Path) -> list[str]:
@@ -34,15 +30,6 @@ def make_tree(root: Path) -> list[str]:
     trimesh.creation.icosphere(2).export(root / "animals" / "legs" / "c.ply")
     capsule(11).export(root / "tools" / "d.stl")
     return ["a.off", "animals/b.off", "animals/legs/c.ply", "tools/d.stl"]
-
-
-def rows(outdir: Path) -> dict[str, dict]:
-    db = sqlite3.connect(outdir / STORE_NAME)
-    db.row_factory = sqlite3.Row
-    try:
-        return {r["rel"]: dict(r) for r in db.execute("SELECT * FROM meshes")}
-    finally:
-        db.close()
 
 
 def batch(capsys, *argv: str) -> tuple[int, str, str]:

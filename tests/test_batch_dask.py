@@ -15,11 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
-import trimesh
 
 from meshseg.batch.store import STORE_NAME
 from meshseg.cli import main
 from meshseg.io.atomic import check_output_set, read_manifest
+
+from batch_helpers import CONFIG, capsule, rows
 
 try:
     import distributed
@@ -27,21 +28,6 @@ except ImportError:  # the [dask] extra is not installed: only the install hint 
     distributed = None
 
 needs_dask = pytest.mark.skipif(distributed is None, reason="dask[distributed] not installed")
-
-CONFIG = ["-c", "paper"]
-
-
-def capsule(count: int) -> trimesh.Trimesh:
-    return trimesh.creation.capsule(height=1.0 + count / 20, radius=0.4, count=[count, count])
-
-
-def rows(outdir: Path) -> dict[str, dict]:
-    db = sqlite3.connect(outdir / STORE_NAME)
-    db.row_factory = sqlite3.Row
-    try:
-        return {r["rel"]: dict(r) for r in db.execute("SELECT * FROM meshes")}
-    finally:
-        db.close()
 
 
 @pytest.fixture(scope="module")

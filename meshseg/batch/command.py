@@ -28,7 +28,7 @@ from meshseg.batch.engine import (
     run_one,
     shipped_config,
 )
-from meshseg.batch.inputs import collect_inputs, face_count_hint, file_sha256
+from meshseg.batch.inputs import collect_inputs, face_count_hint
 from meshseg.batch.store import (
     COLUMNS,
     DONE,
@@ -38,7 +38,13 @@ from meshseg.batch.store import (
 )
 from meshseg.cli_options import add_override_options
 from meshseg.errors import MeshsegError
-from meshseg.io.atomic import check_output_dir, check_output_set, read_manifest, write_text_atomic
+from meshseg.io.atomic import (
+    check_output_dir,
+    check_output_set,
+    file_sha256,
+    read_manifest,
+    write_text_atomic,
+)
 from meshseg.parallel import Terminated, available_cpus
 from meshseg.resources import available_memory, gigabytes
 

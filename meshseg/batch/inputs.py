@@ -8,7 +8,6 @@ the common root of the inputs: ``meshseg batch data/ -o out/`` writes
 from __future__ import annotations
 
 import glob
-import hashlib
 import os
 import re
 from dataclasses import dataclass
@@ -124,15 +123,6 @@ def collect_inputs(inputs: list[str], exclude: Path | None = None) -> list[Batch
             )
         by_output[key] = item
     return items
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def face_count_hint(path: Path) -> int:

@@ -371,7 +371,8 @@ def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     return outputs
 
 
-def _sha256_file(path: Path) -> str:
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """SHA-256 of a file's bytes (hex), read in 1 MiB blocks."""
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):
@@ -398,7 +399,7 @@ def check_output_set(folder: str | os.PathLike[str], manifest_name: str) -> list
         path = folder / entry["name"]
         if not path.is_file():
             problems.append(f"{path}: missing")
-        elif path.stat().st_size != entry["bytes"] or _sha256_file(path) != entry["sha256"]:
+        elif path.stat().st_size != entry["bytes"] or file_sha256(path) != entry["sha256"]:
             problems.append(f"{path}: not the file of run {outputs.get('run_id')}")
     return problems
 
@@ -408,7 +409,7 @@ def _matches(path: Path, entry: Mapping[str, Any]) -> bool:
     try:
         if path.is_symlink() or not path.is_file() or path.stat().st_size != entry["bytes"]:
             return False
-        return _sha256_file(path) == entry["sha256"]
+        return file_sha256(path) == entry["sha256"]
     except OSError:
         return False
 
