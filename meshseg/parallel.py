@@ -155,6 +155,13 @@ def can_fork() -> bool:
     return "fork" in multiprocessing.get_all_start_methods()
 
 
+def start_context(name: str | None = None) -> multiprocessing.context.BaseContext:
+    """The multiprocessing context ``name``; None: ``fork`` where available, else ``spawn``."""
+    if name is None:
+        name = "fork" if can_fork() else "spawn"
+    return multiprocessing.get_context(name)
+
+
 def default_n_jobs(size: int, min_size: int) -> int:
     """Worker processes for a job of ``size`` by default: every CPU, or one.
 

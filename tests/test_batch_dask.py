@@ -6,6 +6,7 @@ and a worker killed mid-run loses nothing: every mesh is done, once.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
@@ -180,3 +181,45 @@ def test_the_shipped_config_is_whole_data_a_worker_checks_without_the_files(tmp_
         return [(st.name, st.values, {k: flat(n) for k, n in st.nested.items()}) for st in s.stages]
 
     assert flat(worker) == flat(spec)
+
+
+# --------------------------------------------------------------------------- meshseg benchmark
+
+
+def test_benchmark_without_dask_says_how_to_install_it(capsys, tmp_path, monkeypatch) -> None:
+    from test_benchmark import build_dataset
+
+    data = build_dataset(tmp_path / "psb")
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    code = main(["benchmark", str(data), "-o", str(tmp_path / "o"), "--local-cluster", "2"])
+    err = capsys.readouterr().err
+    assert code == 2 and "pip install 'meshseg[dask]'" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_benchmark_refuses_a_local_cluster_of_no_workers(capsys, tmp_path) -> None:
+    from test_benchmark import build_dataset
+
+    data = build_dataset(tmp_path / "psb")
+    code = main(["benchmark", str(data), "-o", str(tmp_path / "o"), "--local-cluster", "0"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--local-cluster 0: give 1 or more" in err
+
+
+@needs_dask
+def test_benchmark_on_a_dask_cluster_gives_the_bytes_of_one_job(capsys, cluster, tmp_path) -> None:
+    from test_benchmark import build_dataset, seg_bytes, seg_reports, timeless_rows
+
+    cl, _ = cluster
+    data = build_dataset(tmp_path / "psb")
+    one, dask = tmp_path / "one", tmp_path / "dask"
+    assert main(["benchmark", str(data), "-o", str(one), "--jobs", "1"]) == 0
+    code = main(["benchmark", str(data), "-o", str(dask), "--scheduler", cl.scheduler_address])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert f"DaskExecutor at {cl.scheduler_address}" in err
+    assert seg_bytes(dask) == seg_bytes(one) and len(seg_bytes(one)) == 3
+    assert seg_reports(dask) == seg_reports(one)
+    assert timeless_rows(dask) == timeless_rows(one)
+    run = json.loads((dask / "run.json").read_text())
+    assert run["executor"] == "DaskExecutor" and "--scheduler" in run["command"]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,7 @@ from scipy.sparse import csgraph
 import meshseg.evaluation.benchmark as bm
 from meshseg import Param, Stage
 from meshseg.api import resolve_config
+from meshseg.batch.engine import LocalExecutor
 from meshseg.cli import main
 from meshseg.errors import MeshsegError
 from meshseg.evaluation.contact_sheet import SHEET_SIZE, SHEET_VIEWS
@@ -30,7 +33,7 @@ from meshseg.evaluation.metrics import METRIC_KEYS, MeshScorer, human_consistenc
 from meshseg.evaluation.plan import model_k, parse_k_from, plan_ks
 from meshseg.evaluation.report import category_table, markdown_table
 from meshseg.evaluation.row import empty_row
-from meshseg.evaluation.run import pool_overrides
+from meshseg.evaluation.run import pool_overrides, run_mesh
 from meshseg.evaluation.summary import summarize
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
@@ -452,19 +455,56 @@ def status_faces(data: Path, mesh_id: int) -> int:
     return len(load_mesh(data / "off" / f"{mesh_id}.off").faces)
 
 
-def test_jobs_2_gives_the_numbers_of_jobs_1(data: Path, model_run, tmp_path: Path) -> None:
+def timeless_rows(outdir: Path) -> list[dict[str, str]]:
+    """``per_mesh.csv`` of a run without its timing columns."""
+    return [
+        {k: v for k, v in row.items() if "seconds" not in k}
+        for row in _read_csv(outdir / "per_mesh.csv")
+    ]
+
+
+def seg_bytes(outdir: Path) -> dict[str, bytes]:
+    """The ``.seg`` files a run wrote, by name."""
+    return {p.name: p.read_bytes() for p in sorted((outdir / "seg").glob("*.seg"))}
+
+
+#: Keys of a run's report that say when, how fast and in how many processes it ran.
+RUN_KEYS = {"seconds", "run_id", "written", "n_jobs"}
+
+
+def _without_run_keys(value):
+    if isinstance(value, dict):
+        return {k: _without_run_keys(v) for k, v in value.items() if k not in RUN_KEYS}
+    if isinstance(value, list):
+        return [_without_run_keys(v) for v in value]
+    return value
+
+
+def seg_reports(outdir: Path) -> dict[str, object]:
+    """The reports beside the ``.seg`` files, without their timings and run ids."""
+    return {
+        p.name: _without_run_keys(json.loads(p.read_text()))
+        for p in sorted((outdir / "seg").glob("*.json"))
+    }
+
+
+def test_jobs_2_gives_the_bytes_of_jobs_1(data: Path, model_run, tmp_path: Path) -> None:
     parallel = run_benchmark(data, CONFIG, tmp_path, k_from="model", n_jobs=2)
     for ours, theirs in zip(model_run.rows, parallel.rows, strict=True):
         assert ours["id"] == theirs["id"]
         for key in METRIC_KEYS:
             assert _close(ours[key], theirs[key]), key
-    for mesh_id in (1, 21, 401):
-        a = (model_run.outdir / "seg" / f"{mesh_id}.seg").read_text()
-        assert (tmp_path / "seg" / f"{mesh_id}.seg").read_text() == a
+    # the per-mesh work is the same bytes in this process and in workers
+    assert seg_bytes(tmp_path) == seg_bytes(model_run.outdir)
+    assert len(seg_bytes(tmp_path)) == 3
+    assert seg_reports(tmp_path) == seg_reports(model_run.outdir) != {}
+    assert timeless_rows(tmp_path) == timeless_rows(model_run.outdir)
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["worker_overrides"] == ["stages[0].n_jobs=1"]
     assert run["config"]["stages"][0]["test_benchmark:DualDistance"]["n_jobs"] == 1
     assert run["jobs"] == 2 and run["mp_context"] == "fork"
+    assert run["executor"] == "LocalExecutor"
+    assert json.loads((model_run.outdir / "run.json").read_text())["executor"] == "InlineExecutor"
 
 
 def test_jobs_2_with_spawned_workers(data: Path, model_run, tmp_path: Path) -> None:
@@ -472,6 +512,56 @@ def test_jobs_2_with_spawned_workers(data: Path, model_run, tmp_path: Path) -> N
     for ours, theirs in zip(model_run.rows[:2], parallel.rows, strict=True):
         assert theirs["status"] == "ok"
         assert _close(ours["RI"], theirs["RI"]) and _close(ours["CD"], theirs["CD"])
+
+
+class CountingExecutor(LocalExecutor):
+    """A local pool that records how many of its tasks ran at once."""
+
+    def __init__(self, jobs: int) -> None:
+        super().__init__(jobs)
+        self.running = self.most = self.submitted = 0
+
+    def submit(self, fn, task):
+        self.submitted += 1
+        self.running += 1
+        self.most = max(self.most, self.running)
+        return super().submit(fn, task)
+
+    def result(self, future):
+        self.running -= 1
+        return super().result(future)
+
+
+def test_the_meshes_run_on_a_batch_executor_under_the_memory_budget(
+    data: Path, model_run, tmp_path: Path, monkeypatch
+) -> None:
+    free = CountingExecutor(2)
+    run_benchmark(data, CONFIG, tmp_path / "free", executor=free)
+    assert free.submitted == 3 and free.most == 2
+    # a memory figure below every mesh's planned peak: each mesh runs alone
+    monkeypatch.setattr(bm, "available_memory", lambda: 1 << 20)
+    tight = CountingExecutor(2)
+    result = run_benchmark(data, CONFIG, tmp_path / "tight", executor=tight)
+    assert tight.submitted == 3 and tight.most == 1
+    assert [r["status"] for r in result.rows] == ["ok"] * 3
+    assert seg_bytes(tmp_path / "tight") == seg_bytes(model_run.outdir)
+
+
+def dies_on_mesh_21(task):
+    """:func:`run_mesh`, but the worker process is killed on mesh 21."""
+    if task.entry.id == 21:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return run_mesh(task)
+
+
+def test_a_worker_that_dies_gives_a_failed_row_and_the_run_goes_on(
+    data: Path, tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.setitem(bm.run_tasks.__globals__, "run_mesh", dies_on_mesh_21)
+    result = run_benchmark(data, CONFIG, tmp_path, n_jobs=2)
+    status = {r["id"]: (r["status"], r["error"]) for r in result.rows}
+    assert status[21][0] == "failed" and "worker process failed" in status[21][1], status
+    assert status[1][0] == "ok" and status[401][0] == "ok", status
 
 
 def test_pool_overrides_respect_the_users_setting() -> None:

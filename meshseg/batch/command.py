@@ -36,7 +36,12 @@ from meshseg.batch.store import (
     ResultsStore,
     coordinator_lock,
 )
-from meshseg.cli_options import add_override_options
+from meshseg.cli_options import (
+    add_cluster_options,
+    add_override_options,
+    check_cluster_options,
+    on_cluster,
+)
 from meshseg.errors import MeshsegError
 from meshseg.io.atomic import (
     check_output_dir,
@@ -78,21 +83,7 @@ def add_batch_parser(sub: Any) -> None:
     bat.add_argument("--summary", metavar="OUTDIR", help="print the results of a batch folder")
     bat.add_argument("--csv", metavar="FILE", help="with --summary: export every row as CSV")
     bat.add_argument("-q", "--quiet", action="store_true", help="no progress output")
-    dask = bat.add_argument_group(
-        "Dask cluster (pip install 'meshseg[dask]'; inputs and -o must be the same paths on "
-        "every worker)"
-    )
-    where = dask.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="ADDRESS", help="run on it: tcp://host:8786")
-    where.add_argument(
-        "--scheduler-file", metavar="FILE", help="run on the scheduler that wrote FILE"
-    )
-    where.add_argument(
-        "--local-cluster",
-        type=int,
-        metavar="N",
-        help="run on a Dask LocalCluster of N worker processes on this machine",
-    )
+    add_cluster_options(bat)
     add_override_options(bat, " for every mesh")
     bat.set_defaults(func=cmd_batch)
 
@@ -109,14 +100,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         raise MeshsegError("give the output folder with -o OUTDIR")
     if args.jobs is not None and args.jobs < 1:
         raise MeshsegError(f"--jobs {args.jobs}: give 1 or more")
-    if args.local_cluster is not None and args.local_cluster < 1:
-        raise MeshsegError(f"--local-cluster {args.local_cluster}: give 1 or more")
-    if _on_dask(args):
-        from meshseg.batch.dask_executor import import_distributed
-
-        import_distributed()  # without Dask: how to install it, before any work
-    if args.scheduler_file and not Path(args.scheduler_file).is_file():
-        raise MeshsegError(f"--scheduler-file {args.scheduler_file}: no such file")
+    check_cluster_options(args)
     overrides = list(args.overrides) + ([] if args.seed is None else [f"seed={args.seed}"])
     spec = resolve_config(args.config, overrides, allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir))
@@ -131,29 +115,15 @@ def cmd_batch(args: argparse.Namespace) -> int:
             store.close()
 
 
-def _on_dask(args: argparse.Namespace) -> bool:
-    return bool(args.scheduler or args.scheduler_file or args.local_cluster)
-
-
 def _executor(args: argparse.Namespace, tasks: list[BatchTask]) -> Executor:
     """A :class:`LocalExecutor`, or with a scheduler option a connected DaskExecutor."""
-    if not _on_dask(args):
+    if not on_cluster(args):
         return LocalExecutor(min(args.jobs or available_cpus(), max(1, len(tasks))))
-    from meshseg.batch.dask_executor import DaskExecutor
+    from meshseg.batch.dask_executor import connect
 
-    executor = DaskExecutor(
-        args.scheduler,
-        scheduler_file=args.scheduler_file,
-        local_cluster=args.local_cluster,
-        jobs=args.jobs,
+    return connect(
+        args.scheduler, args.scheduler_file, args.local_cluster, args.jobs, wait=bool(tasks)
     )
-    if tasks:
-        try:
-            executor.wait_for_workers(1)
-        except BaseException:
-            executor.close(cancel=True)
-            raise
-    return executor
 
 
 def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> int:
@@ -205,14 +175,14 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
     executor = _executor(args, tasks)
     jobs = executor.jobs
     # the memory gate is this machine's: Dask workers keep to their own --memory-limit
-    budget = None if _on_dask(args) else available_memory()
+    budget = None if on_cluster(args) else available_memory()
     if not args.quiet:
         note = [f"{len(items)} meshes", f"{len(tasks)} to run"]
         if skipped_done:
             note.append(f"{skipped_done} done before")
         if skipped_failed:
             note.append(f"{skipped_failed} failed before (--retry-failed reruns them)")
-        if _on_dask(args):
+        if on_cluster(args):
             where = f"Dask scheduler {getattr(executor, 'address', '?')}"
             limit = f"{jobs} worker threads"
         else:

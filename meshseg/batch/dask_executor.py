@@ -47,12 +47,13 @@ def import_distributed() -> Any:
     return distributed
 
 
-def run_on_worker(task: Any) -> dict[str, Any]:
-    """:func:`~meshseg.batch.engine.run_one` on a Dask worker, with one BLAS thread.
+def run_on_worker(task: Any, fn: Callable[[Any], Any] = run_one) -> Any:
+    """``fn(task)`` on a Dask worker (default :func:`~meshseg.batch.engine.run_one`),
+    with one BLAS thread.
 
     The BLAS thread count changes the last bits of eigenvectors (and so,
     rarely, labels); one thread per worker, as the local workers run, keeps
-    the labels equal to a local batch's.
+    the labels equal to a local run's.
     """
     global _BLAS_SET
     if not _BLAS_SET:
@@ -60,7 +61,7 @@ def run_on_worker(task: Any) -> dict[str, Any]:
 
         set_blas_threads(1)
         _BLAS_SET = True
-    return run_one(task)
+    return fn(task)
 
 
 #: Dask config of the workers meshseg starts: no statistical profiler (it samples the
@@ -164,10 +165,10 @@ class DaskExecutor(Executor):
         self._looked = -1e9
 
     def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
-        if fn is run_one:
-            fn = run_on_worker
-        name = getattr(task, "rel", "task")
-        future = self.client.submit(fn, task, pure=False, key=f"meshseg-{name}-{uuid.uuid4().hex}")
+        name = str(getattr(task, "rel", None) or getattr(task, "key", "task"))
+        future = self.client.submit(
+            run_on_worker, task, fn, pure=False, key=f"meshseg-{name}-{uuid.uuid4().hex}"
+        )
         self._futures.add(future)
         return future
 
@@ -201,3 +202,28 @@ class DaskExecutor(Executor):
             if self._cluster is not None:
                 self._cluster.close()
                 self._cluster = None
+
+
+def connect(
+    scheduler: str | None = None,
+    scheduler_file: str | None = None,
+    local_cluster: int | None = None,
+    jobs: int | None = None,
+    *,
+    wait: bool = True,
+) -> DaskExecutor:
+    """A :class:`DaskExecutor` on the cluster the command-line options name.
+
+    With ``wait``, it waits (up to a minute) for a first worker, and says how
+    to start one when none comes; the executor is closed on any failure.
+    """
+    executor = DaskExecutor(
+        scheduler, scheduler_file=scheduler_file, local_cluster=local_cluster, jobs=jobs
+    )
+    if wait:
+        try:
+            executor.wait_for_workers(1)
+        except BaseException:
+            executor.close(cancel=True)
+            raise
+    return executor

@@ -21,7 +21,6 @@ import functools
 import hashlib
 import json
 import logging
-import multiprocessing
 import os
 import resource
 import time
@@ -35,7 +34,7 @@ from meshseg.errors import MeshsegError
 from meshseg.io.atomic import read_manifest
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
-from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
+from meshseg.parallel import set_blas_threads, start_context, terminate_pool, worker_setup
 from meshseg.pipeline.config import PipelineSpec, config_from_data
 from meshseg.pipeline.runner import Pipeline, RunHooks
 
@@ -178,9 +177,13 @@ class Executor:
     ----------
     jobs : int
         Tasks that may run at once.
+    retries : int
+        Times a task whose worker died is run again before its death is its
+        outcome (a dead worker can take the tasks beside it down too).
     """
 
     jobs: int = 1
+    retries: int = 0
 
     def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
         """Start ``fn(task)``; returns a future (``.result()`` gives or raises its outcome)."""
@@ -210,17 +213,21 @@ class Executor:
 
         Yields ``(task, outcome)`` as tasks finish, in any order; ``outcome`` is
         ``fn``'s return value, or the exception that ended the task (a worker
-        that died). ``started(task)`` is called just before a task is submitted.
-        Leaving the loop early (an error, Ctrl-C) closes the executor with
-        ``cancel=True``.
+        that died, after :attr:`retries` more tries, each alone on the
+        executor so that it dies only of itself). ``started(task)`` is
+        called just before a task is submitted. Leaving the loop early (an
+        error, Ctrl-C) closes the executor with ``cancel=True``.
         """
         pending = list(tasks)
         running: dict[Any, Any] = {}
+        deaths: dict[int, int] = {}  # id(task): times its worker died
         try:
             while pending or running:
                 while pending and len(running) < self.jobs:
+                    if any(id(t) in deaths for t in running.values()):
+                        break  # a task whose worker died runs alone: a second death is its own
                     index = next_task(pending, [cost(t) for t in running.values()], budget, cost)
-                    if index is None:
+                    if index is None or (running and id(pending[index]) in deaths):
                         break
                     task = pending.pop(index)
                     if started is not None:
@@ -231,8 +238,13 @@ class Executor:
                     try:
                         outcome = self.result(future)
                     except Exception as exc:  # the worker died (killed, out of memory)
-                        outcome = exc
                         self.recover()
+                        deaths[id(task)] = deaths.get(id(task), 0) + 1
+                        if deaths[id(task)] <= self.retries:
+                            log.info("a worker died; running %r again", getattr(task, "key", ""))
+                            pending.insert(0, task)
+                            continue
+                        outcome = exc
                     yield task, outcome
         except BaseException:
             self.close(cancel=True)
@@ -243,32 +255,77 @@ class Executor:
         """Called after a task's worker died; an executor may replace broken workers."""
 
 
-def _worker_init(parent: int) -> None:
+def _worker_init(parent: int, blas_threads: int | None = 1) -> None:
     worker_setup(parent)  # dies with the coordinator, even when that is killed with SIGKILL
-    set_blas_threads(1)  # one BLAS thread per worker: the workers share the cores
+    if blas_threads is not None:  # one BLAS thread per worker by default: they share the cores
+        set_blas_threads(blas_threads)
+
+
+class InlineExecutor(Executor):
+    """Tasks run one after another in this process, each as it is submitted.
+
+    The executor of ``meshseg benchmark --jobs 1`` (and of tests): no worker
+    process, so a debugger and a profiler see the work. ``blas_threads`` is
+    set while a task runs and restored afterwards, the count the workers of
+    :class:`LocalExecutor` run with, so the labels do not depend on the
+    executor. Ctrl-C in a task propagates at once.
+    """
+
+    jobs = 1
+
+    def __init__(self, blas_threads: int | None = 1) -> None:
+        self.blas_threads = blas_threads
+
+    def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        previous = {} if self.blas_threads is None else set_blas_threads(self.blas_threads)
+        try:
+            future.set_result(fn(task))
+        except Exception as exc:  # handed back as the task's outcome, as a worker's would be
+            future.set_exception(exc)
+        finally:
+            set_blas_threads(previous)
+        return future
+
+    def wait_first(self, futures: Iterable[Any]) -> set[Any]:
+        return {future for future in futures if future.done()}
 
 
 class LocalExecutor(Executor):
     """A process pool on this machine (forked workers where available, else spawned).
 
-    Every worker dies with the coordinator (``PR_SET_PDEATHSIG``) and runs one
-    BLAS thread. A worker that dies (killed, out of memory) breaks the pool;
-    the tasks running in it come back as their exception and a new pool takes
-    the remaining ones.
+    Every worker dies with the coordinator (``PR_SET_PDEATHSIG``) and runs
+    ``blas_threads`` BLAS threads (default one). A worker that dies (killed,
+    out of memory) breaks the pool, and the tasks running in it with
+    it: each of them runs once more in a new pool (:attr:`retries`), and a
+    task whose worker dies again comes back as its exception.
+
+    Parameters
+    ----------
+    jobs : int
+        Worker processes.
+    mp_context : {"fork", "spawn", "forkserver"}, optional
+        Start method (:func:`meshseg.parallel.start_context`).
+    blas_threads : int or None
+        BLAS threads in each worker; None leaves the libraries' own setting.
     """
 
-    def __init__(self, jobs: int) -> None:
+    def __init__(
+        self, jobs: int, mp_context: str | None = None, blas_threads: int | None = 1
+    ) -> None:
         self.jobs = max(1, int(jobs))
+        self.retries = 1
+        self.context = start_context(mp_context)
+        self.blas_threads = blas_threads
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
 
     def _get_pool(self) -> concurrent.futures.ProcessPoolExecutor:
         if self._pool is None:
-            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=self.jobs,
-                mp_context=multiprocessing.get_context(method),
+                mp_context=self.context,
                 initializer=_worker_init,
-                initargs=(os.getpid(),),
+                initargs=(os.getpid(), self.blas_threads),
             )
         return self._pool
 

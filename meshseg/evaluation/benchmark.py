@@ -36,12 +36,17 @@ This module ties the steps together; each has its own module:
 
 k reaches the pipeline as the ``k`` override (:func:`meshseg.api.k_override`): the
 k of the stage that decides the number of segments (``embed``, or ``merge``).
-Meshes run one after another or, with ``n_jobs > 1``, in worker processes; a
-mesh that fails is reported with its error and the run goes on.
+The meshes run on the batch engine's executors (:mod:`meshseg.batch.engine`),
+as ``meshseg batch`` runs them: one after another in this process, in a local
+process pool (``n_jobs > 1``) under the machine's memory budget, or on a Dask
+cluster (``executor=``). A mesh's work does not depend on which: its labels
+and scores are the same bytes for any job count. A mesh that fails is
+reported with its error and the run goes on.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -51,6 +56,14 @@ from pathlib import Path
 from typing import Any
 
 from meshseg.api import k_override, resolve_config
+from meshseg.batch.engine import (
+    Executor,
+    InlineExecutor,
+    LocalExecutor,
+    estimate_peak,
+    shipped_config,
+)
+from meshseg.batch.inputs import face_count_hint
 from meshseg.errors import MeshsegError
 from meshseg.evaluation.command import add_benchmark_parser
 from meshseg.evaluation.contact_sheet import sheet_png
@@ -70,12 +83,12 @@ from meshseg.evaluation.run import (
     pool_overrides,
     progress_line,
     run_tasks,
-    start_context,
 )
 from meshseg.evaluation.summary import summarize
 from meshseg.io.atomic import check_output_dir, write_files_atomic
 from meshseg.outputs import package_versions
-from meshseg.pipeline.config import PipelineSpec
+from meshseg.pipeline.config import PipelineSpec, config_from_data
+from meshseg.resources import available_memory
 
 __all__ = ["BenchmarkResult", "add_benchmark_parser", "run_benchmark"]
 
@@ -141,6 +154,7 @@ def run_benchmark(
     mp_context: str | None = None,
     blas_threads: int | None = 1,
     allow_code: bool = False,
+    executor: Executor | None = None,
 ) -> BenchmarkResult:
     """Segment every mesh of a Princeton-style folder and score it.
 
@@ -155,7 +169,7 @@ def run_benchmark(
     k_from : {"model", "segmentation", "auto"} or int
         Where each run's number of segments comes from (see the module doc).
     n_jobs : int
-        Meshes run at once, in worker processes when > 1.
+        Meshes run at once, in worker processes when > 1 (ignored with ``executor``).
     render : bool
         Also write ``contact_sheet.png``.
     ids : iterable of int, optional
@@ -178,6 +192,11 @@ def run_benchmark(
         or in each worker; the same for every ``n_jobs`` so the numbers do not
         depend on it (see :func:`set_blas_threads`). None: leave the libraries'
         own setting.
+    executor : meshseg.batch.engine.Executor, optional
+        Run the meshes there instead, e.g. a
+        :class:`~meshseg.batch.dask_executor.DaskExecutor` (then the config
+        travels as data, :func:`~meshseg.batch.engine.shipped_config`, and no
+        worker reads a config file). Closed when the run ends.
 
     Returns
     -------
@@ -203,17 +222,35 @@ def run_benchmark(
     spec = resolve_config(config, base, allow_code=allow_code)
     if isinstance(mode, int):
         resolve_config(config, [*base, *k_override(mode)], allow_code=allow_code)
-    forced = pool_overrides(spec, base) if n_jobs > 1 else []
+    if executor is None:
+        executor = (
+            InlineExecutor(blas_threads)
+            if n_jobs == 1
+            else LocalExecutor(min(n_jobs, len(dataset.meshes)), mp_context, blas_threads)
+        )
+    remote = not isinstance(executor, InlineExecutor | LocalExecutor)
+    jobs = executor.jobs
+    forced = pool_overrides(spec, base) if jobs > 1 or remote else []
     run_overrides = (*base, *forced)
     if forced:
         spec = resolve_config(config, list(run_overrides), allow_code=allow_code)
+    task_config, task_overrides = config, tuple(run_overrides)
+    if remote:  # the workers get the config as data (overrides applied, sub-pipelines inlined)
+        data = json.loads(shipped_config(spec))
+        task_config = config_from_data(data, None, spec.source, allow_code=allow_code)
+        task_overrides = ()
+    budget = None if remote else available_memory()
 
     use_meta = mode == "model" and dataset.model_k is not None
     how = describe_k_from(mode, use_meta)
     total = len(dataset.meshes)
+    where = (
+        f"{jobs} job{'s' if jobs > 1 else ''}"
+        if not remote
+        else f"{type(executor).__name__} at {getattr(executor, 'address', '?')}"
+    )
     emit(
-        f"meshseg benchmark: {total} meshes from {dataset.where}; k from {how}; "
-        f"{n_jobs} job{'s' if n_jobs > 1 else ''}"
+        f"meshseg benchmark: {total} meshes from {dataset.where}; k from {how}; {where}"
         + (f"; {', '.join(forced)} inside workers" if forced else "")
     )
     tasks = [
@@ -221,10 +258,11 @@ def run_benchmark(
             entry,
             mode,
             dataset.model_k.get(entry.id) if use_meta else None,
-            config,
-            tuple(run_overrides),
+            task_config,
+            task_overrides,
             render,
             allow_code=allow_code,
+            estimate=estimate_peak(spec, face_count_hint(entry.off)),
         )
         for entry in dataset.meshes
     ]
@@ -239,7 +277,7 @@ def run_benchmark(
         outcome.labels, outcome.outputs, outcome.reports = {}, {}, {}  # written; keep the row
         emit(progress_line(len(outcomes), total, outcome))
 
-    run_tasks(tasks, n_jobs, mp_context, blas_threads, finished)
+    run_tasks(tasks, executor, finished, budget)
 
     rows = [outcomes[e.id].row for e in dataset.meshes]
     summary = summarize(rows)
@@ -251,8 +289,11 @@ def run_benchmark(
         "k_from": mode,
         "k_from_text": how,
         "model_k_file": str(dataset.model_k_file) if use_meta else None,
-        "jobs": n_jobs,
-        "mp_context": start_context(mp_context).get_start_method() if n_jobs > 1 else None,
+        "jobs": jobs,
+        "executor": type(executor).__name__,
+        "mp_context": (
+            executor.context.get_start_method() if isinstance(executor, LocalExecutor) else None
+        ),
         "blas_threads": blas_threads,
         "render": render,
         "overrides": list(base),

@@ -13,7 +13,12 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from meshseg.cli_options import add_override_options
+from meshseg.cli_options import (
+    add_cluster_options,
+    add_override_options,
+    check_cluster_options,
+    on_cluster,
+)
 
 
 def add_benchmark_parser(sub: Any) -> None:
@@ -42,12 +47,19 @@ def add_benchmark_parser(sub: Any) -> None:
         help="number of segments: one run per human segment count (segmentation), the most "
         "common human count (model, default), the config's choice (auto), or N",
     )
-    parser.add_argument("--jobs", type=int, default=1, help="meshes segmented at once")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="meshes segmented at once (default 1; on a cluster: at most this many, "
+        "default every worker thread)",
+    )
     parser.add_argument(
         "--render", action="store_true", help="also write contact_sheet.png (ours | human)"
     )
     parser.add_argument("--ids", default=None, help="only these mesh ids, e.g. 1,21,40-42")
     add_override_options(parser, " for every run")
+    add_cluster_options(parser)
     parser.set_defaults(func=cmd_benchmark)
 
 
@@ -56,7 +68,9 @@ def _command_line(args: Any) -> str:
     import shlex
 
     parts = ["meshseg", "benchmark", *map(str, args.data_dir), "-c", str(args.config)]
-    parts += ["-o", str(args.outdir), "--k-from", str(args.k_from), "--jobs", str(args.jobs)]
+    parts += ["-o", str(args.outdir), "--k-from", str(args.k_from)]
+    if args.jobs is not None:
+        parts += ["--jobs", str(args.jobs)]
     if args.render:
         parts.append("--render")
     if args.ids:
@@ -67,6 +81,9 @@ def _command_line(args: Any) -> str:
         parts += ["--seed", str(args.seed)]
     if getattr(args, "allow_code", False):
         parts.append("--allow-code")
+    for option in ("scheduler", "scheduler_file", "local_cluster"):
+        if getattr(args, option, None):
+            parts += ["--" + option.replace("_", "-"), str(getattr(args, option))]
     return shlex.join(parts)
 
 
@@ -80,12 +97,18 @@ def cmd_benchmark(args: Any) -> int:
         sys.stderr.write(line + "\n")
         sys.stderr.flush()
 
+    check_cluster_options(args)
+    executor = None
+    if on_cluster(args):
+        from meshseg.batch.dask_executor import connect
+
+        executor = connect(args.scheduler, args.scheduler_file, args.local_cluster, args.jobs)
     result = run_benchmark(
         args.data_dir[0] if len(args.data_dir) == 1 else args.data_dir,
         args.config,
         args.outdir,
         k_from=args.k_from,
-        n_jobs=args.jobs,
+        n_jobs=args.jobs or 1,
         render=args.render,
         ids=parse_ids(args.ids) if args.ids else None,
         overrides=args.overrides,
@@ -93,6 +116,7 @@ def cmd_benchmark(args: Any) -> int:
         progress=show,
         command=_command_line(args),
         allow_code=args.allow_code,
+        executor=executor,
     )
     overall = result.summary["overall"]
     show(

@@ -1,4 +1,4 @@
-"""The per-mesh work, one after another or in a process pool.
+"""The per-mesh work of the benchmark, and running it on a batch executor.
 
 :func:`run_mesh` reads one mesh and its human segmentations, runs the config
 once per planned k (:func:`meshseg.evaluation.plan.plan_ks`, each k reaching
@@ -6,17 +6,16 @@ the pipeline as the ``k`` override of :func:`meshseg.api.k_override`), scores
 the labels against the human segmentations
 (:func:`meshseg.evaluation.score.score_mesh`) and, for the contact sheet,
 renders them. It never raises: a failure becomes the row's error, and the run
-goes on. :func:`run_tasks` runs the meshes in this process or, with
-``n_jobs > 1``, in forked or spawned workers (:mod:`meshseg.parallel`), where
-:func:`pool_overrides` keeps the stages' own pools at one process.
+goes on. :func:`run_tasks` runs the meshes on one of the batch engine's
+executors (:mod:`meshseg.batch.engine`: in this process, a local process pool,
+or a Dask cluster), under the same memory gate as ``meshseg batch``;
+:func:`pool_overrides` keeps the stages' own pools at one process inside
+workers.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import logging
-import multiprocessing
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from meshseg.api import k_override, resolve_config
+from meshseg.batch.engine import Executor
 from meshseg.errors import MeshsegError
 from meshseg.evaluation.contact_sheet import SHEET_SIZE, SHEET_VIEWS, render_pair
 from meshseg.evaluation.dataset import MeshEntry
@@ -34,7 +34,6 @@ from meshseg.evaluation.score import score_mesh
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.outputs import hierarchy_levels
-from meshseg.parallel import set_blas_threads, terminate_pool, worker_setup
 from meshseg.pipeline.config import PipelineSpec
 from meshseg.pipeline.runner import Pipeline, RunHooks
 
@@ -57,6 +56,12 @@ class MeshTask:
     views: tuple[str, ...] = SHEET_VIEWS
     size: int = SHEET_SIZE
     allow_code: bool = False
+    estimate: int = 0
+
+    @property
+    def key(self) -> str:
+        """The task's name on a cluster's dashboard."""
+        return f"psb-{self.entry.id}"
 
 
 @dataclass
@@ -241,67 +246,31 @@ def progress_line(done: int, total: int, outcome: MeshOutcome) -> str:
     return line
 
 
-def _worker_init(threads: int | None, parent: int | None = None) -> None:
-    if parent is not None:
-        worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
-    if threads is not None:
-        changed = set_blas_threads(threads)
-        log.debug("benchmark worker: BLAS threads %d in %s", threads, list(changed))
-
-
-def start_context(name: str | None) -> multiprocessing.context.BaseContext:
-    """The multiprocessing context of ``name``; None: fork where available, else spawn."""
-    if name is None:
-        name = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    return multiprocessing.get_context(name)
-
-
 def run_tasks(
     tasks: Sequence[MeshTask],
-    n_jobs: int,
-    mp_context: str | None,
-    blas_threads: int | None,
+    executor: Executor,
     done: Callable[[MeshOutcome], None],
+    budget: int | None = None,
 ) -> None:
     """Run :func:`run_mesh` on every task, calling ``done`` with each outcome as it finishes.
 
     Parameters
     ----------
     tasks : sequence of MeshTask
-    n_jobs : int
-        Worker processes; 1 (or a single task): in this process, in order.
-    mp_context : {"fork", "spawn", "forkserver"}, optional
-        Start method of the workers (see :func:`start_context`).
-    blas_threads : int or None
-        BLAS threads while a mesh runs (restored afterwards in this process).
+    executor : meshseg.batch.engine.Executor
+        Where the meshes run (:class:`~meshseg.batch.engine.InlineExecutor`:
+        in this process, in order).
     done : callable
         Called in this process; a worker that dies gives a ``failed`` row.
+    budget : int, optional
+        Bytes the running meshes' planned peaks (:attr:`MeshTask.estimate`)
+        may add up to; None: no limit.
     """
-    if n_jobs <= 1 or len(tasks) <= 1:
-        previous = {} if blas_threads is None else set_blas_threads(blas_threads)
-        try:
-            for task in tasks:
-                done(run_mesh(task))
-        finally:
-            set_blas_threads(previous)
-        return
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(n_jobs, len(tasks)),
-        mp_context=start_context(mp_context),
-        initializer=_worker_init,
-        initargs=(blas_threads, os.getpid()),
-    )
-    try:
-        futures = {pool.submit(run_mesh, task): task for task in tasks}
-        for future in concurrent.futures.as_completed(futures):
-            try:
-                outcome = future.result()
-            except Exception as exc:  # a worker process died (killed, out of memory)
-                row = empty_row(futures[future].entry)
-                row["error"] = f"worker process failed: {error_text(exc)}"
-                outcome = MeshOutcome(row)
-            done(outcome)
-    except BaseException:  # interrupted: stop the workers, the meshes still running too
-        terminate_pool(pool)
-        raise
-    pool.shutdown()
+    for task, outcome in executor.map_unordered(
+        run_mesh, tasks, budget=budget, cost=lambda t: t.estimate
+    ):
+        if isinstance(outcome, BaseException):  # the worker died (killed, out of memory)
+            row = empty_row(task.entry)
+            row["error"] = f"worker process failed: {error_text(outcome)}"
+            outcome = MeshOutcome(row)
+        done(outcome)
