@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from meshseg.batch.engine import Executor, next_task
+from meshseg.batch.engine import Executor, LocalExecutor, next_task
 from meshseg.batch.store import STORE_NAME
 from meshseg.cli import main
 
@@ -208,6 +208,33 @@ def test_memory_gate_starts_a_mesh_only_when_the_estimates_fit() -> None:
         assert len(running) <= 3
         assert sum(running) <= budget or running == [12]  # over the budget: only alone
     assert [12] in executor.seen
+
+
+def kill_on_3(task: int) -> int:
+    """Sleeps a little (so the tasks overlap) and kills its own worker on task 3."""
+    time.sleep(0.2)
+    if task == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return task * 10
+
+
+class CountingLocalExecutor(LocalExecutor):
+    def __init__(self, jobs: int) -> None:
+        super().__init__(jobs)
+        self.submitted: list[int] = []
+
+    def submit(self, fn, task):
+        self.submitted.append(task)
+        return super().submit(fn, task)
+
+
+def test_a_dead_worker_fails_only_its_own_task_the_ones_beside_it_run_again_alone() -> None:
+    executor = CountingLocalExecutor(2)
+    out = dict(executor.map_unordered(kill_on_3, [1, 2, 3, 4, 5, 6]))
+    assert isinstance(out.pop(3), Exception)  # died twice: its death is its outcome
+    assert out == {1: 10, 2: 20, 4: 40, 5: 50, 6: 60}
+    assert executor.submitted.count(3) == 2  # one retry
+    assert len(executor.submitted) <= 6 + 2  # the culprit and at most one task beside it again
 
 
 def test_a_fake_memory_figure_below_every_estimate_runs_one_mesh_at_a_time(
