@@ -109,8 +109,20 @@ def cmd_segment(args: argparse.Namespace) -> int:
     report["versions"] = package_versions()
     # <stem>.json is the set's manifest: renamed into place last, it names every
     # file of the run with its size and SHA-256 (see meshseg.io.atomic.write_output_set)
+    extra = None
+    if args.html:  # <stem>.html, the browser viewer, is one more file of the set
+        from meshseg.viewer.sources import result_files
+
+        extra = result_files(mesh_path.stem, mesh, result, report, mesh_path.name)
     written = write_outputs(
-        outdir, mesh_path.stem, mesh, result, render=args.render, report=report, started=start
+        outdir,
+        mesh_path.stem,
+        mesh,
+        result,
+        render=args.render,
+        report=report,
+        started=start,
+        extra=extra,
     )
     if not args.quiet:
         names = ", ".join(p.name for p in written)
@@ -236,6 +248,15 @@ def _load_raw(path: str):
     return validate_mesh(mesh, path)
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Write a self-contained HTML viewer of a run's JSON report, or of a mesh and .seg files."""
+    from meshseg.viewer.sources import page_for, write_page
+
+    path = write_page(args.output, page_for(args.inputs, budget=args.face_budget))
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     """Draw a mesh colored by the labels in a .seg file."""
     from meshseg.io.segfile import read_seg
@@ -271,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="number of segments (the k of embed, or of merge in a config that merges)",
     )
     seg.add_argument("--render", action="store_true", help="also write <stem>.png")
+    seg.add_argument(
+        "--html", action="store_true", help="also write <stem>.html, a browser viewer of the run"
+    )
     seg.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _add_config_args(seg)
     seg.set_defaults(func=cmd_segment)
@@ -307,6 +331,17 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--view", action="append", help="view name (repeatable), e.g. front, iso")
     ren.add_argument("--size", type=int, default=600, help="pixels per view")
     ren.set_defaults(func=cmd_render)
+
+    vw = sub.add_parser("view", help="write a browser viewer page", description=cmd_view.__doc__)
+    vw.add_argument("inputs", nargs="+", metavar="RESULT", help="<stem>.json, or MESH SEG [SEG...]")
+    vw.add_argument("-o", "--output", required=True, help="HTML file to write")
+    vw.add_argument(
+        "--face-budget",
+        type=int,
+        default=200_000,
+        help="above this many faces the page draws a decimated copy (default 200000)",
+    )
+    vw.set_defaults(func=cmd_view)
 
     add_benchmark_parser(sub)
     add_batch_parser(sub)

@@ -31,6 +31,7 @@ NOT_FOR_A_RUN = (
     "meshseg.evaluation.metrics",
     "meshseg.evaluation.run",
     "PIL.PngImagePlugin",  # encoding a PNG: --render only
+    "meshseg.viewer",  # the browser viewer: meshseg view and --html only
 )
 
 #: Not needed before a run starts either: the renderer (a run only takes its

@@ -24,6 +24,7 @@ LAYERS = {
     "meshseg.render": 3,
     "meshseg.outputs": 3,
     "meshseg.testing": 3,
+    "meshseg.viewer": 3,
     "meshseg.stages": 2,
     "meshseg.pipeline": 1,
     "meshseg.algorithms": 0,

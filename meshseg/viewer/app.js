@@ -1,0 +1,432 @@
+// meshseg viewer: one mesh, one or more segmentations side by side with one (linked) camera.
+// The page's data is in <script id="meshseg-meta"> (JSON) and compressed typed arrays that
+// window.meshsegInflate (boot.js) returns as ArrayBuffers.
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+
+const params = new URLSearchParams(location.search);
+// ?unlit: flat colors without lighting, boundary lines or antialiasing (the tests count colors)
+const UNLIT = params.has("unlit");
+const GRAY = [0.86, 0.86, 0.86];
+const UNLABELED = [170 / 255, 170 / 255, 170 / 255];
+
+THREE.ColorManagement.enabled = false; // colors go to the screen as the PNGs' palette gives them
+
+const $ = (id) => document.getElementById(id);
+const el = (tag, attrs = {}, text) => {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
+  if (text !== undefined) node.textContent = text;
+  return node;
+};
+const pct = (x) => (100 * x).toFixed(1) + "%";
+
+async function typed(spec) {
+  const buffer = await window.meshsegInflate(spec.blob);
+  const kinds = { float32: Float32Array, uint32: Uint32Array, int32: Int32Array };
+  return new kinds[spec.dtype](buffer);
+}
+
+function rgb(hex) {
+  const n = parseInt(hex.slice(1), 16);
+  return [((n >> 16) & 255) / 255, ((n >> 8) & 255) / 255, (n & 255) / 255];
+}
+
+export async function start() {
+  const meta = JSON.parse($("meshseg-meta").textContent);
+  const positions = await typed(meta.positions);
+  const index = await typed(meta.index);
+  const F = index.length / 3;
+  const labellings = [];
+  for (const item of meta.labellings) {
+    const colors = {};
+    for (const [id, hex] of Object.entries(item.colors)) colors[id] = rgb(hex);
+    const segments = {};
+    for (const s of item.segments) segments[s.id] = s;
+    labellings.push({
+      ...item,
+      labels: await typed(item.labels),
+      boundary: await typed(item.boundary),
+      colorOf: (label) => colors[label] || UNLABELED,
+      segmentOf: segments,
+    });
+  }
+
+  // one triangle soup shared by every pane: three vertices per face, so normals are flat
+  const soup = new Float32Array(F * 9);
+  for (let f = 0; f < F; f++) {
+    for (let c = 0; c < 3; c++) {
+      const v = index[3 * f + c];
+      soup.set(positions.subarray(3 * v, 3 * v + 3), 9 * f + 3 * c);
+    }
+  }
+  const position = new THREE.BufferAttribute(soup, 3);
+  const base = new THREE.BufferGeometry();
+  base.setAttribute("position", position);
+  base.computeVertexNormals();
+  const normal = base.getAttribute("normal");
+  const identity = new Uint32Array(F * 3).map((_, i) => i);
+  const corners = new THREE.BufferAttribute(positions, 3);
+
+  const renderer = new THREE.WebGLRenderer({ antialias: !UNLIT, preserveDrawingBuffer: true });
+  renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
+  renderer.setPixelRatio(UNLIT ? 1 : Math.min(window.devicePixelRatio || 1, 2));
+  renderer.setClearColor(0xffffff, 1);
+  renderer.setScissorTest(true);
+  const box = $("canvas-box");
+  box.appendChild(renderer.domElement);
+
+  base.computeBoundingBox();
+  base.computeBoundingSphere();
+  const center = base.boundingBox.getCenter(new THREE.Vector3());
+  const radius = base.boundingSphere.radius || 1;
+  const camera = new THREE.PerspectiveCamera(30, 1, radius / 100, radius * 100);
+  const headlight = new THREE.DirectionalLight(0xffffff, 0.72 * Math.PI);
+  headlight.position.set(-0.25, 0.35, 1.0);
+  camera.add(headlight);
+
+  const panes = meta.panes.map((spec) => {
+    const scene = new THREE.Scene();
+    scene.add(new THREE.AmbientLight(0xffffff, 0.28 * Math.PI));
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute("position", position);
+    geometry.setAttribute("normal", normal);
+    geometry.setIndex(new THREE.BufferAttribute(identity, 1));
+    const colors = new THREE.BufferAttribute(new Uint8Array(F * 9), 3, true);
+    geometry.setAttribute("color", colors);
+    const material = UNLIT
+      ? new THREE.MeshBasicMaterial({ vertexColors: true, side: THREE.DoubleSide })
+      : new THREE.MeshLambertMaterial({
+          vertexColors: true,
+          side: THREE.DoubleSide,
+          polygonOffset: true,
+          polygonOffsetFactor: 1,
+          polygonOffsetUnits: 1,
+        });
+    const mesh = new THREE.Mesh(geometry, material);
+    const wire = new THREE.Mesh(
+      geometry,
+      new THREE.MeshBasicMaterial({ color: 0x000000, wireframe: true, transparent: true, opacity: 0.18 })
+    );
+    wire.visible = false;
+    const lineGeometry = new THREE.BufferGeometry();
+    lineGeometry.setAttribute("position", corners);
+    const lines = new THREE.LineSegments(lineGeometry, new THREE.LineBasicMaterial({ color: 0x1a1a1a }));
+    lines.visible = !UNLIT;
+    scene.add(mesh, wire, lines, camera);
+    return { spec, scene, geometry, colors, mesh, wire, lines, labelling: spec.labelling };
+  });
+
+  const controls = new OrbitControls(camera, renderer.domElement);
+  controls.target.copy(center);
+  controls.addEventListener("change", () => requestRender());
+
+  const state = { isolated: null, selected: null, highlight: null, level: null };
+
+  // ---------------------------------------------------------------- colors and labels
+  function paint(pane) {
+    const L = labellings[pane.labelling];
+    const data = pane.colors.array;
+    const keep = state.highlight;
+    for (let f = 0; f < F; f++) {
+      const label = L.labels[f];
+      const c = keep && !keep.has(f) ? GRAY : L.colorOf(label);
+      const r = Math.round(c[0] * 255), g = Math.round(c[1] * 255), b = Math.round(c[2] * 255);
+      for (let k = 0; k < 3; k++) {
+        data[9 * f + 3 * k] = r;
+        data[9 * f + 3 * k + 1] = g;
+        data[9 * f + 3 * k + 2] = b;
+      }
+    }
+    pane.colors.needsUpdate = true;
+    pane.lines.geometry.setIndex(new THREE.BufferAttribute(L.boundary, 1));
+    let faces = identity;
+    if (state.isolated !== null) {
+      const picked = [];
+      for (let f = 0; f < F; f++) if (L.labels[f] === state.isolated) picked.push(3 * f, 3 * f + 1, 3 * f + 2);
+      faces = new Uint32Array(picked);
+    }
+    pane.geometry.setIndex(new THREE.BufferAttribute(faces, 1));
+  }
+  function paintAll() {
+    panes.forEach(paint);
+    buildLegend();
+    requestRender();
+  }
+
+  // ---------------------------------------------------------------- rendering
+  let pending = false;
+  function requestRender() {
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(render);
+  }
+  function size() {
+    const w = box.clientWidth, h = box.clientHeight;
+    renderer.setSize(w, h, false);
+    camera.aspect = w / panes.length / Math.max(h, 1);
+    camera.updateProjectionMatrix();
+  }
+  function render() {
+    pending = false;
+    const w = box.clientWidth, h = box.clientHeight;
+    const pw = w / panes.length;
+    panes.forEach((pane, i) => {
+      renderer.setViewport(i * pw, 0, pw, h);
+      renderer.setScissor(i * pw, 0, pw, h);
+      renderer.render(pane.scene, camera);
+    });
+  }
+  new ResizeObserver(() => {
+    size();
+    requestRender();
+  }).observe(box);
+
+  const VIEWS = { front: [0, 0, 1], side: [1, 0, 0], top: [0, 1, 0.0001], iso: [0.7, 0.45, 0.8] };
+  function setView(name) {
+    const dir = new THREE.Vector3(...VIEWS[name]).normalize();
+    const fit = radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * (camera.aspect < 1 ? 1 / camera.aspect : 1);
+    camera.position.copy(center).addScaledVector(dir, fit * 1.02);
+    camera.up.set(0, name === "top" ? 0 : 1, name === "top" ? -1 : 0);
+    controls.target.copy(center);
+    camera.lookAt(center);
+    controls.update();
+    requestRender();
+  }
+
+  // ---------------------------------------------------------------- picking
+  const raycaster = new THREE.Raycaster();
+  function pick(clientX, clientY) {
+    const rect = renderer.domElement.getBoundingClientRect();
+    const pw = rect.width / panes.length;
+    const i = Math.floor((clientX - rect.left) / pw);
+    if (i < 0 || i >= panes.length || clientY < rect.top || clientY > rect.bottom) return null;
+    const ndc = new THREE.Vector2(((clientX - rect.left - i * pw) / pw) * 2 - 1, -((clientY - rect.top) / rect.height) * 2 + 1);
+    raycaster.setFromCamera(ndc, camera);
+    const hit = raycaster.intersectObject(panes[i].mesh, false)[0];
+    if (!hit) return { pane: i, face: -1, label: null };
+    const face = Math.floor(hit.face.a / 3);
+    return { pane: i, face, label: labellings[panes[i].labelling].labels[face] };
+  }
+  function project(paneIndex, face) {
+    const rect = renderer.domElement.getBoundingClientRect();
+    const pw = rect.width / panes.length;
+    const p = new THREE.Vector3();
+    for (let c = 0; c < 3; c++) p.add(new THREE.Vector3().fromArray(soup, 9 * face + 3 * c));
+    p.multiplyScalar(1 / 3).project(camera);
+    return { x: rect.left + paneIndex * pw + ((p.x + 1) / 2) * pw, y: rect.top + ((1 - p.y) / 2) * rect.height };
+  }
+
+  function describe(paneIndex, label) {
+    const L = labellings[panes[paneIndex].labelling];
+    const s = L.segmentOf[label];
+    const body = $("info-body");
+    body.textContent = "";
+    if (!s) {
+      body.textContent = "No segment here.";
+      return;
+    }
+    const head = el("div");
+    const sw = el("span", { class: "swatch" });
+    sw.style.background = "rgb(" + L.colorOf(label).map((x) => Math.round(255 * x)).join(",") + ")";
+    head.append(sw, el("b", { id: "info-segment" }, "segment " + label), " of " + L.name);
+    const facts = el("div", {}, s.faces.toLocaleString() + " faces, " + pct(s.area) + " of the area");
+    const table = el("table");
+    table.append(el("tr", {}, ""));
+    table.firstChild.append(el("th", {}, "neighbour"), el("th", {}, "boundary length"));
+    for (const [j, length] of s.neighbours) {
+      const tr = el("tr");
+      const cell = el("td");
+      const sj = el("span", { class: "swatch" });
+      sj.style.background = "rgb(" + L.colorOf(j).map((x) => Math.round(255 * x)).join(",") + ")";
+      cell.append(sj, "segment " + j);
+      tr.append(cell, el("td", { class: "num" }, length.toPrecision(4)));
+      table.append(tr);
+    }
+    body.append(head, facts, s.neighbours.length ? table : el("div", {}, "no neighbours"));
+  }
+
+  let hoverQueued = null;
+  renderer.domElement.addEventListener("pointermove", (event) => {
+    if (state.selected || event.buttons) return;
+    const queued = hoverQueued === null;
+    hoverQueued = [event.clientX, event.clientY];
+    if (queued)
+      setTimeout(() => {
+        const [x, y] = hoverQueued;
+        hoverQueued = null;
+        const hit = pick(x, y);
+        if (hit && hit.label !== null && !state.selected) describe(hit.pane, hit.label);
+      }, 60);
+  });
+  let down = null;
+  renderer.domElement.addEventListener("pointerdown", (e) => (down = [e.clientX, e.clientY]));
+  renderer.domElement.addEventListener("pointerup", (event) => {
+    if (!down || Math.hypot(event.clientX - down[0], event.clientY - down[1]) > 4) return;
+    const hit = pick(event.clientX, event.clientY);
+    if (hit && hit.label !== null) {
+      state.selected = { pane: hit.pane, label: hit.label, face: hit.face };
+      describe(hit.pane, hit.label);
+    } else {
+      state.selected = null;
+      $("info-body").textContent = "Hover or click a segment.";
+    }
+  });
+
+  // ---------------------------------------------------------------- legend
+  function buildLegend() {
+    const legend = $("legend");
+    legend.textContent = "";
+    const shown = [...new Set(panes.map((p) => p.labelling))];
+    for (const li of shown) {
+      const L = labellings[li];
+      if (shown.length > 1) legend.append(el("div", { class: "pane-name" }, L.name + " (k=" + L.k + ")"));
+      for (const s of L.segments) {
+        const row = el("div", { "data-label": s.id, class: state.isolated === s.id ? "on" : "" });
+        const sw = el("span", { class: "swatch" });
+        sw.style.background = "rgb(" + L.colorOf(s.id).map((x) => Math.round(255 * x)).join(",") + ")";
+        row.append(sw, "segment " + s.id + " · " + s.faces.toLocaleString() + " faces · " + pct(s.area));
+        row.addEventListener("click", () => isolate(state.isolated === s.id ? null : s.id));
+        legend.append(row);
+      }
+    }
+  }
+  function isolate(label) {
+    state.isolated = label;
+    paintAll();
+  }
+  $("show-all").addEventListener("click", () => {
+    state.isolated = null;
+    state.highlight = null;
+    document.querySelectorAll("#tree .node.on").forEach((n) => n.classList.remove("on"));
+    paintAll();
+  });
+
+  // ---------------------------------------------------------------- tree
+  const tree = meta.tree;
+  function setLevel(d) {
+    state.level = d;
+    $("level").value = String(d);
+    for (const pane of panes) pane.labelling = tree.levels[d - 1];
+  }
+  function highlightNode(node) {
+    const depth = Math.max(node.depth, 1);
+    setLevel(depth);
+    const L = labellings[tree.levels[depth - 1]];
+    const keep = new Set();
+    if (node.depth === 0) for (let f = 0; f < F; f++) keep.add(f);
+    else {
+      const label = node.labels[String(depth)];
+      for (let f = 0; f < F; f++) if (L.labels[f] === label) keep.add(f);
+    }
+    state.highlight = keep;
+    state.isolated = null;
+    state.node = node.id;
+    document.querySelectorAll("#tree .node").forEach((n) => n.classList.toggle("on", n.dataset.node === String(node.id)));
+    paintAll();
+  }
+  if (tree) {
+    $("tree-box").hidden = false;
+    $("level-box").hidden = false;
+    tree.levels.forEach((_, i) => $("level").append(el("option", { value: String(i + 1) }, String(i + 1))));
+    $("level").addEventListener("change", (e) => {
+      state.highlight = null;
+      state.isolated = null;
+      setLevel(Number(e.target.value));
+      paintAll();
+    });
+    const byId = {};
+    for (const n of tree.nodes) byId[n.id] = n;
+    const rootArea = byId[0].area || 1;
+    function item(n) {
+      const li = el("li");
+      const label = el("span", { class: "node", "data-node": String(n.id) }, n.parent === null ? "mesh" : "segment " + n.id);
+      const bits = [n.faces.toLocaleString() + " faces", pct(n.area / rootArea)];
+      if (n.children.length) bits.push("k=" + n.k);
+      if (n.contrast !== null && n.contrast !== undefined) bits.push("contrast " + Number(n.contrast).toFixed(2));
+      if (n.stop) bits.push("stop: " + n.stop);
+      const info = el("span", { class: "meta" }, " " + bits.join(", "));
+      label.addEventListener("click", (e) => {
+        e.preventDefault();
+        highlightNode(n);
+      });
+      if (n.children.length) {
+        const details = el("details", { open: "" });
+        const summary = el("summary");
+        summary.append(label, info);
+        const ul = el("ul");
+        n.children.forEach((c) => ul.append(item(byId[c])));
+        details.append(summary, ul);
+        li.append(details);
+      } else {
+        li.append(el("span", { class: "leaf" }), label, info);
+      }
+      return li;
+    }
+    const ul = el("ul");
+    ul.append(item(byId[0]));
+    $("tree").append(ul);
+    setLevel(1);
+  }
+
+  // ---------------------------------------------------------------- toolbar
+  document.querySelectorAll("#toolbar [data-view]").forEach((b) => b.addEventListener("click", () => setView(b.dataset.view)));
+  $("opt-wire").addEventListener("change", (e) => {
+    panes.forEach((p) => (p.wire.visible = e.target.checked));
+    requestRender();
+  });
+  $("opt-lines").addEventListener("change", (e) => {
+    panes.forEach((p) => (p.lines.visible = e.target.checked));
+    requestRender();
+  });
+  const titles = $("pane-titles");
+  for (const pane of panes) titles.append(el("div", {}, pane.spec.title));
+
+  size();
+  paintAll();
+  setView("front");
+  render();
+  const m = meta.mesh;
+  $("status").textContent =
+    m.faces.toLocaleString() + " faces" + (m.decimated ? " (showing " + m.shown_faces.toLocaleString() + ")" : "") + " · three.js " + meta.three;
+
+  // ---------------------------------------------------------------- test API
+  window.meshsegViewer = {
+    meta,
+    faces: F,
+    panes: panes.length,
+    pick,
+    project,
+    render,
+    setView,
+    isolate,
+    // a pixel of pane `paneIndex` where a click lands on segment `label`, or null
+    findPixel(paneIndex, label) {
+      render();
+      const L = labellings[panes[paneIndex].labelling];
+      const faces = [];
+      for (let f = 0; f < F; f++) if (L.labels[f] === label) faces.push(f);
+      const step = Math.max(1, Math.floor(faces.length / 400));
+      for (let i = 0; i < faces.length; i += step) {
+        const p = project(paneIndex, faces[i]);
+        const hit = pick(p.x, p.y);
+        if (hit && hit.label === label && hit.face === faces[i]) return { x: p.x, y: p.y, face: faces[i] };
+      }
+      return null;
+    },
+    highlighted() {
+      return state.highlight ? [...state.highlight].sort((a, b) => a - b) : null;
+    },
+    colorsOf(paneIndex) {
+      const data = panes[paneIndex].colors.array;
+      const seen = new Set();
+      for (let f = 0; f < F; f++) seen.add(data[9 * f] + "," + data[9 * f + 1] + "," + data[9 * f + 2]);
+      return [...seen];
+    },
+    state() {
+      return { level: state.level, isolated: state.isolated, selected: state.selected, node: state.node ?? null };
+    },
+  };
+  document.body.dataset.ready = "1";
+  window.dispatchEvent(new Event("meshseg-ready"));
+}

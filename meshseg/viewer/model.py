@@ -1,0 +1,297 @@
+"""What a viewer page shows, computed in Python: frame, display mesh, segments, tree, charts.
+
+Everything the page reports about segments (face counts, area shares, the
+neighbours and the length of the boundary to each) is computed here on the
+full mesh. The page only draws: above :data:`FACE_BUDGET` faces it gets a
+decimated display copy whose faces take the label of the nearest full-mesh
+face, but the numbers it shows stay the full mesh's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from meshseg.errors import MeshsegError
+
+#: Above this many faces the page draws a decimated copy of the mesh (labels by nearest face).
+FACE_BUDGET = 200_000
+
+
+@dataclass
+class Labelling:
+    """One segmentation of the full mesh, as the page shows it.
+
+    Attributes
+    ----------
+    name : str
+        Caption ("meshseg", "level 2", a .seg file's stem...).
+    labels : (n,) int64
+        One label per face of the full mesh (negative: unlabeled).
+    """
+
+    name: str
+    labels: np.ndarray
+
+
+@dataclass
+class Frame:
+    """The principal-axes frame the page shows the mesh in.
+
+    ``rotation`` rows are the world axes that become the page's x (right),
+    y (up) and z (towards the viewer); ``center`` is the area-weighted centroid.
+    """
+
+    center: np.ndarray
+    rotation: np.ndarray
+    variances: np.ndarray
+    up_axis: int
+    notes: list[str] = field(default_factory=list)
+
+    def apply(self, vertices: np.ndarray) -> np.ndarray:
+        """Vertices in the frame, float32."""
+        return ((np.asarray(vertices, dtype=np.float64) - self.center) @ self.rotation.T).astype(
+            np.float32
+        )
+
+
+def principal_frame(mesh: trimesh.Trimesh) -> Frame:
+    """Frame a mesh by its principal axes: the thinnest axis faces the viewer.
+
+    The PCA is of the face centroids weighted by area. Of the two longer axes
+    the one along which the mesh is more lopsided (larger |skewness|) is up: a
+    body on legs or a base is lopsided vertically and roughly symmetric along
+    its length. When the two skewnesses are within 0.1 of each other, the axis
+    closer to the file's +Y is up. Up points away from the long thin tail of
+    the distribution (legs go down); when that tail is faint (|skew| < 0.1)
+    up keeps the file's +Y side.
+    """
+    centers = np.asarray(mesh.triangles_center, dtype=np.float64)
+    weights = np.asarray(mesh.area_faces, dtype=np.float64)
+    if not np.isfinite(weights).all() or weights.sum() <= 0:
+        weights = np.ones(len(centers))
+    weights = weights / weights.sum()
+    center = weights @ centers
+    x = centers - center
+    cov = (x * weights[:, None]).T @ x
+    values, vectors = np.linalg.eigh(cov)
+    order = np.argsort(values)[::-1]
+    values, axes = values[order], vectors[:, order].T  # rows: longest first
+    proj = x @ axes.T
+    spread = np.sqrt(np.maximum(values, 1e-300))
+    skew = (weights @ proj**3) / spread**3
+    world_y = np.array([0.0, 1.0, 0.0])
+    if abs(abs(skew[0]) - abs(skew[1])) < 0.1:
+        up = int(np.argmax(np.abs(axes[:2] @ world_y)))
+        why = "the principal axis closest to the file's +Y"
+    else:
+        up = int(np.argmax(np.abs(skew[:2])))
+        why = "the more lopsided of the two long principal axes"
+    up_vec = axes[up].copy()
+    if abs(skew[up]) >= 0.1:
+        if skew[up] > 0:  # the long tail (legs, a stalk) points down
+            up_vec = -up_vec
+    elif up_vec @ world_y < 0:
+        up_vec = -up_vec
+    right = axes[1 - up].copy()
+    if right @ np.array([1.0, 0.0, 0.0]) < 0:
+        right = -right
+    toward = np.cross(right, up_vec)
+    rotation = np.stack([right, up_vec, toward])
+    return Frame(center, rotation, values, up, [f"up: {why}"])
+
+
+def display_mesh(
+    mesh: trimesh.Trimesh, budget: int = FACE_BUDGET
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The mesh the page draws: the mesh itself, or a decimated copy above ``budget`` faces.
+
+    Returns
+    -------
+    vertices : (v, 3) float64
+    faces : (f, 3) int64
+    source : (f,) int64 or None
+        Full-mesh face nearest to each display face's centroid (None: not decimated).
+    """
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    if len(faces) <= budget:
+        return vertices, faces, None
+    import fast_simplification
+    from scipy.spatial import cKDTree
+
+    reduction = 1.0 - budget / len(faces)
+    small_v, small_f = fast_simplification.simplify(
+        vertices.astype(np.float32), faces.astype(np.int32), target_reduction=reduction
+    )
+    small_v = np.asarray(small_v, dtype=np.float64)
+    small_f = np.asarray(small_f, dtype=np.int64)
+    tree = cKDTree(np.asarray(mesh.triangles_center))
+    _, source = tree.query(small_v[small_f].mean(axis=1), workers=1)
+    return small_v, small_f, np.asarray(source, dtype=np.int64)
+
+
+def segment_table(mesh: trimesh.Trimesh, labels: np.ndarray) -> list[dict[str, Any]]:
+    """Every segment's id, face count, area share and neighbours with boundary lengths.
+
+    Computed on the full mesh. The boundary length between two segments is the
+    total length of the mesh edges shared by a face of each.
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    area = np.asarray(mesh.area_faces, dtype=np.float64)
+    total = float(area.sum()) or 1.0
+    ids = np.unique(labels[labels >= 0])
+    adjacency = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    edges = np.asarray(mesh.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    a, b = labels[adjacency[:, 0]], labels[adjacency[:, 1]]
+    cut = (a != b) & (a >= 0) & (b >= 0)
+    lengths = np.linalg.norm(vertices[edges[cut, 0]] - vertices[edges[cut, 1]], axis=1)
+    lo, hi = np.minimum(a[cut], b[cut]), np.maximum(a[cut], b[cut])
+    neighbours: dict[int, dict[int, float]] = {int(i): {} for i in ids}
+    if lo.size:
+        pairs, inverse = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
+        sums = np.bincount(inverse.reshape(-1), weights=lengths, minlength=len(pairs))
+        for (p, q), length in zip(pairs.tolist(), sums.tolist(), strict=True):
+            neighbours[p][q] = length
+            neighbours[q][p] = length
+    counts = np.bincount(labels[labels >= 0], minlength=int(ids.max(initial=-1)) + 1)
+    areas = np.bincount(
+        labels[labels >= 0], weights=area[labels >= 0], minlength=int(ids.max(initial=-1)) + 1
+    )
+    rows = []
+    for i in ids.tolist():
+        near = sorted(neighbours[i].items(), key=lambda item: -item[1])
+        rows.append(
+            {
+                "id": int(i),
+                "faces": int(counts[i]),
+                "area": round(float(areas[i]) / total, 6),
+                "neighbours": [[int(j), float(f"{length:.6g}")] for j, length in near],
+            }
+        )
+    return rows
+
+
+def boundary_edges(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Vertex pairs (e, 2) of the display-mesh edges between faces of different labels."""
+    faces = np.asarray(faces, dtype=np.int64)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    owner = np.tile(np.arange(len(faces)), 3)
+    edges.sort(axis=1)
+    key = edges[:, 0] * (int(faces.max(initial=0)) + 1) + edges[:, 1]
+    order = np.argsort(key, kind="stable")
+    key, owner, edges = key[order], owner[order], edges[order]
+    same = np.flatnonzero(key[1:] == key[:-1])  # consecutive equal keys: a shared edge
+    differs = labels[owner[same]] != labels[owner[same + 1]]
+    return edges[same[differs]]
+
+
+def tree_levels(nodes: Sequence[Mapping[str, Any]], levels: Sequence[np.ndarray]) -> list[dict]:
+    """Each tree node with the label it has at every level it appears in.
+
+    ``levels[d - 1]`` is the ``<stem>.level<d>.seg`` labelling. A node of depth
+    ``d`` is one segment of level ``d``; a leaf above the deepest level stays a
+    segment of every level below it. The level files are renumbered, so the
+    node of each segment is found top-down: the segments of a level inside a
+    parent's faces are its children, matched in the order their first faces
+    appear (the order the recurse stage numbers them in) when the face counts
+    agree, else by face count.
+
+    Returns
+    -------
+    list of dict
+        The nodes (as given) with ``labels``: {level: label} and ``depth``.
+    """
+    by_id = {int(n["id"]): dict(n) for n in nodes}
+    if 0 not in by_id:
+        raise MeshsegError("the tree has no root node (id 0)")
+    n_faces = len(levels[0]) if levels else 0
+    faces_of: dict[int, np.ndarray] = {0: np.arange(n_faces)}
+    for node in by_id.values():
+        node["labels"] = {}
+    queue = [0]
+    while queue:
+        node_id = queue.pop(0)
+        node = by_id[node_id]
+        faces = faces_of[node_id]
+        depth = int(node["depth"])
+        for d in range(max(depth, 1), len(levels) + 1):
+            if d == depth or (not node["children"] and d > depth):
+                present = np.unique(levels[d - 1][faces]) if faces.size else []
+                if len(present) == 1:
+                    node["labels"][d] = int(present[0])
+        if not node["children"] or depth + 1 > len(levels):
+            continue
+        level = levels[depth]  # depth + 1 is the children's level
+        own = level[faces]
+        values, first, counts = np.unique(own, return_index=True, return_counts=True)
+        groups = [(int(f), int(v), int(c)) for v, f, c in zip(values, first, counts, strict=True)]
+        groups.sort()
+        children = sorted(int(c) for c in node["children"])
+        if [c for _, _, c in groups] != [int(by_id[c]["faces"]) for c in children]:
+            groups.sort(key=lambda g: g[2])
+            children.sort(key=lambda c: int(by_id[c]["faces"]))
+        for child, (_, value, _) in zip(children, groups, strict=False):
+            faces_of[child] = faces[own == value]
+            queue.append(child)
+    return [by_id[k] for k in sorted(by_id)]
+
+
+def stage_timings(report: Mapping[str, Any]) -> list[tuple[str, float]]:
+    """(stage, seconds) of a report's stages, then reading and writing when recorded."""
+    rows = [(str(s.get("stage")), float(s.get("seconds") or 0.0)) for s in report.get("stages", [])]
+    for key, name in (("read_seconds", "read"), ("write_seconds", "write")):
+        if isinstance(report.get(key), int | float):
+            rows.append((name, float(report[key])))
+    return rows
+
+
+def _numbers(value: Any) -> list[float] | None:
+    if isinstance(value, list) and value and all(isinstance(v, int | float) for v in value):
+        return [float(v) for v in value]
+    return None
+
+
+def k_curves(report: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The automatic-k curves a report recorded, as chart data.
+
+    ``embed`` with ``k: auto`` records the fall ratios of the min-max affinity
+    curve (``jump_ratios[i]``: from ``i + 2`` to ``i + 3`` representatives) and
+    the k it chose; ``merge`` records the salience of every merge, from
+    ``pieces`` parts down, and the k where it stopped.
+    """
+    charts = []
+    for stage in report.get("stages", []):
+        notes = stage.get("notes") or {}
+        name = stage.get("stage")
+        ratios = _numbers(notes.get("jump_ratios"))
+        if ratios and isinstance(notes.get("k_auto"), int):
+            charts.append(
+                {
+                    "title": f"{name}: fall ratio of the affinity curve (automatic k)",
+                    "x": [i + 2 for i in range(len(ratios))],
+                    "y": ratios,
+                    "xlabel": "k",
+                    "ylabel": "ratio",
+                    "mark": notes["k_auto"],
+                }
+            )
+        salience = _numbers(notes.get("salience"))
+        if salience and isinstance(notes.get("pieces"), int) and isinstance(notes.get("k"), int):
+            pieces = notes["pieces"]
+            charts.append(
+                {
+                    "title": f"{name}: salience of each merge (parts after it)",
+                    "x": [pieces - i - 1 for i in range(len(salience))],
+                    "y": salience,
+                    "xlabel": "parts",
+                    "ylabel": "salience",
+                    "mark": notes["k"],
+                }
+            )
+    return charts
