@@ -232,8 +232,9 @@ export async function start() {
     head.append(sw, el("b", { id: "info-segment" }, "segment " + label), " of " + L.name);
     const facts = el("div", {}, s.faces.toLocaleString() + " faces, " + pct(s.area) + " of the area");
     const table = el("table");
-    table.append(el("tr", {}, ""));
-    table.firstChild.append(el("th", {}, "neighbour"), el("th", {}, "boundary length"));
+    const header = el("tr");
+    header.append(el("th", {}, "neighbour"), el("th", {}, "boundary length"));
+    table.append(header);
     for (const [j, length] of s.neighbours) {
       const tr = el("tr");
       const cell = el("td");
@@ -380,6 +381,7 @@ export async function start() {
     requestRender();
   });
   const titles = $("pane-titles");
+  if (UNLIT) titles.style.display = "none"; // nothing but the mesh colors on the canvas
   for (const pane of panes) titles.append(el("div", {}, pane.spec.title));
 
   size();

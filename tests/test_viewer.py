@@ -1,0 +1,298 @@
+"""The browser viewer (issue 12): what the pages hold, and what they do in headless Chromium.
+
+The first tests need no browser: the frame, the segment table, the boundary
+edges, the tree levels, the page's payloads and the ``view`` command. The
+browser tests share one Chromium session (module scope) started offline; they
+skip when Chromium, its driver or Selenium is missing, unless
+``MESHSEG_REQUIRE_BROWSER=1`` (which ``.ci/run`` sets), and then fail.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import re
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from meshseg.api import EXAMPLE_MESH
+from meshseg.cli import main
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg, write_seg
+from meshseg.render import segment_colors
+from meshseg.viewer import browser as chromium
+from meshseg.viewer.model import (
+    Labelling,
+    boundary_edges,
+    principal_frame,
+    segment_table,
+    tree_levels,
+)
+from meshseg.viewer.page import PAGE_BUDGET_BYTES, build_page
+
+# ------------------------------------------------------------------ helpers
+
+
+def _meta(page: str) -> dict:
+    found = re.search(r'<script type="application/json" id="meshseg-meta">(.*?)</script>', page)
+    assert found, "the page has no meta data"
+    return json.loads(found.group(1))
+
+
+def _payload(page: str, spec: dict) -> np.ndarray:
+    found = re.search(rf'<script type="text/plain" id="{spec["blob"]}">(.*?)</script>', page)
+    assert found, spec
+    data = zlib.decompress(base64.b64decode(found.group(1)))
+    return np.frombuffer(data, dtype=np.dtype(spec["dtype"]).newbyteorder("<"))
+
+
+def _legs_mesh() -> trimesh.Trimesh:
+    """A box body on four thin legs (long along x, legs down -y), then turned arbitrarily."""
+    parts = [trimesh.creation.box(extents=(4.0, 1.0, 1.5))]
+    for x in (-1.6, 1.6):
+        for z in (-0.5, 0.5):
+            leg = trimesh.creation.box(extents=(0.25, 2.0, 0.25))
+            leg.apply_translation((x, -1.5, z))
+            parts.append(leg)
+    mesh = trimesh.util.concatenate(parts)
+    turn = trimesh.transformations.rotation_matrix(2.1, (0.3, 0.8, -0.5))
+    mesh.apply_transform(turn)
+    mesh.metadata["turn"] = turn[:3, :3]
+    return mesh
+
+
+# ------------------------------------------------------------------ no browser
+
+
+def test_frame_puts_the_legs_down_and_the_thin_side_to_the_viewer() -> None:
+    mesh = _legs_mesh()
+    frame = principal_frame(mesh)
+    rot = frame.rotation
+    assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-9)
+    assert np.linalg.det(rot) == pytest.approx(1.0)
+    turn = mesh.metadata["turn"]
+    # the body's long axis (x before the turn) is the page's x, its legs point down the page's y
+    assert abs(rot[0] @ (turn @ [1.0, 0.0, 0.0])) > 0.99
+    assert rot[1] @ (turn @ [0.0, 1.0, 0.0]) > 0.99
+    shown = frame.apply(mesh.vertices)
+    assert np.ptp(shown[:, 2]) < np.ptp(shown[:, 1]) < np.ptp(shown[:, 0])
+
+
+def test_segment_table_has_area_shares_neighbours_and_boundary_lengths() -> None:
+    cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    labels = (cube.triangles_center[:, 0] > 0.4).astype(np.int64)  # the +x side is segment 1
+    rows = {r["id"]: r for r in segment_table(cube, labels)}
+    assert rows[1]["faces"] == 2 and rows[0]["faces"] == 10
+    assert rows[1]["area"] == pytest.approx(1 / 6, abs=1e-6)
+    assert rows[1]["neighbours"] == [[0, pytest.approx(4.0)]]
+    assert rows[0]["neighbours"] == [[1, pytest.approx(4.0)]]
+    assert len(boundary_edges(cube.faces, labels)) == 4
+
+
+def test_tree_levels_find_each_nodes_label_at_every_level() -> None:
+    # 6 faces: level 1 splits {0,1,2,3} | {4,5}; level 2 splits the first into {0,1} | {2,3}
+    level1 = np.array([0, 0, 0, 0, 1, 1])
+    level2 = np.array([0, 0, 1, 1, 2, 2])
+    nodes = [
+        {"id": 0, "parent": None, "depth": 0, "faces": 6, "children": [1, 2]},
+        {"id": 1, "parent": 0, "depth": 1, "faces": 4, "children": [3, 4]},
+        {"id": 2, "parent": 0, "depth": 1, "faces": 2, "children": []},
+        {"id": 3, "parent": 1, "depth": 2, "faces": 2, "children": []},
+        {"id": 4, "parent": 1, "depth": 2, "faces": 2, "children": []},
+    ]
+    out = {n["id"]: n["labels"] for n in tree_levels(nodes, [level1, level2])}
+    assert out[1] == {1: 0}
+    assert out[2] == {1: 1, 2: 2}  # a leaf at depth 1 is still a segment of level 2
+    assert out[3] == {2: 0} and out[4] == {2: 1}
+    # children whose first faces come in the other order are matched by face count
+    nodes[1]["faces"], nodes[2]["faces"] = 2, 4
+    flipped = tree_levels(nodes[:3], [np.array([1, 1, 0, 0, 0, 0])])
+    assert {n["id"]: n["labels"] for n in flipped}[2] == {1: 0}
+
+
+def test_page_is_self_contained_with_full_mesh_numbers_when_decimated() -> None:
+    mesh = load_mesh(EXAMPLE_MESH)
+    labels = (mesh.triangles_center[:, 1] > 0).astype(np.int64)
+    page = build_page(mesh, [Labelling("halves", labels)], title="t", budget=2000)
+    meta = _meta(page)
+    assert meta["mesh"]["decimated"] and meta["mesh"]["shown_faces"] <= 2000
+    assert "Display copy" in page
+    segments = meta["labellings"][0]["segments"]
+    assert sum(s["faces"] for s in segments) == len(mesh.faces)  # the full mesh's counts
+    shown = _payload(page, meta["labellings"][0]["labels"])
+    assert len(shown) == meta["mesh"]["shown_faces"] and set(shown.tolist()) == {0, 1}
+    # nothing outside the page: no src/href attributes, no URL outside the compressed payloads
+    assert not re.search(r"\b(src|href)\s*=", page)
+    visible = re.sub(r'<script type="text/plain" id="[^"]+">[^<]*</script>', "", page)
+    assert "http://" not in visible and "https://" not in visible
+    assert len(page) < PAGE_BUDGET_BYTES
+    assert meta["labellings"][0]["colors"]["1"] == "#{:02x}{:02x}{:02x}".format(
+        *segment_colors([1])[0]
+    )
+
+
+def test_view_command_writes_pages_and_refuses_bad_input(tmp_path: Path, capsys) -> None:
+    assert main(["segment", "--example", "-o", str(tmp_path / "run"), "-q"]) == 0
+    report = tmp_path / "run" / "example.json"
+    assert main(["view", str(report), "-o", str(tmp_path / "a.html")]) == 0
+    meta = _meta((tmp_path / "a.html").read_text())
+    assert meta["labellings"][0]["k"] == json.loads(report.read_text())["k"]
+    seg = tmp_path / "run" / "example.seg"
+    out = tmp_path / "b.html"
+    assert main(["view", str(EXAMPLE_MESH), str(seg), str(seg), "-o", str(out)]) == 0
+    assert len(_meta(out.read_text())["panes"]) == 2
+    assert main(["view", str(tmp_path / "missing.json"), "-o", str(out)]) == 2
+    assert main(["view", str(EXAMPLE_MESH), "-o", str(out)]) == 2  # a mesh needs .seg files
+    assert "error" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ in the browser
+
+
+@pytest.fixture(scope="module")
+def browser():
+    why = chromium.available()
+    if why is not None:
+        if os.environ.get("MESHSEG_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"MESHSEG_REQUIRE_BROWSER=1 but the browser cannot start: {why}")
+        pytest.skip(why)
+    session = chromium.Browser()
+    yield session
+    session.close()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> dict[str, Path]:
+    """A flat and a hierarchical run of the shipped example, each with its --html page."""
+    root = tmp_path_factory.mktemp("viewer")
+    flat, hier = root / "flat", root / "hier"
+    assert main(["segment", "--example", "-o", str(flat), "-q", "--html"]) == 0
+    hierarchical = ["-c", "hierarchical", "-o", str(hier), "-q", "--html"]
+    assert main(["segment", "--example", *hierarchical]) == 0
+    return {"flat": flat, "hier": hier, "root": root}
+
+
+def _colors(png: bytes, min_pixels: int = 12) -> dict[tuple[int, int, int], int]:
+    from PIL import Image
+
+    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).reshape(-1, 3)
+    colors, counts = np.unique(image, axis=0, return_counts=True)
+    return {
+        tuple(int(v) for v in c): int(n)
+        for c, n in zip(colors, counts, strict=True)
+        if n >= min_pixels and tuple(c) != (255, 255, 255)
+    }
+
+
+def test_page_loads_offline_with_no_errors_and_no_requests(browser, runs) -> None:
+    page = runs["flat"] / "example.html"
+    assert browser.open(page) < 30
+    logs = browser.logs()
+    errors = [e for e in logs["console"] if e["level"] == "SEVERE"]
+    assert not errors, errors
+    schemes = {r["url"].split(":", 1)[0] for r in logs["requests"]}
+    assert schemes <= {"file", "blob", "data"}, logs["requests"]
+    assert browser.js("return window.meshsegViewer.faces") == 5842
+    assert "segment 0" in browser.js("return document.getElementById('legend').textContent")
+
+
+def test_screenshot_shows_exactly_k_segment_colors(browser, runs) -> None:
+    k = json.loads((runs["flat"] / "example.json").read_text())["k"]
+    labels = read_seg(runs["flat"] / "example.seg")
+    expected = {tuple(int(v) for v in c) for c in segment_colors(np.unique(labels))}
+    browser.open(runs["flat"] / "example.html", "unlit")
+    seen: set = set()
+    for view in ("front", "side", "top", "iso"):
+        browser.js(f"window.meshsegViewer.setView('{view}'); window.meshsegViewer.render()")
+        shot = _colors(browser.canvas_png())
+        assert sum(shot.values()) > 5000, f"{view}: the canvas is blank"
+        seen |= set(shot)
+    assert len(seen) == k
+    assert seen == expected
+
+
+def test_click_on_a_segment_shows_its_id_and_neighbours(browser, runs) -> None:
+    browser.open(runs["flat"] / "example.html")
+    labels = read_seg(runs["flat"] / "example.seg")
+    for label in (0, int(np.bincount(labels).argmin())):  # the biggest and the smallest
+        pixel = browser.js(f"return window.meshsegViewer.findPixel(0, {label})")
+        assert pixel is not None, f"segment {label} is not visible"
+        browser.click(pixel["x"], pixel["y"])
+        shown = browser.js("return document.getElementById('info-segment').textContent")
+        assert shown == f"segment {label}"
+        body = browser.js("return document.getElementById('info-body').textContent")
+        assert f"{int((labels == label).sum()):,} faces" in body
+        assert "boundary length" in body
+
+
+def test_legend_click_isolates_the_segment(browser, runs) -> None:
+    browser.open(runs["flat"] / "example.html", "unlit")
+    from selenium.webdriver.common.by import By
+
+    browser.driver.find_element(By.CSS_SELECTOR, '#legend [data-label="3"]').click()
+    assert browser.js("return window.meshsegViewer.state().isolated") == 3
+    browser.js("window.meshsegViewer.setView('iso'); window.meshsegViewer.render()")
+    assert set(_colors(browser.canvas_png())) == {tuple(int(v) for v in segment_colors([3])[0])}
+
+
+def test_tree_node_click_highlights_exactly_its_faces(browser, runs) -> None:
+    hier = runs["hier"]
+    nodes = {n["id"]: n for n in json.loads((hier / "example.tree.json").read_text())["nodes"]}
+    level1 = read_seg(hier / "example.level1.seg")
+    browser.open(hier / "example.html")
+    assert browser.js("return document.getElementById('tree-box').hidden") is False
+    from selenium.webdriver.common.by import By
+
+    for node_id in (3, 0):
+        browser.driver.find_element(By.CSS_SELECTOR, f'#tree .node[data-node="{node_id}"]').click()
+        faces = np.array(browser.js("return window.meshsegViewer.highlighted()"))
+        assert len(faces) == nodes[node_id]["faces"]
+        if node_id:
+            # one whole segment of level 1, nothing else
+            assert len(set(level1[faces].tolist())) == 1
+            assert (level1 == level1[faces[0]]).sum() == len(faces)
+        assert browser.js("return window.meshsegViewer.state().node") == node_id
+    text = browser.js("return document.getElementById('tree').textContent")
+    assert "stop: " in text and "contrast" in text and "k=" in text
+
+
+def test_compare_view_shows_both_meshes_with_matched_colors_and_one_camera(
+    browser, runs, tmp_path
+) -> None:
+    ours = read_seg(runs["flat"] / "example.seg")
+    other = np.where(ours == 0, 0, 1)  # the body against everything else
+    other = np.where(other == 0, 7, 2)  # under other ids: matching renames them to ours
+    write_seg(tmp_path / "other.seg", other)
+    page = tmp_path / "compare.html"
+    args = [str(EXAMPLE_MESH), str(runs["flat"] / "example.seg"), str(tmp_path / "other.seg")]
+    assert main(["view", *args, "-o", str(page)]) == 0
+    browser.open(page, "unlit")
+    assert browser.js("return window.meshsegViewer.panes") == 2
+    from PIL import Image
+
+    canvas = browser.driver.find_element("css selector", "#canvas-box canvas")
+    for turn in range(2):
+        image = np.asarray(Image.open(io.BytesIO(browser.canvas_png())).convert("RGB"))
+        half = image.shape[1] // 2
+        left, right = image[:, :half], image[:, half : 2 * half]
+        left_mask = (left != 255).any(axis=2)
+        right_mask = (right != 255).any(axis=2)
+        assert left_mask.sum() > 3000 and right_mask.sum() > 3000, "a pane is blank"
+        # one camera: the same silhouette in both panes
+        assert (left_mask ^ right_mask).sum() < 0.01 * left_mask.sum()
+        # the body (segment 0 in both) has one color in both panes
+        body = tuple(int(v) for v in segment_colors([0])[0])
+        lc, rc = set(map(tuple, left[left_mask])), set(map(tuple, right[right_mask]))
+        assert body in lc and body in rc
+        assert len(rc) == 2 and len(lc) == len(np.unique(ours))
+        if turn == 0:  # orbit with the mouse in the left pane; the right one follows
+            rect = canvas.rect
+            browser.drag(rect["x"] + rect["width"] / 4, rect["y"] + rect["height"] / 2, 120, 40)
+            browser.js("window.meshsegViewer.render()")
+    assert browser.js("return document.getElementById('pane-titles').children.length") == 2
