@@ -58,6 +58,12 @@ def add_benchmark_parser(sub: Any) -> None:
         "--render", action="store_true", help="also write contact_sheet.png (ours | human)"
     )
     parser.add_argument("--ids", default=None, help="only these mesh ids, e.g. 1,21,40-42")
+    parser.add_argument(
+        "--html",
+        action="store_true",
+        help="also write index.html (tables, sortable per-mesh scores) and meshes/<id>.html "
+        "(ours | closest | farthest human, in the browser)",
+    )
     add_override_options(parser, " for every run")
     add_cluster_options(parser)
     parser.set_defaults(func=cmd_benchmark)
@@ -127,4 +133,9 @@ def cmd_benchmark(args: Any) -> int:
     )
     if not result.succeeded:
         show("meshseg benchmark: every mesh failed; see per_mesh.csv for the errors")
+    if getattr(args, "html", False):  # the pages read what the benchmark wrote
+        from meshseg.viewer.benchmark import write_benchmark_pages
+
+        pages = write_benchmark_pages(result.outdir, result.rows, args.data_dir, progress=show)
+        show(f"meshseg benchmark: wrote {pages[0]} and {len(pages) - 1} mesh pages")
     return result.exit_code

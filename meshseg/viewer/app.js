@@ -113,7 +113,7 @@ export async function start() {
     lineGeometry.setAttribute("position", corners);
     const lines = new THREE.LineSegments(lineGeometry, new THREE.LineBasicMaterial({ color: 0x1a1a1a }));
     lines.visible = !UNLIT;
-    scene.add(mesh, wire, lines, camera);
+    scene.add(mesh, wire, lines);
     return { spec, scene, geometry, colors, mesh, wire, lines, labelling: spec.labelling };
   });
 
@@ -174,6 +174,7 @@ export async function start() {
     panes.forEach((pane, i) => {
       renderer.setViewport(i * pw, 0, pw, h);
       renderer.setScissor(i * pw, 0, pw, h);
+      pane.scene.add(camera); // the camera carries the headlight: one parent at a time
       renderer.render(pane.scene, camera);
     });
   }
@@ -182,7 +183,7 @@ export async function start() {
     requestRender();
   }).observe(box);
 
-  const VIEWS = { front: [0, 0, 1], side: [1, 0, 0], top: [0, 1, 0.0001], iso: [0.7, 0.45, 0.8] };
+  const VIEWS = { front: [0, 0, 1], back: [0, 0, -1], side: [1, 0, 0], top: [0, 1, 0.0001], iso: [0.7, 0.45, 0.8] };
   function setView(name) {
     const dir = new THREE.Vector3(...VIEWS[name]).normalize();
     const fit = radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * (camera.aspect < 1 ? 1 / camera.aspect : 1);
@@ -281,7 +282,7 @@ export async function start() {
     const shown = [...new Set(panes.map((p) => p.labelling))];
     for (const li of shown) {
       const L = labellings[li];
-      if (shown.length > 1) legend.append(el("div", { class: "pane-name" }, L.name + " (k=" + L.k + ")"));
+      if (shown.length > 1) legend.append(el("div", { class: "pane-name" }, L.name));
       for (const s of L.segments) {
         const row = el("div", { "data-label": s.id, class: state.isolated === s.id ? "on" : "" });
         const sw = el("span", { class: "swatch" });
@@ -389,13 +390,16 @@ export async function start() {
   setView("front");
   render();
   const m = meta.mesh;
+  const loadSeconds = performance.now() / 1000;
   $("status").textContent =
-    m.faces.toLocaleString() + " faces" + (m.decimated ? " (showing " + m.shown_faces.toLocaleString() + ")" : "") + " · three.js " + meta.three;
+    (m.decimated ? "showing " + m.shown_faces.toLocaleString() + " faces · " : "") +
+    "three.js " + meta.three + " · ready in " + loadSeconds.toFixed(2) + " s";
 
   // ---------------------------------------------------------------- test API
   window.meshsegViewer = {
     meta,
     faces: F,
+    loadSeconds,
     panes: panes.length,
     pick,
     project,

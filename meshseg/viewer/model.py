@@ -68,7 +68,8 @@ def principal_frame(mesh: trimesh.Trimesh) -> Frame:
     its length. When the two skewnesses are within 0.1 of each other, the axis
     closer to the file's +Y is up. Up points away from the long thin tail of
     the distribution (legs go down); when that tail is faint (|skew| < 0.1)
-    up keeps the file's +Y side.
+    up keeps the file's +Y side. The viewer looks from the file's +Z side when
+    the thin axis is near the file's z axis.
     """
     centers = np.asarray(mesh.triangles_center, dtype=np.float64)
     weights = np.asarray(mesh.area_faces, dtype=np.float64)
@@ -101,6 +102,9 @@ def principal_frame(mesh: trimesh.Trimesh) -> Frame:
     if right @ np.array([1.0, 0.0, 0.0]) < 0:
         right = -right
     toward = np.cross(right, up_vec)
+    if abs(axes[2] @ [0.0, 0.0, 1.0]) > 0.5 and toward[2] < 0:
+        # the thin axis is near the file's z: look from the file's +z side, its usual front
+        toward, right = -toward, -right
     rotation = np.stack([right, up_vec, toward])
     return Frame(center, rotation, values, up, [f"up: {why}"])
 
