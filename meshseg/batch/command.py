@@ -78,6 +78,9 @@ def add_batch_parser(sub: Any) -> None:
     )
     bat.add_argument("--render", action="store_true", help="also write <stem>.png")
     bat.add_argument(
+        "--html", action="store_true", help="also write <stem>.html, a browser viewer of each mesh"
+    )
+    bat.add_argument(
         "--retry-failed", action="store_true", help="rerun only the meshes that failed before"
     )
     bat.add_argument("--summary", metavar="OUTDIR", help="print the results of a batch folder")
@@ -223,6 +226,11 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
         return 143 if isinstance(exc, Terminated) else 130
     store.finish_batch(batch)
     all_rows = store.rows()
+    if args.html:  # <stem>.html beside each done mesh's report, new or changed ones only
+        from meshseg.viewer.sources import report_pages
+
+        done = [i for i in items if all_rows.get(i.rel, {}).get("status") == DONE]
+        report_pages([i.outdir(outdir) / f"{Path(i.path).stem}.json" for i in done])
     failed_total = sum(1 for item in items if all_rows.get(item.rel, {}).get("status") == FAILED)
     if not args.quiet:
         progress.finish()
