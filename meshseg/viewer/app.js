@@ -304,16 +304,22 @@ export async function start() {
     paintAll();
   });
 
+  const titles = $("pane-titles");
+  if (UNLIT) titles.style.display = "none"; // nothing but the mesh colors on the canvas
+  for (const pane of panes) titles.append(el("div", {}, pane.spec.title));
+
   // ---------------------------------------------------------------- tree
   const tree = meta.tree;
   function setLevel(d) {
     state.level = d;
     $("level").value = String(d);
     for (const pane of panes) pane.labelling = tree.levels[d - 1];
+    panes.forEach((pane, i) => (titles.children[i].textContent = "level " + d));
   }
   function highlightNode(node) {
+    // the node's faces, colored by the level shown (its descendants there) or its own level
     const depth = Math.max(node.depth, 1);
-    setLevel(depth);
+    setLevel(Math.max(depth, state.level || 1));
     const L = labellings[tree.levels[depth - 1]];
     const keep = new Set();
     if (node.depth === 0) for (let f = 0; f < F; f++) keep.add(f);
@@ -332,8 +338,7 @@ export async function start() {
     $("level-box").hidden = false;
     tree.levels.forEach((_, i) => $("level").append(el("option", { value: String(i + 1) }, String(i + 1))));
     $("level").addEventListener("change", (e) => {
-      state.highlight = null;
-      state.isolated = null;
+      state.isolated = null; // a highlighted node stays: its faces are the same at every level
       setLevel(Number(e.target.value));
       paintAll();
     });
@@ -381,9 +386,6 @@ export async function start() {
     panes.forEach((p) => (p.lines.visible = e.target.checked));
     requestRender();
   });
-  const titles = $("pane-titles");
-  if (UNLIT) titles.style.display = "none"; // nothing but the mesh colors on the canvas
-  for (const pane of panes) titles.append(el("div", {}, pane.spec.title));
 
   size();
   paintAll();
@@ -413,10 +415,18 @@ export async function start() {
       const faces = [];
       for (let f = 0; f < F; f++) if (L.labels[f] === label) faces.push(f);
       const step = Math.max(1, Math.floor(faces.length / 400));
+      // a whole pixel whose neighbourhood (3 px each way) is all this segment
+      const inside = (x, y) => {
+        for (const [dx, dy] of [[0, 0], [3, 0], [-3, 0], [0, 3], [0, -3]]) {
+          const hit = pick(x + dx, y + dy);
+          if (!hit || hit.label !== label) return false;
+        }
+        return true;
+      };
       for (let i = 0; i < faces.length; i += step) {
         const p = project(paneIndex, faces[i]);
-        const hit = pick(p.x, p.y);
-        if (hit && hit.label === label && hit.face === faces[i]) return { x: p.x, y: p.y, face: faces[i] };
+        const x = Math.round(p.x), y = Math.round(p.y);
+        if (inside(x, y)) return { x, y, face: faces[i] };
       }
       return null;
     },
