@@ -41,7 +41,16 @@ def psb_folder(given: str | None) -> Path:
     return path
 
 
-def run(folder: Path, out: Path, jobs: int, config: str, scheduler: str = "") -> float:
+def run(
+    folder: Path, out: Path, jobs: int, config: str, scheduler: str = ""
+) -> tuple[float, float, float]:
+    """One ``meshseg batch`` process: wall seconds, and the rows' summed seconds.
+
+    The sums are of ``total_seconds`` (a worker's whole task: read, stages,
+    write) and of ``seconds`` (the stages alone), so the gap between wall x
+    workers and them is what happens outside the tasks (start-up, shipping,
+    scheduling).
+    """
     cmd = [sys.executable, "-m", "meshseg.cli", "batch", str(folder), "-c", config]
     cmd += ["-o", str(out)]
     cmd += ["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)]
@@ -52,10 +61,11 @@ def run(folder: Path, out: Path, jobs: int, config: str, scheduler: str = "") ->
         raise SystemExit(f"bench_batch: {' '.join(cmd)} exited {proc.returncode}:\n{proc.stderr}")
     db = sqlite3.connect(out / "meshseg-batch.sqlite")
     statuses = [s for (s,) in db.execute("SELECT status FROM meshes")]
+    task, stages = db.execute("SELECT sum(total_seconds), sum(seconds) FROM meshes").fetchone()
     db.close()
     if set(statuses) != {"done"}:
         raise SystemExit(f"bench_batch: jobs {jobs}: not every mesh done: {statuses}")
-    return wall
+    return wall, float(task), float(stages)
 
 
 def main() -> None:
@@ -74,14 +84,17 @@ def main() -> None:
     meshes = sorted(folder.glob("*.off"))
     print(f"{len(meshes)} meshes from {folder}, config {args.config}, {os.cpu_count()} CPUs")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    walls: dict[str, float] = {}
+    walls: dict[str, tuple[float, float, float]] = {}
+    workers: dict[str, int] = {}
     with tempfile.TemporaryDirectory(prefix="bench_batch.") as tmp:
         for jobs in args.jobs:
             name = f"{jobs} job{'s' if jobs > 1 else ''}"
             walls[name] = run(folder, Path(tmp) / name, jobs, args.config)
+            workers[name] = jobs
         if args.dask_workers:
             name = f"dask {args.dask_workers}w"
             walls[name] = run_dask(folder, Path(tmp) / name, args.dask_workers, args.config)
+            workers[name] = args.dask_workers
         first, *others = walls
         for name in others:
             for mesh in meshes:
@@ -90,14 +103,23 @@ def main() -> None:
                 if a != b:
                     raise SystemExit(f"bench_batch: {mesh.name}: labels differ, {first}/{name}")
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print(f"\n{'run':>9}  {'wall s':>8}  {'meshes/min':>10}  {'speed-up':>8}")
-    for name, wall in walls.items():
+    print(
+        f"\n{'run':>9}  {'wall s':>8}  {'meshes/min':>10}  {'speed-up':>8}  "
+        f"{'task s':>7}  {'stages s':>8}  {'busy':>5}"
+    )
+    for name, (wall, task, stages) in walls.items():
         rate = 60 * len(meshes) / wall
-        print(f"{name:>9}  {wall:8.1f}  {rate:10.1f}  {walls[first] / wall:7.2f}x")
+        busy = task / (wall * workers[name])
+        print(
+            f"{name:>9}  {wall:8.1f}  {rate:10.1f}  {walls[first][0] / wall:7.2f}x  "
+            f"{task:7.1f}  {stages:8.1f}  {busy:5.0%}"
+        )
+    print("task s, stages s: summed over the meshes (a worker's whole task; the stages alone)")
+    print("busy: task s / (wall s x workers), the share of worker time spent in tasks")
     print("labels: identical for every run")
 
 
-def run_dask(folder: Path, out: Path, workers: int, config: str) -> float:
+def run_dask(folder: Path, out: Path, workers: int, config: str) -> tuple[float, float, float]:
     """``meshseg batch --scheduler`` on a LocalCluster of ``workers`` one-thread processes."""
     try:
         import distributed  # noqa: F401

@@ -223,3 +223,18 @@ def test_benchmark_on_a_dask_cluster_gives_the_bytes_of_one_job(capsys, cluster,
     assert timeless_rows(dask) == timeless_rows(one)
     run = json.loads((dask / "run.json").read_text())
     assert run["executor"] == "DaskExecutor" and "--scheduler" in run["command"]
+
+
+@needs_dask
+def test_the_local_cluster_meshseg_starts_keeps_the_heap_and_has_no_profiler() -> None:
+    import dask
+
+    from meshseg.batch.dask_executor import start_local_cluster
+
+    assert "MALLOC_TRIM_THRESHOLD_" in dask.config.get("distributed.nanny.pre-spawn-environ")
+    with start_local_cluster(1, host="127.0.0.1") as cluster, distributed.Client(cluster) as client:
+        client.wait_for_workers(1, timeout=60)
+        env = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_", "unset"))
+        profile = client.run(lambda: dask.config.get("distributed.worker.profile.enabled"))
+    assert list(env.values()) == ["unset"]
+    assert list(profile.values()) == [False]

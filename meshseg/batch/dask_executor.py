@@ -68,9 +68,31 @@ def run_on_worker(task: Any, fn: Callable[[Any], Any] = run_one) -> Any:
 #: task's stack every 10 ms; off, the 38 PSB meshes ran ~10 % faster on 2 workers).
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
+#: Variables Dask's nanny sets in its workers that meshseg's workers leave out:
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` hands freed heap back to the system at once, and each
+#: mesh's arrays are then faulted in again (measured: 3-5 % more CPU time, all of it system
+#: time, on the Princeton meshes).
+DROPPED_WORKER_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
+
+
+def worker_config() -> dict[str, Any]:
+    """:data:`WORKER_CONFIG` plus the nanny's worker environment without
+    :data:`DROPPED_WORKER_ENVIRON`."""
+    import dask
+
+    import_distributed()  # registers the distributed.* config defaults
+    key = "distributed.nanny.pre-spawn-environ"
+    environ = {
+        name: value
+        for name, value in dict(dask.config.get(key, default={}) or {}).items()
+        if name not in DROPPED_WORKER_ENVIRON
+    }
+    return {**WORKER_CONFIG, key: environ}
+
 
 def start_local_cluster(workers: int, **kwargs: Any) -> Any:
-    """A ``LocalCluster`` of ``workers`` one-thread processes, profiler off, no dashboard."""
+    """A ``LocalCluster`` of ``workers`` one-thread processes (:func:`worker_config`:
+    profiler off, heap kept), no dashboard."""
     import dask
 
     distributed = import_distributed()
@@ -81,7 +103,7 @@ def start_local_cluster(workers: int, **kwargs: Any) -> Any:
         "dashboard_address": None,
         **kwargs,
     }
-    with dask.config.set(WORKER_CONFIG):
+    with dask.config.set(worker_config()):
         return distributed.LocalCluster(**options)
 
 
