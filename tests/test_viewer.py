@@ -296,3 +296,61 @@ def test_compare_view_shows_both_meshes_with_matched_colors_and_one_camera(
             browser.drag(rect["x"] + rect["width"] / 4, rect["y"] + rect["height"] / 2, 120, 40)
             browser.js("window.meshsegViewer.render()")
     assert browser.js("return document.getElementById('pane-titles').children.length") == 2
+
+
+@pytest.fixture(scope="module")
+def benchmark_run(tmp_path_factory) -> Path:
+    """``meshseg benchmark --html`` on a two-mesh Princeton-style folder made here."""
+    root = tmp_path_factory.mktemp("psb")
+    mesh = load_mesh(EXAMPLE_MESH)
+    centers = mesh.triangles_center
+    humans = [
+        (centers[:, 1] > 0).astype(np.int64),  # two halves
+        (centers[:, 0] > 0) * 2 + (centers[:, 1] > 0),  # four quarters
+    ]
+    (root / "off").mkdir()
+    for mesh_id in (1, 2):
+        mesh.export(root / "off" / f"{mesh_id}.off")
+        folder = root / "seg" / "Benchmark" / str(mesh_id)
+        folder.mkdir(parents=True)
+        for j, labels in enumerate(humans):
+            write_seg(folder / f"{mesh_id}_{j}.seg", labels)
+    out = root / "out"
+    assert main(["benchmark", str(root), "-o", str(out), "--k-from", "auto", "--html"]) == 0
+    return out
+
+
+def test_benchmark_html_has_summary_sortable_scores_and_mesh_pages(browser, benchmark_run):
+    index = (benchmark_run / "index.html").read_text()
+    assert "<h2>Overall</h2>" in index and 'class="sortable"' in index
+    assert "<th>human 0</th><th>human 1</th>" in index
+    assert not re.search(r"\b(src)\s*=", index)
+    browser.driver.get((benchmark_run / "index.html").as_uri())
+    ids = "return [...document.querySelectorAll('#meshes tbody tr')].map(r => r.cells[0].innerText)"
+    assert browser.js(ids) == ["1", "2"]
+    for _ in range(2):  # sort by id: up, then down
+        browser.js("document.querySelector('#meshes th').click()")
+    assert browser.js(ids) == ["2", "1"]
+    assert not [e for e in browser.logs()["console"] if e["level"] == "SEVERE"]
+    page = benchmark_run / "meshes" / "1.html"
+    browser.open(page)
+    assert browser.js("return window.meshsegViewer.panes") == 3
+    titles = browser.js(
+        "return [...document.querySelectorAll('#pane-titles div')].map(d => d.textContent)"
+    )
+    assert titles[1].startswith("closest human") and titles[2].startswith("farthest human")
+    scores = [float(t.split("1-RI ")[1].rstrip(")")) for t in titles[1:]]
+    assert scores[0] <= scores[1]
+
+
+def test_compare_panes_are_lit_alike(browser, runs, tmp_path) -> None:
+    seg = str(runs["flat"] / "example.seg")
+    page = tmp_path / "same.html"
+    assert main(["view", str(EXAMPLE_MESH), seg, seg, "-o", str(page)]) == 0
+    browser.open(page)
+    from PIL import Image
+
+    image = np.asarray(Image.open(io.BytesIO(browser.canvas_png())).convert("L"), dtype=float)
+    half = image.shape[1] // 2
+    left, right = image[40:, :half], image[40:, half : 2 * half]  # below the pane titles
+    assert abs(left.mean() - right.mean()) < 1.0, "the panes are not lit the same"

@@ -56,7 +56,7 @@ def markdown_html(text: str) -> str:
     while i < len(lines):
         line = lines[i]
         if line.startswith("#"):
-            level = min(len(line) - len(line.lstrip("#")) + 1, 4)
+            level = min(len(line) - len(line.lstrip("#")), 4)
             out.append(f"<h{level}>{inline(line.lstrip('#').strip())}</h{level}>")
         elif line.startswith("|"):
             rows = []
