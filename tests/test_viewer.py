@@ -354,3 +354,61 @@ def test_compare_panes_are_lit_alike(browser, runs, tmp_path) -> None:
     half = image.shape[1] // 2
     left, right = image[40:, :half], image[40:, half : 2 * half]  # below the pane titles
     assert abs(left.mean() - right.mean()) < 1.0, "the panes are not lit the same"
+
+
+def test_hover_wireframe_and_boundary_toggles(browser, runs) -> None:
+    browser.open(runs["flat"] / "example.html")
+    pixel = browser.js("return window.meshsegViewer.findPixel(0, 1)")
+    from selenium.webdriver.common.actions.action_builder import ActionBuilder
+
+    builder = ActionBuilder(browser.driver)
+    builder.pointer_action.move_to_location(pixel["x"], pixel["y"])
+    builder.perform()
+    for _ in range(50):  # the hover is answered after a short pause
+        if browser.js("return (document.getElementById('info-segment') || {}).textContent"):
+            break
+        browser.js("return new Promise(r => setTimeout(r, 20))")
+    assert browser.js("return document.getElementById('info-segment').textContent") == "segment 1"
+
+    def dark() -> int:
+        browser.js("window.meshsegViewer.render()")
+        from PIL import Image
+
+        gray = np.asarray(Image.open(io.BytesIO(browser.canvas_png())).convert("L"))
+        return int((gray < 50).sum())
+
+    lines = dark()
+    browser.js("document.getElementById('opt-lines').click()")
+    no_lines = dark()
+    assert no_lines < lines  # the boundary lines are dark
+    browser.js("document.getElementById('opt-wire').click()")
+    assert dark() > 3 * max(no_lines, 1)  # every edge drawn
+
+
+def test_decimated_page_reports_the_full_meshs_numbers(browser, tmp_path) -> None:
+    mesh = load_mesh(EXAMPLE_MESH)
+    labels = (mesh.triangles_center[:, 0] > 0).astype(np.int64)
+    page = tmp_path / "small.html"
+    page.write_text(build_page(mesh, [Labelling("halves", labels)], title="t", budget=1500))
+    browser.open(page)
+    assert browser.js("return window.meshsegViewer.faces") <= 1500
+    assert "Display copy" in browser.js("return document.getElementById('notes').textContent")
+    pixel = browser.js("return window.meshsegViewer.findPixel(0, 1)")
+    browser.click(pixel["x"], pixel["y"])
+    body = browser.js("return document.getElementById('info-body').textContent")
+    assert f"{int(labels.sum()):,} faces" in body  # of the 5,842, not of the display copy
+
+
+def test_report_charts_the_automatic_k_curve_and_the_stage_timings(tmp_path) -> None:
+    from meshseg.viewer.model import k_curves
+
+    assert main(["segment", "--example", "-c", "paper", "-o", str(tmp_path), "-q"]) == 0
+    report = json.loads((tmp_path / "example.json").read_text())
+    charts = k_curves(report)
+    embed = next(s for s in report["stages"] if s["stage"] == "embed")["notes"]
+    assert [c["mark"] for c in charts] == [embed["k_auto"]]
+    assert charts[0]["y"] == embed["jump_ratios"]
+    assert main(["view", str(tmp_path / "example.json"), "-o", str(tmp_path / "p.html")]) == 0
+    page = (tmp_path / "p.html").read_text()
+    assert page.count('<svg class="chart"') == 1 and f">k={embed['k_auto']}<" in page
+    assert '<table class="timings">' in page and "<td>distance</td>" in page
