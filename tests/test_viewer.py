@@ -149,6 +149,7 @@ def test_view_command_writes_pages_and_refuses_bad_input(tmp_path: Path, capsys)
     assert len(_meta(out.read_text())["panes"]) == 2
     assert main(["view", str(tmp_path / "missing.json"), "-o", str(out)]) == 2
     assert main(["view", str(EXAMPLE_MESH), "-o", str(out)]) == 2  # a mesh needs .seg files
+    assert main(["view", str(report), "-o", str(out), "--face-budget", "10"]) == 2
     assert "error" in capsys.readouterr().err
 
 

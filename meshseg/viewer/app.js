@@ -130,7 +130,7 @@ export async function start() {
     const keep = state.highlight;
     for (let f = 0; f < F; f++) {
       const label = L.labels[f];
-      const c = keep && !keep.has(f) ? GRAY : L.colorOf(label);
+      const c = keep && !keep[f] ? GRAY : L.colorOf(label);
       const r = Math.round(c[0] * 255), g = Math.round(c[1] * 255), b = Math.round(c[2] * 255);
       for (let k = 0; k < 3; k++) {
         data[9 * f + 3 * k] = r;
@@ -300,6 +300,7 @@ export async function start() {
   $("show-all").addEventListener("click", () => {
     state.isolated = null;
     state.highlight = null;
+    state.node = null;
     document.querySelectorAll("#tree .node.on").forEach((n) => n.classList.remove("on"));
     paintAll();
   });
@@ -321,11 +322,11 @@ export async function start() {
     const depth = Math.max(node.depth, 1);
     setLevel(Math.max(depth, state.level || 1));
     const L = labellings[tree.levels[depth - 1]];
-    const keep = new Set();
-    if (node.depth === 0) for (let f = 0; f < F; f++) keep.add(f);
+    const keep = new Uint8Array(F); // 1: a face of the node
+    if (node.depth === 0) keep.fill(1);
     else {
       const label = node.labels[String(depth)];
-      for (let f = 0; f < F; f++) if (L.labels[f] === label) keep.add(f);
+      for (let f = 0; f < F; f++) keep[f] = L.labels[f] === label ? 1 : 0;
     }
     state.highlight = keep;
     state.isolated = null;
@@ -431,7 +432,10 @@ export async function start() {
       return null;
     },
     highlighted() {
-      return state.highlight ? [...state.highlight].sort((a, b) => a - b) : null;
+      if (!state.highlight) return null;
+      const faces = [];
+      state.highlight.forEach((on, f) => on && faces.push(f));
+      return faces;
     },
     colorsOf(paneIndex) {
       const data = panes[paneIndex].colors.array;

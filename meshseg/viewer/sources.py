@@ -18,6 +18,9 @@ from meshseg.io.segfile import read_seg
 from meshseg.viewer.model import FACE_BUDGET, Labelling
 from meshseg.viewer.page import Pane, build_page
 
+#: The smallest face budget ``meshseg view --face-budget`` takes.
+MIN_BUDGET = 1000
+
 
 def _read_json(path: Path) -> dict[str, Any]:
     try:
@@ -176,6 +179,8 @@ def page_for(inputs: Sequence[str], *, budget: int = FACE_BUDGET) -> str:
     """The page ``meshseg view`` writes: a report, or a mesh and ``.seg`` files."""
     if not inputs:
         raise MeshsegError("give a run's JSON report, or a mesh and one or more .seg files")
+    if budget < MIN_BUDGET:
+        raise MeshsegError(f"--face-budget {budget}: give {MIN_BUDGET} faces or more")
     first = Path(inputs[0])
     if first.suffix.lower() == ".json":
         if len(inputs) > 1:
