@@ -372,3 +372,165 @@ def test_refine_rejects_bad_parameters():
         refine_boundaries(mesh, labels, prior_scale=0.0)
     with pytest.raises(MeshsegError, match="eta"):
         refine_boundaries(mesh, labels, eta=float("nan"))
+
+
+# ---------------------------------------------------------------------------
+# the banded refinement against a plain one
+
+
+def _reference_refine(mesh: trimesh.Trimesh, labels: np.ndarray) -> np.ndarray:
+    """refine_boundaries' default cut written plainly: the whole region graph for every pair.
+
+    The region (faces within two band radii of a boundary) is its own graph;
+    for every pair of adjacent labels, in sorted order, the band is found by
+    Dijkstra over all of it and the boundary edges by a scan of all its edges.
+    """
+    data = dual_graph(mesh)
+    n = data.n_faces
+    centroids = mesh.triangles_center
+    weight = np.linalg.norm(centroids[data.pairs[:, 0]] - centroids[data.pairs[:, 1]], axis=1)
+    full = data.adjacency(weight)
+    radius = 0.025 * np.sqrt(mesh.area)
+    ids, labels = np.unique(labels, return_inverse=True)
+    labels = labels.astype(np.int64)
+    cross = labels[data.pairs[:, 0]] != labels[data.pairs[:, 1]]
+    seeds = np.unique(data.pairs[cross])
+    dist = csgraph.dijkstra(full, indices=seeds, min_only=True, limit=2 * radius)
+    faces = np.flatnonzero(np.isfinite(dist))
+    graph = full[faces][:, faces]
+    position = np.full(n, -1)
+    position[faces] = np.arange(len(faces))
+    ends = position[data.pairs]
+    region_pairs = ends[(ends >= 0).all(axis=1)]
+    m = len(data.pairs)
+    sample = np.arange(0, m, max(1, m // 200_000))
+    mean_ang = float(data.angular(0.15, sample).mean())
+    mean_len = float(data.edge_length.mean())
+    counts = np.bincount(labels)
+    pairs_ab = {
+        tuple(sorted(p))
+        for p in zip(labels[data.pairs[cross, 0]], labels[data.pairs[cross, 1]], strict=True)
+    }
+    for a, b in sorted(pairs_ab):
+        lab = labels[faces]
+        la, lb = lab[region_pairs[:, 0]], lab[region_pairs[:, 1]]
+        on_ab = ((la == a) & (lb == b)) | ((la == b) & (lb == a))
+        d = csgraph.dijkstra(
+            graph, indices=np.unique(region_pairs[on_ab]), min_only=True, limit=radius
+        )
+        band = np.isfinite(d) & ((lab == a) | (lab == b))
+        for side in (a, b):
+            side_band = band & (lab == side)
+            if side_band.sum() == counts[side]:
+                band &= ~(side_band & (d >= 0.5 * d[side_band].max()))
+        nodes, near = faces[band], d[band]
+        p = len(nodes)
+        local = np.full(n, -1)
+        local[nodes] = np.arange(p)
+        u, nbr, edge = data.incident(nodes)
+        v = local[nbr]
+        inner = v >= 0
+        cap = (
+            1.0 / (1.0 + data.angular(0.15, edge) / mean_ang) * (data.edge_length[edge] / mean_len)
+        )
+        mid = np.where(inner, 0.5 * (near[u] + near[np.maximum(v, 0)]), near[u])
+        cap = cap * (1.0 + (mid / (0.3 * radius)) ** 2)
+        to_src, to_snk = ~inner & (labels[nbr] == a), ~inner & (labels[nbr] == b)
+        if cap[to_src].sum() <= 0 or cap[to_snk].sum() <= 0:
+            continue
+        scale = min(1e6 / cap.max(), 1e9 / min(cap[to_src].sum(), cap[to_snk].sum()))
+        icap = np.maximum(1, np.rint(cap * scale)).astype(np.int64)
+        arc_u = np.concatenate([u[inner], np.full(to_src.sum(), p), u[to_snk]])
+        arc_v = np.concatenate([v[inner], u[to_src], np.full(to_snk.sum(), p + 1)])
+        arc_c = np.concatenate([icap[inner], icap[to_src], icap[to_snk]])
+        side, _ = min_cut_source_side(
+            sp.csr_matrix((arc_c, (arc_u, arc_v)), shape=(p + 2, p + 2)), p, p + 1
+        )
+        new = np.where(side[:p], a, b)
+        counts[a] += int((new == a).sum() - (labels[nodes] == a).sum())
+        counts[b] += int((new == b).sum() - (labels[nodes] == b).sum())
+        labels[nodes] = new
+    return ids[labels]
+
+
+@pytest.mark.parametrize("rings", [1, 3])
+def test_refine_equals_the_plain_whole_region_cut(limbs_case, rings):
+    """Bands found per pair from the boundary edges alone give the plain cut, face for face."""
+    full, _, _ = limbs_case
+    coarse, coarse_truth = body_with_limbs(4, 2000)
+    rng = np.random.default_rng(rings)
+    labels = project_nearest(coarse, jitter_rings(coarse, coarse_truth, rings, rng), full)
+    # the body cut in two (5 and 6) along x, and along half the cut a strip of 0 narrower
+    # than the band: the cuts 0-5 and 0-6 share out the strip, so 5 and 6 then meet on
+    # edges that joined no two labels before
+    c = full.triangles_center
+    body = labels == 0
+    x, z = np.median(c[body, 0]), np.median(c[body, 2])
+    off = c[:, 0] - x + 0.2 * np.sqrt(full.area) * 0.025 * np.sin(60 * c[:, 1])
+    labels[body] = np.where(off[body] < 0, 5, 6)
+    labels[body & (np.abs(off) < 0.1 * 0.025 * np.sqrt(full.area)) & (c[:, 2] > z)] = 0
+    expected = _reference_refine(full, labels)
+    assert (expected != labels).sum() > 100
+    assert np.array_equal(refine_boundaries(full, labels, merge=False), expected)
+
+
+def _reference_merge_islands(pairs: np.ndarray, weights: np.ndarray, labels: np.ndarray):
+    """merge_islands written plainly: every round on the faces themselves."""
+    n = len(labels)
+    labels = labels.copy()
+    i, j = pairs[:, 0], pairs[:, 1]
+    while True:
+        same = labels[i] == labels[j]
+        graph = sp.coo_matrix((np.ones(same.sum()), (i[same], j[same])), shape=(n, n))
+        n_comp, comp = csgraph.connected_components(graph, directed=False)
+        size = np.bincount(comp, minlength=n_comp)
+        comp_label = np.empty(n_comp, dtype=np.int64)
+        comp_label[comp] = labels
+        first = np.full(n_comp, n)
+        np.minimum.at(first, comp, np.arange(n))
+        order = np.lexsort((first, -size, comp_label))
+        head = np.r_[True, comp_label[order][1:] != comp_label[order][:-1]]
+        stray = np.ones(n_comp, dtype=bool)
+        stray[order[head]] = False
+        ci, cj = comp[i], comp[j]
+        cut = ci != cj
+        src, dst = np.r_[ci[cut], cj[cut]], np.r_[cj[cut], ci[cut]]
+        w = np.r_[weights[cut], weights[cut]]
+        pos = np.empty(n_comp, dtype=np.int64)
+        pos[np.lexsort((first, size))] = np.arange(n_comp)
+        blocked = np.zeros(n_comp, dtype=bool)
+        blocked[src[stray[src] & stray[dst] & (pos[dst] < pos[src])]] = True
+        sel = (stray & ~blocked)[src]
+        if not stray.any() or not sel.any():
+            return labels
+        uniq, inv = np.unique(
+            np.stack([src[sel], comp_label[dst[sel]]], 1), axis=0, return_inverse=True
+        )
+        total = np.bincount(inv.reshape(-1), weights=w[sel])
+        best = np.lexsort((uniq[:, 1], -total, uniq[:, 0]))
+        top = np.r_[True, uniq[best[1:], 0] != uniq[best[:-1], 0]]
+        target = np.full(n_comp, -1)
+        target[uniq[best[top], 0]] = uniq[best[top], 1]
+        labels = np.where(target >= 0, target, comp_label)[comp]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_merge_islands_equals_merging_on_the_faces_every_round(seed):
+    """Later rounds on the pieces of the round before give the plain result."""
+    mesh = grid_mesh(40, 30)
+    rng = np.random.default_rng(seed)
+    labels = cell_labels(mesh, lambda x, y: (x // 10) + 4 * (y // 10))
+    noisy = labels.copy()
+    flip = rng.random(len(labels)) < 0.5  # many strays, some touching, several rounds
+    noisy[flip] = rng.integers(0, 12, flip.sum())
+    data = dual_graph(mesh)
+    weights = data.edge_length * rng.choice([1.0, 1.0 + 1e-9, 2.0], len(data.pairs))
+    adjacency = sp.coo_matrix(
+        (weights, (data.pairs[:, 0], data.pairs[:, 1])), shape=(len(labels),) * 2
+    )
+    expected = _reference_merge_islands(data.pairs, weights, noisy)
+    assert (expected != noisy).sum() > 50
+    assert np.array_equal(merge_islands(adjacency, noisy), expected)
+    assert np.array_equal(
+        merge_islands(data, noisy), _reference_merge_islands(data.pairs, data.edge_length, noisy)
+    )

@@ -178,6 +178,9 @@ class PreparedMesh:
     sample_cos, sample_convex : (s,) float64, (s,) bool
         Dihedral cosine and convexity of the regular edge sample the mean
         angular distance is taken over.
+    mean_edge_length : float
+        Mean length of the shared mesh edges (1 when there are none);
+        ``data.edge_length`` is computed with it.
     """
 
     mesh: trimesh.Trimesh
@@ -188,6 +191,7 @@ class PreparedMesh:
     distance_graph: sp.csr_matrix
     sample_cos: np.ndarray
     sample_convex: np.ndarray
+    mean_edge_length: float
 
     def mean_angular(self, eta: float) -> float:
         """Mean angular distance over the mesh (over a regular subsample on large meshes)."""
@@ -220,43 +224,87 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
     )
     m = len(data.pairs)
     sample_cos, sample_convex = data.cos_convex(np.arange(0, m, max(1, m // _MEAN_SAMPLE)))
+    mean_len = float(data.edge_length.mean()) if m else 0.0
     return PreparedMesh(
-        mesh, float(area), centroids, data, weight, distance_graph, sample_cos, sample_convex
+        mesh,
+        float(area),
+        centroids,
+        data,
+        weight,
+        distance_graph,
+        sample_cos,
+        sample_convex,
+        mean_len or 1.0,
     )
 
 
 @dataclass(frozen=True)
 class _Region:
-    """The faces near any boundary (``faces``, (s,)) and their distance graph.
+    """The faces near any boundary, where every band of every pair lies.
 
-    ``graph`` is the (s, s) centroid-distance dual graph among these faces and
-    ``pairs`` (e, 2) the dual edges with both faces in the region, as
-    positions in ``faces``.
+    Attributes
+    ----------
+    inside : (n,) bool
+        Faces within the region's radius of a boundary face.
+    graph : (n, n) sparse
+        The centroid-distance dual graph among those faces, at the full
+        mesh's size: faces outside the region have no edges.
+    boundary : (e,) int64
+        Dual edges with both faces inside that join different labels.
     """
 
-    faces: np.ndarray
+    inside: np.ndarray
     graph: sp.csr_matrix
-    pairs: np.ndarray
+    boundary: np.ndarray
 
 
-def _region(prepared: PreparedMesh, labels: np.ndarray, radius: float) -> _Region:
-    """Faces within ``radius`` of any boundary: every band of every later pair lies in it."""
-    data, weight, full = prepared.data, prepared.weight, prepared.distance_graph
-    n = data.n_faces
-    cross = labels[data.pairs[:, 0]] != labels[data.pairs[:, 1]]
+def _region(
+    prepared: PreparedMesh, labels: np.ndarray, cross: np.ndarray, radius: float
+) -> _Region:
+    """Faces within ``radius`` of any boundary: every band of every later pair lies in it.
+
+    ``cross`` (m,) bool marks the dual edges between different labels.
+    """
+    data, full = prepared.data, prepared.distance_graph
     seeds = np.unique(data.pairs[cross])
-    dist = csgraph.dijkstra(full, indices=seeds, min_only=True, limit=radius)
-    faces = np.flatnonzero(np.isfinite(dist))
-    local = np.full(n, -1, dtype=np.int64)
-    local[faces] = np.arange(len(faces))
-    pos, nbr, eid = data.incident(faces)
-    other = local[nbr]
-    inner = other >= 0
+    inside = np.isfinite(csgraph.dijkstra(full, indices=seeds, min_only=True, limit=radius))
+    # drop the entries of rows or columns outside (rows are contiguous runs of entries)
+    keep = np.repeat(inside, np.diff(full.indptr)) & inside[full.indices]
+    kept = np.zeros(len(keep) + 1, dtype=np.int64)
+    np.cumsum(keep, out=kept[1:])
     graph = sp.csr_matrix(
-        (weight[eid[inner]], (pos[inner], other[inner])), shape=(len(faces), len(faces))
+        (full.data[keep], full.indices[keep], kept[full.indptr]), shape=full.shape
     )
-    once = inner & (pos < other)
-    return _Region(faces, graph, np.stack([pos[once], other[once]], axis=1))
+    both = inside[data.pairs[:, 0]] & inside[data.pairs[:, 1]]
+    return _Region(inside, graph, np.flatnonzero(cross & both))
+
+
+def _pair_seeds(pairs: np.ndarray, labels: np.ndarray, boundary: np.ndarray, a: int, b: int):
+    """Faces (ascending) on a dual edge of ``boundary`` between labels ``a`` and ``b``."""
+    ends = pairs[boundary]
+    la, lb = labels[ends[:, 0]], labels[ends[:, 1]]
+    on_ab = ((la == a) & (lb == b)) | ((la == b) & (lb == a))
+    return np.unique(ends[on_ab])
+
+
+def _band(
+    dist: np.ndarray, labels: np.ndarray, counts: np.ndarray, a: int, b: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Band faces (p,) ascending and their distances (p,) from the ``a``-``b`` boundary.
+
+    ``dist`` (n,) is the distance from the boundary, inf beyond the radius.
+    The band is the faces of ``a`` or ``b`` in reach, less a core of a side
+    the band would swallow whole (its faces at least half the largest
+    distance stay fixed).
+    """
+    reached = np.flatnonzero(np.isfinite(dist))
+    lab, near = labels[reached], dist[reached]
+    band = (lab == a) | (lab == b)
+    for side in (a, b):
+        side_band = band & (lab == side)
+        if side_band.sum() == counts[side]:
+            band &= ~(side_band & (near >= 0.5 * near[side_band].max()))
+    return reached[band], near[band]
 
 
 def _refine_pair(
@@ -266,46 +314,40 @@ def _refine_pair(
     b: int,
     region: _Region,
     data: DualGraph,
+    local: np.ndarray,
     radius: float,
     eta: float,
     mean_ang: float,
     mean_len: float,
     weight_by_length: bool,
     prior_scale: float | None,
-) -> int:
-    """Re-cut the boundary between segments ``a`` and ``b`` in place; return faces changed.
+) -> tuple[int, np.ndarray]:
+    """Re-cut the boundary between segments ``a`` and ``b`` in place.
 
-    ``counts`` (number of faces per label) is updated too.
+    ``counts`` (number of faces per label) is updated too. ``local`` (n,)
+    int64 is scratch space holding -1 everywhere, and is left so. Returns
+    the number of faces changed and the dual edges (r,) at the band faces,
+    whose labels may differ now.
     """
-    region_labels = labels[region.faces]
-    la, lb = region_labels[region.pairs[:, 0]], region_labels[region.pairs[:, 1]]
-    on_ab = ((la == a) & (lb == b)) | ((la == b) & (lb == a))
-    if not on_ab.any():
-        return 0
-    seeds = np.unique(region.pairs[on_ab])
+    none = np.zeros(0, dtype=np.int64)
+    seeds = _pair_seeds(data.pairs, labels, region.boundary, a, b)
+    if len(seeds) == 0:
+        return 0, none
     dist = csgraph.dijkstra(region.graph, indices=seeds, min_only=True, limit=radius)
-    band = np.isfinite(dist) & ((region_labels == a) | (region_labels == b))
-    # keep a core of each side fixed when the band swallows the whole segment
-    for side in (a, b):
-        side_band = band & (region_labels == side)
-        if side_band.sum() == counts[side]:
-            band &= ~(side_band & (dist >= 0.5 * dist[side_band].max()))
-    nodes = region.faces[band]
+    nodes, near = _band(dist, labels, counts, a, b)
     p = len(nodes)
     if p == 0:
-        return 0
-    local = np.full(data.n_faces, -1, dtype=np.int64)
-    local[nodes] = np.arange(p)
-
+        return 0, none
     u, nbr, edge = data.incident(nodes)
     cap = 1.0 / (1.0 + data.angular(eta, edge) / mean_ang)
     if weight_by_length:
         cap = cap * (data.edge_length[edge] / mean_len)
+    local[nodes] = np.arange(p)
     v = local[nbr]
+    local[nodes] = -1
     inner = v >= 0
     if prior_scale is not None:
         # cutting far from the current boundary costs more: twice at prior_scale * radius
-        near = dist[band]
         mid = np.where(inner, 0.5 * (near[u] + near[np.maximum(v, 0)]), near[u])
         cap = cap * (1.0 + (mid / (prior_scale * radius)) ** 2)
     to_src = ~inner & (labels[nbr] == a)
@@ -313,7 +355,7 @@ def _refine_pair(
     src_total = cap[to_src].sum()
     snk_total = cap[to_snk].sum()
     if src_total <= 0 or snk_total <= 0:
-        return 0
+        return 0, none
     scale = min(_EDGE_CAP / max(cap.max(), 1e-300), _FLOW_CAP / min(src_total, snk_total))
     icap = np.maximum(1, np.rint(cap * scale)).astype(np.int64)
 
@@ -329,7 +371,36 @@ def _refine_pair(
     counts[a] += int((new == a).sum() - (old == a).sum())
     counts[b] += int((new == b).sum() - (old == b).sum())
     labels[nodes] = new
-    return changed
+    return changed, edge
+
+
+def _update_boundary(
+    region: _Region, data: DualGraph, labels: np.ndarray, touched: np.ndarray
+) -> _Region:
+    """``region`` with its boundary edges re-read at the edges ``touched`` (r,).
+
+    Labels change only at band faces, so an edge joins different labels now
+    only if it did before or touches a band face.
+    """
+    edges = np.concatenate([region.boundary, touched])
+    ends = data.pairs[edges]
+    first, second = ends[:, 0], ends[:, 1]
+    now = (labels[first] != labels[second]) & region.inside[first] & region.inside[second]
+    boundary = np.unique(edges[now])
+    return _Region(region.inside, region.graph, boundary)
+
+
+def _dense_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(labels, return_inverse=True)``: the ids (k,) and labels 0..k-1 (n,) int64.
+
+    Small non-negative ids (the usual case) are counted instead of sorted.
+    """
+    if len(labels) and labels.min() >= 0 and labels.max() < 2 * len(labels) + 1024:
+        present = np.bincount(labels) > 0
+        ids = np.flatnonzero(present)
+        return ids, (np.cumsum(present) - 1)[labels]
+    ids, inverse = np.unique(labels, return_inverse=True)
+    return ids, inverse.reshape(-1).astype(np.int64)
 
 
 def refine_boundaries(
@@ -416,8 +487,7 @@ def refine_boundaries(
     if len(data.pairs) == 0:
         return labels
     # work on labels 0..k-1 whatever the caller's ids are
-    ids, labels = np.unique(labels, return_inverse=True)
-    labels = labels.reshape(-1).astype(np.int64)
+    ids, labels = _dense_labels(labels)
     la, lb = labels[data.pairs[:, 0]], labels[data.pairs[:, 1]]
     cross = la != lb
     boundary_pairs = np.unique(
@@ -426,19 +496,21 @@ def refine_boundaries(
     )
     if len(boundary_pairs):
         # a boundary moves at most one radius, so every later band is within 2 radii
-        region = _region(prepared, labels, 2.0 * radius)
+        region = _region(prepared, labels, cross, 2.0 * radius)
         counts = np.bincount(labels)
         mean_ang = prepared.mean_angular(eta)
-        mean_len = float(data.edge_length.mean()) or 1.0
+        mean_len = prepared.mean_edge_length
+        local = np.full(data.n_faces, -1, dtype=np.int64)
         total = 0
         for a, b in boundary_pairs:
-            total += _refine_pair(
+            changed, touched = _refine_pair(
                 labels,
                 counts,
                 int(a),
                 int(b),
                 region,
                 data,
+                local,
                 radius,
                 eta,
                 mean_ang,
@@ -446,10 +518,13 @@ def refine_boundaries(
                 weight_by_length,
                 prior_scale,
             )
+            total += changed
+            if changed:
+                region = _update_boundary(region, data, labels, touched)
         logger.debug(
             "refined %d boundaries over %d faces: %d label changes, band radius %.4g",
             len(boundary_pairs),
-            len(region.faces),
+            int(region.inside.sum()),
             total,
             radius,
         )
@@ -512,51 +587,104 @@ def merge_islands(
     labels = as_labels(labels, "labels", n, "the mesh has {n} faces").copy()
     if n == 0:
         return labels
-    i, j = pairs[:, 0], pairs[:, 1]
+    # Each round works on the pieces of the round before as nodes, joined by the
+    # edges between pieces only (in their input order, so every sum is the same):
+    # a piece keeps one label, so the faces' pieces are unions of the last ones.
+    node = np.arange(n)  # piece of every face
+    size = np.ones(n, dtype=np.int64)
+    first = np.arange(n)
+    i, j, w = pairs[:, 0], pairs[:, 1], np.asarray(weights, dtype=np.float64)
     for _ in range(n):
-        same = labels[i] == labels[j]
-        graph = sp.coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(n, n))
-        n_comp, comp = csgraph.connected_components(graph, directed=False)
-        size = np.bincount(comp, minlength=n_comp)
-        comp_label = np.empty(n_comp, dtype=np.int64)
-        comp_label[comp] = labels
-        first = np.full(n_comp, n, dtype=np.int64)
-        np.minimum.at(first, comp, np.arange(n))
-        # the main piece of each label: largest, then smallest first face
-        order = np.lexsort((first, -size, comp_label))
-        lab_sorted = comp_label[order]
-        is_head = np.r_[True, lab_sorted[1:] != lab_sorted[:-1]]
-        stray = np.ones(n_comp, dtype=bool)
-        stray[order[is_head]] = False
-        if not stray.any():
+        piece, count, new = _merge_round(i, j, w, labels, size, first)
+        if new is None:
             break
-        # boundary between stray pieces and neighbouring labels
-        ci, cj = comp[i], comp[j]
-        cut = ci != cj
-        src = np.concatenate([ci[cut], cj[cut]])
-        dst = np.concatenate([cj[cut], ci[cut]])
-        w = np.concatenate([weights[cut], weights[cut]])
-        # stray pieces touching a smaller stray piece wait for a later round
-        rank = np.lexsort((first, size))  # rank by (size, first face)
-        pos = np.empty(n_comp, dtype=np.int64)
-        pos[rank] = np.arange(n_comp)
-        blocked = np.zeros(n_comp, dtype=bool)
-        touch = stray[src] & stray[dst] & (pos[dst] < pos[src])
-        blocked[src[touch]] = True
-        active = stray & ~blocked
-        sel = active[src]
-        if not sel.any():
-            break  # only isolated strays (separate mesh components) remain
-        key_c = src[sel]
-        key_l = comp_label[dst[sel]]
-        # sum shared boundary per (piece, neighbour label)
-        uniq, inv = np.unique(np.stack([key_c, key_l], axis=1), axis=0, return_inverse=True)
-        total = np.bincount(inv.reshape(-1), weights=w[sel], minlength=len(uniq))
-        # per piece: label with the largest total, ties to the smallest label
-        best = np.lexsort((uniq[:, 1], -total, uniq[:, 0]))
-        head = np.r_[True, uniq[best[1:], 0] != uniq[best[:-1], 0]]
-        target = np.full(n_comp, -1, dtype=np.int64)
-        target[uniq[best[head], 0]] = uniq[best[head], 1]
-        new_comp_label = np.where(target >= 0, target, comp_label)
-        labels = new_comp_label[comp]
-    return labels
+        node = piece[node]
+        cut = piece[i] != piece[j]
+        i, j, w = piece[i[cut]], piece[j[cut]], w[cut]
+        size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
+        first = _group_min(piece, first, count)
+        labels = new
+    return labels[node]
+
+
+def _group_min(group: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
+    """Smallest of ``values`` (r,) in each of ``count`` groups (``group`` (r,)), (count,)."""
+    out = np.full(count, np.iinfo(np.int64).max, dtype=np.int64)
+    if len(values) and values[0] == 0 and (np.diff(values) == 1).all():
+        out[group[::-1]] = values[::-1]  # ascending values: the first of each group wins
+    else:
+        np.minimum.at(out, group, values)
+    return out
+
+
+def _merge_round(
+    i: np.ndarray,
+    j: np.ndarray,
+    weights: np.ndarray,
+    labels: np.ndarray,
+    size: np.ndarray,
+    first: np.ndarray,
+) -> tuple[np.ndarray, int, np.ndarray | None]:
+    """One round of :func:`merge_islands` on a graph of nodes.
+
+    Parameters
+    ----------
+    i, j : (m,) int
+        Edges between nodes; ``weights`` (m,) their shared boundary.
+    labels, size, first : (v,) int
+        Label, face count and smallest face index of every node.
+
+    Returns
+    -------
+    piece : (v,) int
+        The same-label connected piece of every node.
+    count : int
+        Number of pieces.
+    new : (count,) int64 or None
+        Label of each piece after the round; None when nothing is merged.
+    """
+    v = len(labels)
+    same = labels[i] == labels[j]
+    graph = sp.coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(v, v))
+    count, piece = csgraph.connected_components(graph, directed=False)
+    piece = piece.astype(np.int64)
+    comp_size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
+    comp_label = np.empty(count, dtype=np.int64)
+    comp_label[piece] = labels
+    comp_first = _group_min(piece, first, count)
+    # the main piece of each label: largest, then smallest first face
+    order = np.lexsort((comp_first, -comp_size, comp_label))
+    lab_sorted = comp_label[order]
+    is_head = np.r_[True, lab_sorted[1:] != lab_sorted[:-1]]
+    stray = np.ones(count, dtype=bool)
+    stray[order[is_head]] = False
+    if not stray.any():
+        return piece, count, None
+    # boundary between stray pieces and neighbouring labels
+    ci, cj = piece[i], piece[j]
+    cut = ci != cj
+    src = np.concatenate([ci[cut], cj[cut]])
+    dst = np.concatenate([cj[cut], ci[cut]])
+    w = np.concatenate([weights[cut], weights[cut]])
+    # stray pieces touching a smaller stray piece wait for a later round
+    rank = np.lexsort((comp_first, comp_size))  # rank by (size, first face)
+    pos = np.empty(count, dtype=np.int64)
+    pos[rank] = np.arange(count)
+    blocked = np.zeros(count, dtype=bool)
+    touch = stray[src] & stray[dst] & (pos[dst] < pos[src])
+    blocked[src[touch]] = True
+    active = stray & ~blocked
+    sel = active[src]
+    if not sel.any():
+        return piece, count, None  # only isolated strays remain
+    key_c = src[sel]
+    key_l = comp_label[dst[sel]]
+    # sum shared boundary per (piece, neighbour label)
+    uniq, inv = np.unique(np.stack([key_c, key_l], axis=1), axis=0, return_inverse=True)
+    total = np.bincount(inv.reshape(-1), weights=w[sel], minlength=len(uniq))
+    # per piece: label with the largest total, ties to the smallest label
+    best = np.lexsort((uniq[:, 1], -total, uniq[:, 0]))
+    head = np.r_[True, uniq[best[1:], 0] != uniq[best[:-1], 0]]
+    target = np.full(count, -1, dtype=np.int64)
+    target[uniq[best[head], 0]] = uniq[best[head], 1]
+    return piece, count, np.where(target >= 0, target, comp_label)
