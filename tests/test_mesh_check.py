@@ -413,3 +413,41 @@ def test_the_check_keeps_the_adjacency_and_components_of_the_mesh_it_returns():
         assert np.array_equal(known[2], components)
         geometry.forget_adjacency(checked.mesh)
         assert geometry.known_adjacency(checked.mesh) is None
+
+
+def test_edge_structure_equals_trimesh_adjacency_on_large_vertex_ids() -> None:
+    """The packed sort and the argsort (ids too large to pack) give trimesh's pairs and edges."""
+    from meshseg.mesh import geometry
+
+    mesh = trimesh.creation.icosphere(4)
+    faces = np.asarray(mesh.faces)
+    for offset in (0, 1 << 30):  # 2**30: keys too large to pack with their index
+        shifted = faces + offset
+        structure = geometry.edge_structure(shifted)
+        assert np.array_equal(structure.pairs, mesh.face_adjacency)
+        assert np.array_equal(structure.edges, mesh.face_adjacency_edges + offset)
+        assert structure.agree.all() and structure.boundary_edges == 0
+
+
+def test_sort_order_and_third_are_exact() -> None:
+    from meshseg.mesh.geometry import _third, sort_order
+
+    rng = np.random.default_rng(0)
+    for top in (5, 1 << 40, 1 << 61):
+        key = rng.integers(0, top, 5000)
+        key[::7] = key[0]
+        order, ordered = sort_order(key)
+        assert np.array_equal(ordered, np.sort(key))
+        assert np.array_equal(key[order], ordered)
+    index = np.r_[np.arange(100_000), (1 << 32) - np.arange(1, 5), 1 << 40].astype(np.int64)
+    assert np.array_equal(_third(index), index // 3)
+
+
+def test_group_rows_numbers_groups_by_first_appearance() -> None:
+    from meshseg.mesh.geometry import group_rows
+
+    rows = np.array([[3, 1, 2], [0, 0, 1], [3, 1, 2], [5, 5, 5], [0, 0, 1]])
+    first, group = group_rows(rows)
+    assert first.tolist() == [0, 1, 3] and group.tolist() == [0, 1, 0, 2, 1]
+    first, group = group_rows(rows[[0, 1, 3]])  # all distinct: the fast path
+    assert first.tolist() == [0, 1, 2] and group.tolist() == [0, 1, 2]

@@ -353,30 +353,30 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
         return EdgeStructure(empty, empty.copy(), np.zeros(0, dtype=bool), 0, 0)
     # half-edge 3 f + j runs from corner j to corner j + 1 of face f
     start = faces.reshape(-1)
-    end = faces[:, [1, 2, 0]].reshape(-1)
+    end = np.empty_like(faces)
+    end[:, :2], end[:, 2] = faces[:, 1:], faces[:, 0]
+    end = end.reshape(-1)
     lo = np.minimum(start, end)
     hi = np.maximum(start, end)
     key = hi * (int(faces.max()) + 1) + lo
-    # sort (key, half-edge) pairs packed into one int64 when they fit: faster than argsort
-    shift = int(len(key) - 1).bit_length()
-    if int(key.max()) < 1 << (62 - shift):
-        packed = np.sort((key << shift) | np.arange(len(key), dtype=np.int64))
-        order = packed & ((1 << shift) - 1)
-        ordered = packed >> shift
-    else:
-        order = np.argsort(key)
-        ordered = key[order]
-    first_of_run = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
-    run_length = np.diff(np.r_[first_of_run, len(ordered)])
-    proper = lo[order[first_of_run]] != hi[order[first_of_run]]
+    order, ordered = sort_order(key)
+    change = np.empty(len(ordered) + 1, dtype=bool)
+    change[0] = change[-1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=change[1:-1])
+    bounds = np.flatnonzero(change)
+    first_of_run, run_length = bounds[:-1], np.diff(bounds)
+    leader = order[first_of_run]
+    proper = lo[leader] != hi[leader]
     twice = first_of_run[run_length == 2]
     first, second = order[twice], order[twice + 1]
-    f0, f1 = first // 3, second // 3
+    f0, f1 = _third(first), _third(second)
     keep = f0 != f1
-    first, second = first[keep], second[keep]
-    pairs = np.stack([f0[keep], f1[keep]], axis=1)
-    pairs.sort(axis=1)
-    edges = np.stack([lo[first], hi[first]], axis=1)
+    first, second, f0, f1 = first[keep], second[keep], f0[keep], f1[keep]
+    pairs = np.empty((len(f0), 2), dtype=np.int64)
+    np.minimum(f0, f1, out=pairs[:, 0])
+    np.maximum(f0, f1, out=pairs[:, 1])
+    edges = np.empty((len(first), 2), dtype=np.int64)
+    edges[:, 0], edges[:, 1] = lo[first], hi[first]
     return EdgeStructure(
         pairs,
         edges,
@@ -384,6 +384,34 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
         int(((run_length == 1) & proper).sum()),
         int(((run_length > 2) & proper).sum()),
     )
+
+
+def _third(index: np.ndarray) -> np.ndarray:
+    """``index // 3`` (r,) int64 of non-negative ``index`` (r,) int64, by a multiply and shift.
+
+    Exact below 2**32 (``0xAAAAAAAB / 2**33`` is 1/3 rounded up); integer
+    division is several times slower.
+    """
+    if len(index) == 0 or int(index.max()) >= 1 << 32:
+        return index // 3
+    return ((index.astype(np.uint64) * np.uint64(0xAAAAAAAB)) >> np.uint64(33)).astype(np.int64)
+
+
+def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The order (r,) int64 that sorts the non-negative int64 ``key`` (r,), and ``key[order]``.
+
+    Each key is packed with its index into one int64 when both fit, and those
+    are sorted (several times faster than an argsort; ties by index); larger
+    keys are argsorted (ties in any order).
+    """
+    key = np.asarray(key, dtype=np.int64)
+    shift = max(int(len(key) - 1).bit_length(), 1)
+    top = int(key.max()) if len(key) else 0
+    if top < 1 << (62 - shift):
+        packed = np.sort((key << shift) | np.arange(len(key), dtype=np.int64))
+        return packed & ((1 << shift) - 1), packed >> shift
+    order = np.argsort(key)
+    return order, key[order]
 
 
 def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -570,6 +598,11 @@ def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
     key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
     key ^= mixed[:, 2]
+    # distinct hashes mean distinct rows: a plain sort settles the usual case
+    plain = np.sort(key)
+    if not (plain[1:] == plain[:-1]).any():
+        every = np.arange(len(rows), dtype=np.int64)
+        return every, every.copy()
     order = np.argsort(key, kind="stable")
     ordered = key[order]
     same = ordered[1:] == ordered[:-1]
