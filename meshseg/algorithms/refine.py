@@ -248,7 +248,7 @@ class _Region:
         Faces within the region's radius of a boundary face.
     graph : (n, n) sparse
         The centroid-distance dual graph among those faces, at the full
-        mesh's size: faces outside the region have no edges.
+        mesh's size: edges at faces outside the region are infinitely long.
     boundary : (e,) int64
         Dual edges with both faces inside that join different labels.
     """
@@ -268,12 +268,11 @@ def _region(
     data, full = prepared.data, prepared.distance_graph
     seeds = np.unique(data.pairs[cross])
     inside = np.isfinite(csgraph.dijkstra(full, indices=seeds, min_only=True, limit=radius))
-    # drop the entries of rows or columns outside (rows are contiguous runs of entries)
+    # edges with a face outside are never taken: their length is infinite (a path
+    # is at most a band radius long), rows are contiguous runs of entries
     keep = np.repeat(inside, np.diff(full.indptr)) & inside[full.indices]
-    kept = np.zeros(len(keep) + 1, dtype=np.int64)
-    np.cumsum(keep, out=kept[1:])
     graph = sp.csr_matrix(
-        (full.data[keep], full.indices[keep], kept[full.indptr]), shape=full.shape
+        (np.where(keep, full.data, np.inf), full.indices, full.indptr), shape=full.shape
     )
     both = inside[data.pairs[:, 0]] & inside[data.pairs[:, 1]]
     return _Region(inside, graph, np.flatnonzero(cross & both))
@@ -315,6 +314,7 @@ def _refine_pair(
     region: _Region,
     data: DualGraph,
     local: np.ndarray,
+    angular: np.ndarray,
     radius: float,
     eta: float,
     mean_ang: float,
@@ -325,7 +325,8 @@ def _refine_pair(
     """Re-cut the boundary between segments ``a`` and ``b`` in place.
 
     ``counts`` (number of faces per label) is updated too. ``local`` (n,)
-    int64 is scratch space holding -1 everywhere, and is left so. Returns
+    int64 is scratch space holding -1 everywhere, and is left so;
+    ``angular`` (m,) the angular distances found so far (NaN: not yet). Returns
     the number of faces changed and the dual edges (r,) at the band faces,
     whose labels may differ now.
     """
@@ -339,7 +340,7 @@ def _refine_pair(
     if p == 0:
         return 0, none
     u, nbr, edge = data.incident(nodes)
-    cap = 1.0 / (1.0 + data.angular(eta, edge) / mean_ang)
+    cap = 1.0 / (1.0 + _cached_angular(data, eta, edge, angular) / mean_ang)
     if weight_by_length:
         cap = cap * (data.edge_length[edge] / mean_len)
     local[nodes] = np.arange(p)
@@ -372,6 +373,22 @@ def _refine_pair(
     counts[b] += int((new == b).sum() - (old == b).sum())
     labels[nodes] = new
     return changed, edge
+
+
+def _cached_angular(data: DualGraph, eta: float, edge: np.ndarray, cache: np.ndarray) -> np.ndarray:
+    """Angular distance (r,) of the dual edges ``edge`` (r,), each computed once.
+
+    ``cache`` (m,) holds those found so far, NaN for the others, and is
+    filled in (an edge is in the bands of both its faces and of several
+    boundaries).
+    """
+    values = cache[edge]
+    missing = np.isnan(values)
+    if missing.any():
+        todo = np.unique(edge[missing])
+        cache[todo] = data.angular(eta, todo)
+        values = cache[edge]
+    return values
 
 
 def _update_boundary(
@@ -501,6 +518,7 @@ def refine_boundaries(
         mean_ang = prepared.mean_angular(eta)
         mean_len = prepared.mean_edge_length
         local = np.full(data.n_faces, -1, dtype=np.int64)
+        angular = np.full(len(data.pairs), np.nan)
         total = 0
         for a, b in boundary_pairs:
             changed, touched = _refine_pair(
@@ -511,6 +529,7 @@ def refine_boundaries(
                 region,
                 data,
                 local,
+                angular,
                 radius,
                 eta,
                 mean_ang,
