@@ -333,7 +333,12 @@ def build_parser() -> argparse.ArgumentParser:
     ren.set_defaults(func=cmd_render)
 
     vw = sub.add_parser("view", help="write a browser viewer page", description=cmd_view.__doc__)
-    vw.add_argument("inputs", nargs="+", metavar="RESULT", help="<stem>.json, or MESH SEG [SEG...]")
+    vw.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="RESULT",
+        help="a run's <stem>.json (then .seg files to compare with), or MESH SEG [SEG...]",
+    )
     vw.add_argument("-o", "--output", required=True, help="HTML file to write")
     vw.add_argument(
         "--face-budget",

@@ -147,6 +147,9 @@ def test_view_command_writes_pages_and_refuses_bad_input(tmp_path: Path, capsys)
     out = tmp_path / "b.html"
     assert main(["view", str(EXAMPLE_MESH), str(seg), str(seg), "-o", str(out)]) == 0
     assert len(_meta(out.read_text())["panes"]) == 2
+    assert main(["view", str(report), str(seg), "-o", str(out)]) == 0  # the run against a .seg
+    meta = _meta(out.read_text())
+    assert [p["title"].split(" (")[0] for p in meta["panes"]] == ["meshseg", "example"]
     assert main(["view", str(tmp_path / "missing.json"), "-o", str(out)]) == 2
     assert main(["view", str(EXAMPLE_MESH), "-o", str(out)]) == 2  # a mesh needs .seg files
     assert main(["view", str(report), "-o", str(out), "--face-budget", "10"]) == 2

@@ -142,6 +142,7 @@ def seg_page(
     mesh: trimesh.Trimesh | None = None,
     title: str | None = None,
     notes: Sequence[str] = (),
+    report: Mapping[str, Any] | None = None,
 ) -> str:
     """A page of a mesh and one or more ``.seg`` files, side by side with colors matched.
 
@@ -172,6 +173,7 @@ def seg_page(
         panes=panes,
         notes=[f"{n:,} faces", *extra, *notes],
         budget=budget,
+        report=report,
     )
 
 
@@ -183,9 +185,14 @@ def page_for(inputs: Sequence[str], *, budget: int = FACE_BUDGET) -> str:
         raise MeshsegError(f"--face-budget {budget}: give {MIN_BUDGET} faces or more")
     first = Path(inputs[0])
     if first.suffix.lower() == ".json":
-        if len(inputs) > 1:
-            raise MeshsegError("give one JSON report (or a mesh and .seg files), not both")
-        return report_page(first, budget=budget)
+        if len(inputs) == 1:
+            return report_page(first, budget=budget)
+        # a run against other segmentations: its labels first, the others matched to them
+        report = _read_json(first)
+        ours = first.parent / f"{first.name.removesuffix('.json')}.seg"
+        names = ["meshseg", *(Path(p).stem for p in inputs[1:])]
+        mesh_path = _mesh_of_report(first, report)
+        return seg_page(mesh_path, [ours, *inputs[1:]], budget=budget, names=names, report=report)
     if first.suffix.lower() in MESH_SUFFIXES:
         return seg_page(first, inputs[1:], budget=budget)
     raise MeshsegError(
