@@ -52,21 +52,40 @@ export async function start() {
     });
   }
 
-  // one triangle soup shared by every pane: three vertices per face, so normals are flat
-  const soup = new Float32Array(F * 9);
+  // Shared vertices, one color per face: a face's color sits on its last vertex, the
+  // provoking vertex whose value a `flat` varying takes for the whole triangle. Each face
+  // is turned (keeping its winding) so that its last vertex is one no other face ends
+  // with; a face whose three corners are all taken ends with a copy of one. That draws
+  // about F vertices instead of the 3F of a triangle soup. Normals are flat from the
+  // shading (flatShading), so they need no vertices of their own either.
+  const V = positions.length / 3;
+  const drawn = new Uint32Array(F * 3);
+  const copies = [];
+  const taken = new Uint8Array(V);
   for (let f = 0; f < F; f++) {
-    for (let c = 0; c < 3; c++) {
-      const v = index[3 * f + c];
-      soup.set(positions.subarray(3 * v, 3 * v + 3), 9 * f + 3 * c);
-    }
+    const a = index[3 * f], b = index[3 * f + 1], c = index[3 * f + 2];
+    let tri;
+    if (!taken[c]) tri = [a, b, c];
+    else if (!taken[a]) tri = [b, c, a];
+    else if (!taken[b]) tri = [c, a, b];
+    else tri = [a, b, V + copies.push(c) - 1];
+    if (tri[2] < V) taken[tri[2]] = 1;
+    drawn.set(tri, 3 * f);
   }
-  const position = new THREE.BufferAttribute(soup, 3);
-  const base = new THREE.BufferGeometry();
-  base.setAttribute("position", position);
-  base.computeVertexNormals();
-  const normal = base.getAttribute("normal");
-  const identity = new Uint32Array(F * 3).map((_, i) => i);
+  const total = V + copies.length;
+  const xyz = new Float32Array(total * 3);
+  xyz.set(positions);
+  copies.forEach((v, i) => xyz.set(positions.subarray(3 * v, 3 * v + 3), 3 * (V + i)));
+  const lastOf = new Uint32Array(F); // the vertex that carries face f's color
+  const faceOf = new Int32Array(total).fill(-1); // and back
+  for (let f = 0; f < F; f++) {
+    lastOf[f] = drawn[3 * f + 2];
+    faceOf[lastOf[f]] = f;
+  }
+  const position = new THREE.BufferAttribute(xyz, 3);
   const corners = new THREE.BufferAttribute(positions, 3);
+  for (const chunk of ["color_pars_vertex", "color_pars_fragment"])
+    THREE.ShaderChunk[chunk] = THREE.ShaderChunk[chunk].replaceAll("varying vec", "flat varying vec");
 
   const renderer = new THREE.WebGLRenderer({ antialias: !UNLIT, preserveDrawingBuffer: true });
   renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
@@ -76,6 +95,8 @@ export async function start() {
   const box = $("canvas-box");
   box.appendChild(renderer.domElement);
 
+  const base = new THREE.BufferGeometry();
+  base.setAttribute("position", corners);
   base.computeBoundingBox();
   base.computeBoundingSphere();
   const center = base.boundingBox.getCenter(new THREE.Vector3());
@@ -90,14 +111,14 @@ export async function start() {
     scene.add(new THREE.AmbientLight(0xffffff, 0.28 * Math.PI));
     const geometry = new THREE.BufferGeometry();
     geometry.setAttribute("position", position);
-    geometry.setAttribute("normal", normal);
-    geometry.setIndex(new THREE.BufferAttribute(identity, 1));
-    const colors = new THREE.BufferAttribute(new Uint8Array(F * 9), 3, true);
+    geometry.setIndex(new THREE.BufferAttribute(drawn, 1));
+    const colors = new THREE.BufferAttribute(new Uint8Array(total * 3), 3, true);
     geometry.setAttribute("color", colors);
     const material = UNLIT
       ? new THREE.MeshBasicMaterial({ vertexColors: true, side: THREE.DoubleSide })
       : new THREE.MeshLambertMaterial({
           vertexColors: true,
+          flatShading: true,
           side: THREE.DoubleSide,
           polygonOffset: true,
           polygonOffsetFactor: 1,
@@ -131,19 +152,18 @@ export async function start() {
     for (let f = 0; f < F; f++) {
       const label = L.labels[f];
       const c = keep && !keep[f] ? GRAY : L.colorOf(label);
-      const r = Math.round(c[0] * 255), g = Math.round(c[1] * 255), b = Math.round(c[2] * 255);
-      for (let k = 0; k < 3; k++) {
-        data[9 * f + 3 * k] = r;
-        data[9 * f + 3 * k + 1] = g;
-        data[9 * f + 3 * k + 2] = b;
-      }
+      const v = 3 * lastOf[f];
+      data[v] = Math.round(c[0] * 255);
+      data[v + 1] = Math.round(c[1] * 255);
+      data[v + 2] = Math.round(c[2] * 255);
     }
     pane.colors.needsUpdate = true;
     pane.lines.geometry.setIndex(new THREE.BufferAttribute(L.boundary, 1));
-    let faces = identity;
+    let faces = drawn;
     if (state.isolated !== null) {
       const picked = [];
-      for (let f = 0; f < F; f++) if (L.labels[f] === state.isolated) picked.push(3 * f, 3 * f + 1, 3 * f + 2);
+      for (let f = 0; f < F; f++)
+        if (L.labels[f] === state.isolated) picked.push(drawn[3 * f], drawn[3 * f + 1], drawn[3 * f + 2]);
       faces = new Uint32Array(picked);
     }
     pane.geometry.setIndex(new THREE.BufferAttribute(faces, 1));
@@ -206,14 +226,14 @@ export async function start() {
     raycaster.setFromCamera(ndc, camera);
     const hit = raycaster.intersectObject(panes[i].mesh, false)[0];
     if (!hit) return { pane: i, face: -1, label: null };
-    const face = Math.floor(hit.face.a / 3);
+    const face = faceOf[hit.face.c];
     return { pane: i, face, label: labellings[panes[i].labelling].labels[face] };
   }
   function project(paneIndex, face) {
     const rect = renderer.domElement.getBoundingClientRect();
     const pw = rect.width / panes.length;
     const p = new THREE.Vector3();
-    for (let c = 0; c < 3; c++) p.add(new THREE.Vector3().fromArray(soup, 9 * face + 3 * c));
+    for (let c = 0; c < 3; c++) p.add(new THREE.Vector3().fromArray(positions, 3 * index[3 * face + c]));
     p.multiplyScalar(1 / 3).project(camera);
     return { x: rect.left + paneIndex * pw + ((p.x + 1) / 2) * pw, y: rect.top + ((1 - p.y) / 2) * rect.height };
   }
@@ -440,7 +460,10 @@ export async function start() {
     colorsOf(paneIndex) {
       const data = panes[paneIndex].colors.array;
       const seen = new Set();
-      for (let f = 0; f < F; f++) seen.add(data[9 * f] + "," + data[9 * f + 1] + "," + data[9 * f + 2]);
+      for (let f = 0; f < F; f++) {
+        const v = 3 * lastOf[f];
+        seen.add(data[v] + "," + data[v + 1] + "," + data[v + 2]);
+      }
       return [...seen];
     },
     state() {
