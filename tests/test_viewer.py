@@ -201,6 +201,7 @@ def test_page_loads_offline_with_no_errors_and_no_requests(browser, runs) -> Non
     errors = [e for e in logs["console"] if e["level"] == "SEVERE"]
     assert not errors, errors
     schemes = {r["url"].split(":", 1)[0] for r in logs["requests"]}
+    assert "file" in schemes  # the page itself: the requests are logged
     assert schemes <= {"file", "blob", "data"}, logs["requests"]
     assert browser.js("return window.meshsegViewer.faces") == 5842
     assert "segment 0" in browser.js("return document.getElementById('legend').textContent")
