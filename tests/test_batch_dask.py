@@ -226,8 +226,14 @@ def test_benchmark_on_a_dask_cluster_gives_the_bytes_of_one_job(capsys, cluster,
 
 
 @needs_dask
-def test_the_local_cluster_meshseg_starts_keeps_the_heap_and_has_no_profiler() -> None:
+def test_the_local_cluster_meshseg_starts_keeps_the_heap_and_has_no_profiler(
+    monkeypatch,
+) -> None:
     import dask
+
+    # a nanny sets its variables in its own process too, so an earlier cluster of this test
+    # process (the module's fixture) left it here, and workers would inherit it from us
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
 
     from meshseg.batch.dask_executor import start_local_cluster
 
