@@ -47,6 +47,7 @@ from pathlib import Path
 from meshseg.api import resolve_config
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
+from meshseg.parallel import run_blas_threads
 from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.stages.simplify import simplify_mesh
 
@@ -100,14 +101,15 @@ def _peak_rss_mb() -> float:
 
 
 def segment_run(mesh_path: Path, outdir: Path, config: str, overrides: list[str]) -> dict:
-    """What ``meshseg segment`` does, timed: read, stages, write the three outputs."""
+    """What ``meshseg segment`` does, timed: read, stages (one BLAS thread), write the outputs."""
     spec = resolve_config(config, overrides)
     pipeline = Pipeline.from_spec(spec)
     start, cpu0 = time.perf_counter(), _cpu()
     mesh = load_mesh(mesh_path)
     read = (time.perf_counter() - start, _cpu() - cpu0)
     clock = StageClock()
-    result = pipeline.run(mesh, hooks=clock)
+    with run_blas_threads(1):  # as meshseg segment does
+        result = pipeline.run(mesh, hooks=clock)
     tick, cpu1 = time.perf_counter(), _cpu()
     report = dict(result.report, mesh=str(mesh_path), versions=package_versions())
     write_outputs(outdir, mesh_path.stem, mesh, result, report=report)

@@ -22,7 +22,8 @@ from it by one more ``trimesh`` subdivision, cached in
 ``$MESHSEG_BENCH_CACHE`` or the temp folder (made once, about 10 s). The
 new totals are checked against the targets: 800k faces under 4 s, 3.2M
 faces under 10 s and 2 GB, and printed beside the figures recorded before
-the full-mesh work of issue 10 (:data:`RECORDED`). The first row, ``check
+the full-mesh work of issue 10 (:data:`RECORDED`) and before its banded
+refinement and faster input check (:data:`PREVIOUS`). The first row, ``check
 etc.``, is the time outside read, stages and write: mostly the input check.
 
     .venv/bin/python bench/bench_scale.py
@@ -53,6 +54,10 @@ TARGETS = ((800_000, 4.0, None), (3_200_000, 10.0, 2.0))
 #: adjacency, PyMaxflow cuts, one-sort duplicate test): (faces, total s, peak GB), one
 #: run each at load 4-5, printed beside this run's
 RECORDED = ((800_000, 8.5, 0.527), (3_200_000, 44.8, 1.60))
+#: the same after it, before the banded refinement (seeds from the boundary edges, a
+#: full-size region graph, merging on pieces) and the faster edge structure: best of 2
+#: at load about 3
+PREVIOUS = ((800_000, 6.8, 0.53), (3_200_000, 25.6, 1.55))
 #: name of the row for the time outside the stages: the input check, mapping labels back
 REST_ROW = "check etc."
 
@@ -145,9 +150,10 @@ def verdicts(results: dict[str, dict[str, dict]]) -> list[str]:
             if gigabytes is not None:
                 ok &= run["peak_mb"] < 1024 * gigabytes
                 text += f", peak {run['peak_mb'] / 1024:.2f} GB (target {gigabytes:g} GB)"
-            for size, before, peak in RECORDED:
-                if abs(run["faces"] - size) <= 0.1 * size:
-                    text += f"; before: {before:g} s, {peak:.2f} GB"
+            for label, recorded in (("before issue 10", RECORDED), ("previous", PREVIOUS)):
+                for size, before, peak in recorded:
+                    if abs(run["faces"] - size) <= 0.1 * size:
+                        text += f"; {label}: {before:g} s, {peak:.2f} GB"
             out.append(("met:    " if ok else "MISSED: ") + text)
     return out
 
