@@ -321,6 +321,11 @@ def test_refine_with_dual_graph_and_arbitrary_label_ids_matches(limbs_case):
     # label ids are only names
     renamed = refine_boundaries(full, labels * 10 + 7)
     assert np.array_equal(renamed, plain * 10 + 7)
+    # negative and huge ids take the sorting path of the renumbering, not the counting one
+    for scale, shift in ((1, -100), (1 << 40, 1)):  # order-preserving renamings
+        assert np.array_equal(
+            refine_boundaries(full, labels * scale + shift), plain * scale + shift
+        )
     # deterministic
     assert np.array_equal(refine_boundaries(full, labels), plain)
 
