@@ -37,6 +37,10 @@ RUN_DIR = Path(tempfile.gettempdir())
 #: Katz & Tal weights of the default config's distance stage, and its 30 eigenvectors.
 DELTA, ETA, VECTORS = 0.03, 0.02, 30
 
+#: Recorded whole-process seconds on the default mesh (best of 5, shared 2-core
+#: machine): before issue 10, and before its full-mesh speed work; the goal.
+RECORDED = {"before issue 10": 1.46, "previous": 1.29, "goal": 0.7}
+
 
 def baseline(path: str) -> None:
     """The plain scipy route on ``path``; prints its seconds per step as JSON (one process)."""
@@ -173,6 +177,9 @@ def main() -> None:
         ratio = f"{b / a:10.1f}" if a and b else f"{'':10}"
         cell_b = f"{b:8.3f}s" if b is not None else f"{'-':>9}"
         print(f"{name:38} {a:8.3f}s {cell_b} {ratio}")
+    if not args.mesh:
+        recorded = ", ".join(f"{k} {v:g} s" for k, v in RECORDED.items())
+        print(f"whole process {ours['wall']:.3f} s; recorded: {recorded}")
     print(
         f"\nmeshseg segment --example (5842 faces, decimated in the run): {example['wall']:.3f} s"
     )
