@@ -429,8 +429,8 @@ def test_edge_structure_equals_trimesh_adjacency_on_large_vertex_ids() -> None:
         assert structure.agree.all() and structure.boundary_edges == 0
 
 
-def test_sort_order_and_third_are_exact() -> None:
-    from meshseg.mesh.geometry import _third, sort_order
+def test_sort_order_is_exact() -> None:
+    from meshseg.mesh.geometry import sort_order
 
     rng = np.random.default_rng(0)
     for top in (5, 1 << 40, 1 << 61):
@@ -439,8 +439,6 @@ def test_sort_order_and_third_are_exact() -> None:
         order, ordered = sort_order(key)
         assert np.array_equal(ordered, np.sort(key))
         assert np.array_equal(key[order], ordered)
-    index = np.r_[np.arange(100_000), (1 << 32) - np.arange(1, 5), 1 << 40].astype(np.int64)
-    assert np.array_equal(_third(index), index // 3)
 
 
 def test_group_rows_numbers_groups_by_first_appearance() -> None:

@@ -369,7 +369,7 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
     proper = lo[leader] != hi[leader]
     twice = first_of_run[run_length == 2]
     first, second = order[twice], order[twice + 1]
-    f0, f1 = _third(first), _third(second)
+    f0, f1 = first // 3, second // 3
     keep = f0 != f1
     first, second, f0, f1 = first[keep], second[keep], f0[keep], f1[keep]
     pairs = np.empty((len(f0), 2), dtype=np.int64)
@@ -384,17 +384,6 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
         int(((run_length == 1) & proper).sum()),
         int(((run_length > 2) & proper).sum()),
     )
-
-
-def _third(index: np.ndarray) -> np.ndarray:
-    """``index // 3`` (r,) int64 of non-negative ``index`` (r,) int64, by a multiply and shift.
-
-    Exact below 2**32 (``0xAAAAAAAB / 2**33`` is 1/3 rounded up); integer
-    division is several times slower.
-    """
-    if len(index) == 0 or int(index.max()) >= 1 << 32:
-        return index // 3
-    return ((index.astype(np.uint64) * np.uint64(0xAAAAAAAB)) >> np.uint64(33)).astype(np.int64)
 
 
 def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
