@@ -13,8 +13,10 @@ slightly above and left of the view direction) plus ambient, lit from both
 sides so open meshes read too. Thin dark lines mark segment boundaries and the
 silhouette.
 
-Projection is orthographic with +Y up; the "front" view looks down -Z. Each
-view fits the mesh's projection into the square image with a margin.
+Projection is orthographic. By default the mesh is first turned into its
+principal axes (``up="auto"``, the browser viewer's frame: thinnest axis towards
+the viewer, legs or base down); the "front" view then looks down -Z with +Y up.
+Each view fits the mesh's projection into the square image with a margin.
 
 Pillow encodes the PNG and draws captions; files are written atomically.
 """
@@ -37,6 +39,7 @@ import trimesh
 
 from meshseg.errors import MeshsegError
 from meshseg.io.atomic import write_bytes_atomic
+from meshseg.mesh.frame import principal_frame
 from meshseg.resources import check_memory
 
 if TYPE_CHECKING:  # Pillow is imported by the functions that draw or encode
@@ -241,16 +244,40 @@ def resolve_views(views: str | Sequence[str | tuple[float, float]] | None = None
     return items
 
 
-def view_rotation(view: str | tuple[float, float], up: str = "+y") -> np.ndarray:
+def up_rotation(up: str, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The turn applied to a mesh before its views: ``up`` as a rotation matrix.
+
+    Parameters
+    ----------
+    up : str
+        ``"auto"``: the mesh's principal axes (:func:`meshseg.mesh.frame.principal_frame`,
+        the frame of the browser viewer: thinnest axis towards the viewer, legs or base
+        down); else one of :data:`UP_AXES`, the axis of the file that points up.
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    rotation : (3, 3) float64
+    """
+    if up == "auto":
+        return principal_frame(vertices, faces).rotation
+    if up not in UP_AXES:
+        raise MeshsegError(f"unknown up axis {up!r}; valid: auto, {', '.join(UP_AXES)}")
+    return UP_AXES[up]
+
+
+def view_rotation(view: str | tuple[float, float], up: str | np.ndarray = "+y") -> np.ndarray:
     """World-to-camera rotation of a view.
 
     Parameters
     ----------
     view : str or (float, float)
         A name in :data:`VIEWS` or ``(azimuth, elevation)`` in degrees.
-    up : str
-        The mesh's up axis, one of :data:`UP_AXES` (``"+y"``, ``"+z"``, ...); it is
-        turned to +Y first, so ``"front"`` looks along -Z after that turn.
+    up : str or (3, 3) float
+        The mesh's up axis, one of :data:`UP_AXES` (``"+y"``, ``"+z"``, ...), or a
+        rotation (:func:`up_rotation`); the mesh is turned by it first, so
+        ``"front"`` looks along -Z after that turn.
 
     Returns
     -------
@@ -272,13 +299,15 @@ def view_rotation(view: str | tuple[float, float], up: str = "+y") -> np.ndarray
             ) from None
         if not (np.isfinite(azimuth) and np.isfinite(elevation)):
             raise MeshsegError(f"view angles must be finite, got {view!r}")
-    if up not in UP_AXES:
-        raise MeshsegError(f"unknown up axis {up!r}; valid: {', '.join(UP_AXES)}")
+    if isinstance(up, str):
+        if up not in UP_AXES:
+            raise MeshsegError(f"unknown up axis {up!r}; valid: {', '.join(UP_AXES)}")
+        up = UP_AXES[up]
     az, el = np.radians(azimuth), np.radians(elevation)
     toward = np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
     right = np.array([np.cos(az), 0.0, -np.sin(az)])
     camera_up = np.cross(toward, right)
-    return np.stack([right, camera_up, toward]) @ UP_AXES[up]
+    return np.stack([right, camera_up, toward]) @ np.asarray(up, dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- validation
@@ -393,7 +422,8 @@ def face_id_image(
     size : int
         Width and height of the image in pixels.
     up : str
-        The mesh's up axis (see :data:`UP_AXES`).
+        ``"auto"`` (the mesh's principal axes) or the file's up axis (see
+        :func:`up_rotation`).
     margin : float
         Fraction of the image left empty on each side.
     chunk_pixels : int
@@ -407,7 +437,7 @@ def face_id_image(
     """
     mesh = _prepare(vertices, faces)
     size = _check_size(size)
-    rotation = view_rotation(view, up)
+    rotation = view_rotation(view, up_rotation(up, vertices, faces))
     ids, _ = _rasterize(mesh, rotation, size, _check_margin(margin), max(1024, int(chunk_pixels)))
     return ids
 
@@ -620,7 +650,8 @@ def render_face_colors(
     lines : bool
         Darken color boundaries and the silhouette.
     up : str
-        The mesh's up axis (see :data:`UP_AXES`).
+        ``"auto"`` (the mesh's principal axes) or the file's up axis (see
+        :func:`up_rotation`).
     margin : float
         Fraction of the image left empty on each side.
 
@@ -641,7 +672,7 @@ def render_face_colors(
     key = (
         (colors[:, 0].astype(np.int64) << 16) | (colors[:, 1].astype(np.int64) << 8) | colors[:, 2]
     )
-    rotation = view_rotation(view, up)
+    rotation = view_rotation(view, up_rotation(up, vertices, faces))
     ids, intensity = _rasterize(mesh, rotation, size, _check_margin(margin), _DEFAULT_CHUNK)
     return _compose(ids, colors, intensity, key, bg, lines)
 
@@ -658,7 +689,7 @@ def render_labels(
     size: int = 600,
     background: Sequence[int] = (255, 255, 255),
     lines: bool = True,
-    up: str = "+y",
+    up: str = "auto",
     margin: float = 0.05,
 ) -> np.ndarray:
     """Render a segmentation: views side by side, each face in its segment's color.
@@ -680,7 +711,8 @@ def render_labels(
     lines : bool
         Darken segment boundaries and the silhouette.
     up : str
-        The mesh's up axis (see :data:`UP_AXES`); ``"+z"`` for Z-up meshes.
+        ``"auto"`` (the mesh's principal axes, as the browser viewer frames it) or
+        the file's up axis, e.g. ``"+z"`` for Z-up meshes (see :func:`up_rotation`).
     margin : float
         Fraction of each view left empty on each side.
 
@@ -694,7 +726,8 @@ def render_labels(
     size = _check_size(size)
     bg = _check_background(background)
     margin = _check_margin(margin)
-    rotations = [view_rotation(view, up) for view in resolve_views(views)]
+    turn = up_rotation(up, vertices, faces)
+    rotations = [view_rotation(view, turn) for view in resolve_views(views)]
     check_memory(
         RENDER_BYTES_PER_PIXEL * size * size * len(rotations),
         f"a render of {len(rotations)} views of {size} x {size} pixels",

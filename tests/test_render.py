@@ -124,7 +124,9 @@ def test_box_halves_show_both_colors_on_the_right_sides():
 def test_label_only_on_back_shows_in_back_view_only():
     mesh = _sphere(4)
     labels = np.where(mesh.triangles_center[:, 2] < -0.3, 2, 0)
-    img = render.render_labels(mesh.vertices, mesh.faces, labels, views=("front", "back"), size=150)
+    img = render.render_labels(
+        mesh.vertices, mesh.faces, labels, views=("front", "back"), size=150, up="+y"
+    )
     front, back = img[:, :150], img[:, 150:]
     assert _fractions(front, [0, 2])[2] == 0.0
     assert _fractions(back, [0, 2])[2] > 0.6
@@ -191,6 +193,7 @@ def test_depth_order_front_sphere_occludes_regardless_of_face_order():
             np.where(small_faces, 5, 0),
             views=("front", "back"),
             size=120,
+            up="+y",
         )
         front, back = img[:, :120], img[:, 120:]
         near = _nearest_label(front, [0, 5])
@@ -245,7 +248,9 @@ def test_open_mesh_is_lit_from_both_sides():
     box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
     faces = box.faces[box.triangles_center[:, 2] > 0.9]  # only the +Z side: an open mesh
     labels = np.zeros(len(faces), dtype=int)
-    img = render.render_labels(box.vertices, faces, labels, views=("front", "back"), size=80)
+    img = render.render_labels(
+        box.vertices, faces, labels, views=("front", "back"), size=80, up="+y"
+    )
     front, back = img[:, :80], img[:, 80:]
     assert _foreground(front).mean() > 0.7 and _foreground(back).mean() > 0.7
     np.testing.assert_allclose(front[40, 40], back[40, 40], atol=30)

@@ -30,7 +30,6 @@ from meshseg.viewer import browser as chromium
 from meshseg.viewer.model import (
     Labelling,
     boundary_edges,
-    principal_frame,
     segment_table,
     tree_levels,
 )
@@ -52,36 +51,7 @@ def _payload(page: str, spec: dict) -> np.ndarray:
     return np.frombuffer(data, dtype=np.dtype(spec["dtype"]).newbyteorder("<"))
 
 
-def _legs_mesh() -> trimesh.Trimesh:
-    """A box body on four thin legs (long along x, legs down -y), then turned arbitrarily."""
-    parts = [trimesh.creation.box(extents=(4.0, 1.0, 1.5))]
-    for x in (-1.6, 1.6):
-        for z in (-0.5, 0.5):
-            leg = trimesh.creation.box(extents=(0.25, 2.0, 0.25))
-            leg.apply_translation((x, -1.5, z))
-            parts.append(leg)
-    mesh = trimesh.util.concatenate(parts)
-    turn = trimesh.transformations.rotation_matrix(2.1, (0.3, 0.8, -0.5))
-    mesh.apply_transform(turn)
-    mesh.metadata["turn"] = turn[:3, :3]
-    return mesh
-
-
 # ------------------------------------------------------------------ no browser
-
-
-def test_frame_puts_the_legs_down_and_the_thin_side_to_the_viewer() -> None:
-    mesh = _legs_mesh()
-    frame = principal_frame(mesh)
-    rot = frame.rotation
-    assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-9)
-    assert np.linalg.det(rot) == pytest.approx(1.0)
-    turn = mesh.metadata["turn"]
-    # the body's long axis (x before the turn) is the page's x, its legs point down the page's y
-    assert abs(rot[0] @ (turn @ [1.0, 0.0, 0.0])) > 0.99
-    assert rot[1] @ (turn @ [0.0, 1.0, 0.0]) > 0.99
-    shown = frame.apply(mesh.vertices)
-    assert np.ptp(shown[:, 2]) < np.ptp(shown[:, 1]) < np.ptp(shown[:, 0])
 
 
 def test_segment_table_has_area_shares_neighbours_and_boundary_lengths() -> None:

@@ -23,13 +23,13 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg.mesh.frame import principal_frame
 from meshseg.viewer.model import (
     FACE_BUDGET,
     Labelling,
     boundary_edges,
     display_mesh,
     k_curves,
-    principal_frame,
     segment_table,
     stage_timings,
     tree_levels,
@@ -203,7 +203,7 @@ def build_page(
         if len(item.labels) != n_faces:
             raise ValueError(f"{item.name}: {len(item.labels)} labels for {n_faces} faces")
     panes = list(panes or [Pane(labellings[0].name, 0)])
-    frame = principal_frame(mesh)
+    frame = principal_frame(mesh.vertices, mesh.faces)
     vertices, faces, source = display_mesh(mesh, budget)
     blobs = _Blobs()
     page_notes = list(notes)
