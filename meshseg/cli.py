@@ -30,7 +30,13 @@ from meshseg.io.atomic import (
 )
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import format_tree, package_versions, write_outputs
-from meshseg.parallel import Terminated, run_blas_threads, sigterm_raises, stop_children
+from meshseg.parallel import (
+    Terminated,
+    prefer_small_pages,
+    run_blas_threads,
+    sigterm_raises,
+    stop_children,
+)
 from meshseg.pipeline.registry import default_registry
 from meshseg.pipeline.runner import Pipeline, RunHooks
 
@@ -355,6 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    prefer_small_pages()  # see meshseg.parallel: less system time on large meshes
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

@@ -139,6 +139,43 @@ def terminate_pool(pool: Any, timeout: float = 5.0) -> None:
                 proc.join()
 
 
+# --------------------------------------------------------------------------- memory pages
+
+#: numpy's switch for transparent huge pages on its large arrays (read at its import).
+HUGEPAGE_VARIABLE = "NUMPY_MADVISE_HUGEPAGE"
+
+
+def prefer_small_pages() -> bool:
+    """Stop numpy asking for transparent huge pages, unless the user chose.
+
+    numpy marks each large array ``MADV_HUGEPAGE``. Where the kernel's
+    transparent huge pages are in ``madvise`` mode, every fresh array is then
+    faulted in 2 MB pages that are zeroed whole. meshseg allocates and frees
+    many large temporaries per run, and that zeroing costs system time:
+    ``bench/bench_scale.py`` and the README give the measurements. The
+    command line calls this first. It sets ``NUMPY_MADVISE_HUGEPAGE=0``, so
+    spawned workers (Dask's included) inherit it. It also switches the
+    numpy already imported in this process.
+
+    Returns
+    -------
+    bool
+        Whether it switched anything. It does nothing when the variable is
+        already set (the user's choice) or numpy lacks the switch.
+    """
+    if HUGEPAGE_VARIABLE in os.environ:
+        return False
+    os.environ[HUGEPAGE_VARIABLE] = "0"
+    import numpy as np
+
+    core = getattr(np, "_core", None) or getattr(np, "core", None)
+    switch = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
+    if switch is None:
+        return False
+    switch(False)
+    return True
+
+
 # --------------------------------------------------------------------------- how many workers
 
 

@@ -194,3 +194,30 @@ def test_a_real_hierarchical_run_stopped_by_sigterm_leaves_no_worker(
     assert err == "meshseg: terminated (SIGTERM); no output was written\n"
     assert_group_gone(proc.pid)
     assert not out.exists() or not list(out.iterdir())
+
+
+# --------------------------------------------------------------------------- huge pages
+
+HUGEPAGE_PROBE = """
+import os, subprocess, sys
+import numpy
+core = getattr(numpy, "_core", None) or numpy.core
+from meshseg.cli import main
+main(["stages"])
+child = [sys.executable, "-c", "import os; print(os.environ.get('NUMPY_MADVISE_HUGEPAGE'))"]
+inherited = subprocess.run(child, capture_output=True, text=True).stdout.strip()
+print(core.multiarray._get_madvise_hugepage(), inherited, file=sys.stderr)
+"""
+
+
+@pytest.mark.parametrize(("given", "expected"), [(None, "False 0"), ("1", "True 1")])
+def test_the_command_line_stops_numpy_asking_for_huge_pages_unless_told(given, expected) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    if given is not None:
+        env["NUMPY_MADVISE_HUGEPAGE"] = given
+    proc = subprocess.run(
+        [sys.executable, "-c", HUGEPAGE_PROBE], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    # this process's numpy, and what a child process (a spawned worker) inherits
+    assert proc.stderr.strip().splitlines()[-1] == expected
