@@ -233,12 +233,20 @@ def table(name: str, results: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def verdicts(results: dict[str, dict[str, dict]]) -> list[str]:
-    """The default configuration's totals against the targets."""
+def verdicts(
+    results: dict[str, dict[str, dict]],
+    column: str = "refine",
+    targets: tuple[tuple[int, float, float | None], ...] = TARGETS,
+    recorded: tuple[tuple[str, tuple[tuple[int, float, float], ...]], ...] = (),
+) -> list[str]:
+    """The totals of one column against ``targets`` (faces, seconds, GB or None).
+
+    ``recorded`` adds, per label, earlier figures (faces, seconds, GB) beside each target.
+    """
     out = []
     for name, by_config in results.items():
-        run = by_config["refine"]
-        for faces, seconds, gigabytes in TARGETS:
+        run = by_config[column]
+        for faces, seconds, gigabytes in targets:
             if abs(run["faces"] - faces) > 0.1 * faces:
                 continue
             ok = run["total"][0] < seconds
@@ -246,6 +254,10 @@ def verdicts(results: dict[str, dict[str, dict]]) -> list[str]:
             if gigabytes is not None:
                 ok &= run["peak_mb"] < 1024 * gigabytes
                 text += f", peak {run['peak_mb'] / 1024:.2f} GB (target {gigabytes:g} GB)"
+            for label, figures in recorded:
+                for size, before, peak in figures:
+                    if abs(run["faces"] - size) <= 0.1 * size:
+                        text += f"; {label}: {before:g} s, {peak:.2f} GB"
             out.append(("met:    " if ok else "MISSED: ") + text)
     return out
 

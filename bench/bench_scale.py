@@ -40,7 +40,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_large import best, run_child, table
+from bench_large import best, run_child, table, verdicts
 
 from meshseg.api import EXAMPLE_MESH
 
@@ -138,26 +138,6 @@ def with_ratios(text: str, width: int = 17) -> str:
     return "\n".join(out)
 
 
-def verdicts(results: dict[str, dict[str, dict]]) -> list[str]:
-    out = []
-    for name, runs in results.items():
-        run = runs["new"]
-        for faces, seconds, gigabytes in TARGETS:
-            if abs(run["faces"] - faces) > 0.1 * faces:
-                continue
-            ok = run["total"][0] < seconds
-            text = f"{name}: {run['total'][0]:.2f} s (target {seconds:g} s)"
-            if gigabytes is not None:
-                ok &= run["peak_mb"] < 1024 * gigabytes
-                text += f", peak {run['peak_mb'] / 1024:.2f} GB (target {gigabytes:g} GB)"
-            for label, recorded in (("before issue 10", RECORDED), ("previous", PREVIOUS)):
-                for size, before, peak in recorded:
-                    if abs(run["faces"] - size) <= 0.1 * size:
-                        text += f"; {label}: {before:g} s, {peak:.2f} GB"
-            out.append(("met:    " if ok else "MISSED: ") + text)
-    return out
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=1, help="best of this many runs each")
@@ -172,7 +152,8 @@ def main() -> None:
         }
         print(with_ratios(table(name, results[name])), flush=True)
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    for line in verdicts(results):
+    recorded = (("before issue 10", RECORDED), ("previous", PREVIOUS))
+    for line in verdicts(results, "new", TARGETS, recorded):
         print(line)
 
 
