@@ -41,5 +41,6 @@ stages:
       size_power: 0.5
       min_area: 0.005
   # Every face of the full mesh takes the label of its nearest working face,
-  # then each boundary settles on the cheapest cut nearby (minimum cut).
-  - project
+  # then each boundary settles on the cheapest cut nearby (minimum cut), its
+  # costs with distance's eta (cross-validated: 0.02-0.4 score alike).
+  - project: {eta: 0.02}

@@ -13,4 +13,4 @@ stages:
   - seed
   - kmeans
   - merge: {k: 6, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
-  - project
+  - project: {eta: 0.02}

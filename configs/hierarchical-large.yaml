@@ -12,13 +12,13 @@ stages:
   - seed
   - kmeans
   - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
-  - project: {refine: mincut}
+  - project: {refine: mincut, eta: 0.02}
   - recurse:
       max_depth: 3
       min_faces: 2000       # large meshes: small parts are not worth splitting
       min_area: 0.02
       min_contrast: 0.0     # the merge stage's threshold decides
-      eta: 0.02             # cut contrast with distance's eta (project keeps its 0.15)
+      eta: 0.02             # cut contrast with distance's eta
       stages:
         - simplify: {target_faces: 3000, prestep: 5.0, prestep_backend: meshoptimizer}  # each large part
         - distance: {delta: 0.03, eta: 0.02}
@@ -27,4 +27,4 @@ stages:
         - seed
         - kmeans
         - merge: {threshold: 6.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
-        - project: {refine: mincut}
+        - project: {refine: mincut, eta: 0.02}

@@ -13,14 +13,13 @@ stages:
   - seed
   - kmeans
   - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
-  - project
+  - project: {eta: 0.02}
   - recurse:
       max_depth: 3          # level 1 = the parts above, levels 2-3 = parts within parts
       min_faces: 200        # parts with fewer faces are leaves
       min_area: 0.01        # ... and so are those under 1% of the surface
       min_contrast: 0.0     # the merge stage's threshold decides whether a part splits
-      eta: 0.02             # cut contrast (reported in the tree) with distance's eta; project
-                            # keeps its own 0.15: refinement was tuned with it
+      eta: 0.02             # cut contrast (reported in the tree) with distance's eta
       stages:               # run on each part as a mesh of its own
         - simplify: {target_faces: 2000}
         - distance: {delta: 0.03, eta: 0.02}
@@ -32,4 +31,4 @@ stages:
         # concavity, its area), so the bar is higher than at the top level:
         # threshold 6, and pieces under 5% of the part merge away first
         - merge: {threshold: 6.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
-        - project
+        - project: {eta: 0.02}

@@ -22,4 +22,4 @@ stages:
   - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   # nearest-face labels on the full mesh, then a minimum cut in a band around
   # each boundary on the full mesh's angular distance (Katz & Tal's fuzzy cut)
-  - project: {refine: mincut}
+  - project: {refine: mincut, eta: 0.02}
