@@ -13,10 +13,10 @@ slightly above and left of the view direction) plus ambient, lit from both
 sides so open meshes read too. Thin dark lines mark segment boundaries and the
 silhouette.
 
-Projection is orthographic. By default the mesh is first turned into its
-principal axes (``up="auto"``, the browser viewer's frame: thinnest axis towards
-the viewer, legs or base down); the "front" view then looks down -Z with +Y up.
-Each view fits the mesh's projection into the square image with a margin.
+Projection is orthographic with the file's +Y up; the "front" view looks down
+-Z. ``up`` names another axis of the file, or ``"auto"`` turns the mesh into its
+principal axes first (the browser viewer's start frame). Each view fits the
+mesh's projection into the square image with a margin.
 
 Pillow encodes the PNG and draws captions; files are written atomically.
 """
@@ -689,7 +689,7 @@ def render_labels(
     size: int = 600,
     background: Sequence[int] = (255, 255, 255),
     lines: bool = True,
-    up: str = "auto",
+    up: str = "+y",
     margin: float = 0.05,
 ) -> np.ndarray:
     """Render a segmentation: views side by side, each face in its segment's color.
@@ -711,8 +711,8 @@ def render_labels(
     lines : bool
         Darken segment boundaries and the silhouette.
     up : str
-        ``"auto"`` (the mesh's principal axes, as the browser viewer frames it) or
-        the file's up axis, e.g. ``"+z"`` for Z-up meshes (see :func:`up_rotation`).
+        The file's up axis, e.g. ``"+z"`` for Z-up meshes, or ``"auto"`` for the
+        mesh's principal axes as the browser viewer frames it (see :func:`up_rotation`).
     margin : float
         Fraction of each view left empty on each side.
 

@@ -54,12 +54,12 @@ def _rows_of(img: np.ndarray, rgb: np.ndarray) -> np.ndarray:
     return np.nonzero(foreground & (nearest == int(rgb)))[0]
 
 
-def test_png_views_show_the_mesh_in_its_principal_frame_by_default() -> None:
+def test_png_views_in_the_principal_frame_with_up_auto() -> None:
     mesh, labels = legs_mesh()
-    auto = render.render_labels(mesh.vertices, mesh.faces, labels, views=["front"], size=200)
-    assert _rows_of(auto, 1).mean() > _rows_of(auto, 0).mean() + 30  # legs well below the body
-    # in the file's own (turned) axes the legs are not below the body: the default matters
-    raw = render.render_labels(
-        mesh.vertices, mesh.faces, labels, views=["front"], size=200, up="+y"
+    auto = render.render_labels(
+        mesh.vertices, mesh.faces, labels, views=["front"], size=200, up="auto"
     )
+    assert _rows_of(auto, 1).mean() > _rows_of(auto, 0).mean() + 30  # legs well below the body
+    # in the file's own (turned) axes, the default, the legs are not below the body
+    raw = render.render_labels(mesh.vertices, mesh.faces, labels, views=["front"], size=200)
     assert not _rows_of(raw, 1).mean() > _rows_of(raw, 0).mean() + 30
