@@ -17,6 +17,7 @@ import trimesh
 from meshseg.batch.engine import Executor, LocalExecutor, next_task
 from meshseg.batch.store import STORE_NAME
 from meshseg.cli import main
+from meshseg.io.atomic import check_output_set, read_manifest
 
 from batch_helpers import CONFIG, capsule, rows
 
@@ -71,6 +72,31 @@ def test_outputs_mirror_the_input_tree_and_rows_are_recorded(capsys, tree, tmp_p
     lines = (tmp_path / "rows.csv").read_text().splitlines()
     assert lines[0].startswith("rel,input,content_hash,config_hash,status,error,faces,k")
     assert len(lines) == 5
+
+
+def test_html_pages_are_written_by_the_workers_as_part_of_each_output_set(
+    capsys, tree, tmp_path
+) -> None:
+    src, rels = tree
+    out = tmp_path / "out"
+    assert batch(capsys, str(src), *CONFIG, "-o", str(out), "--jobs", "2", "-q")[0] == 0
+    plain_hash = next(iter(rows(out).values()))["config_hash"]
+    assert not list(out.rglob("*.html"))
+    # --html changes the output set: every mesh is redone, its page in its manifest
+    assert batch(capsys, str(src), *CONFIG, "-o", str(out), "--jobs", "2", "-q", "--html")[0] == 0
+    found = rows(out)
+    assert {row["attempts"] for row in found.values()} == {2}
+    assert {row["config_hash"] for row in found.values()} != {plain_hash}
+    for rel in rels:
+        stem = Path(rel).with_suffix("")
+        page = out / f"{stem}.html"
+        assert page.is_file() and "<html" in page.read_text()[:200].lower()
+        manifest = read_manifest(out / f"{stem}.json")
+        assert page.name in {entry["name"] for entry in manifest["files"]}
+        assert check_output_set(page.parent, f"{Path(rel).stem}.json") == []
+    # resumed with --html: nothing to redo
+    assert batch(capsys, str(src), *CONFIG, "-o", str(out), "-q", "--html")[0] == 0
+    assert {row["attempts"] for row in rows(out).values()} == {2}
 
 
 def test_globs_and_files_share_a_common_root(capsys, tree, tmp_path) -> None:

@@ -78,7 +78,10 @@ def add_batch_parser(sub: Any) -> None:
     )
     bat.add_argument("--render", action="store_true", help="also write <stem>.png")
     bat.add_argument(
-        "--html", action="store_true", help="also write <stem>.html, a browser viewer of each mesh"
+        "--html",
+        action="store_true",
+        help="also write <stem>.html, a browser viewer of each mesh (in its worker, one more "
+        "file of the mesh's output set)",
     )
     bat.add_argument(
         "--retry-failed", action="store_true", help="rerun only the meshes that failed before"
@@ -108,7 +111,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     spec = resolve_config(args.config, overrides, allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir))
     items = collect_inputs(args.inputs, exclude=outdir)
-    chash = config_hash(spec, overrides, args.render)
+    chash = config_hash(spec, overrides, args.render, args.html)
     stream = sys.stderr
     with coordinator_lock(outdir):
         store = ResultsStore(outdir)
@@ -162,6 +165,7 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
             overrides=tuple(overrides),
             allow_code=bool(args.allow_code),
             render=bool(args.render),
+            html=bool(args.html),
             estimate=estimate_peak(spec, face_count_hint(item.path)),
             config_data=shipped,
             config_source=spec.source,
@@ -226,11 +230,6 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
         return 143 if isinstance(exc, Terminated) else 130
     store.finish_batch(batch)
     all_rows = store.rows()
-    if args.html:  # <stem>.html beside each done mesh's report, new or changed ones only
-        from meshseg.viewer.sources import report_pages
-
-        done = [i for i in items if all_rows.get(i.rel, {}).get("status") == DONE]
-        report_pages([i.outdir(outdir) / f"{Path(i.path).stem}.json" for i in done])
     failed_total = sum(1 for item in items if all_rows.get(item.rel, {}).get("status") == FAILED)
     if not args.quiet:
         progress.finish()

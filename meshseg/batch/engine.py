@@ -82,6 +82,7 @@ class BatchTask:
     render: bool = False
     estimate: int = 0
     config_data: str = ""
+    html: bool = False
     config_source: str = ""
     base_dir: str = ""
 
@@ -90,12 +91,15 @@ class BatchTask:
         return Path(self.path).stem
 
 
-def config_hash(spec: PipelineSpec, overrides: Sequence[str], render: bool = False) -> str:
+def config_hash(
+    spec: PipelineSpec, overrides: Sequence[str], render: bool = False, html: bool = False
+) -> str:
     """SHA-256 of the config as run: its data (overrides applied), the overrides, the seed.
 
     Canonical JSON (sorted keys, no spaces), so the same config hashes the same
-    whichever file or name it came from; ``render`` is included because it
-    changes the output set.
+    whichever file or name it came from; ``render`` and ``html`` are included
+    because they change the output set (``html`` only when set, so the hashes
+    of earlier batches stay valid).
     """
     material = {
         "config": spec.data,
@@ -103,6 +107,8 @@ def config_hash(spec: PipelineSpec, overrides: Sequence[str], render: bool = Fal
         "seed": spec.seed,
         "render": bool(render),
     }
+    if html:
+        material["html"] = True
     text = json.dumps(material, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -462,8 +468,20 @@ def run_one(task: BatchTask) -> dict[str, Any]:
         report["mesh"] = task.path
         report["read_seconds"] = round(read_seconds, 4)
         report["versions"] = package_versions()
+        extra = None
+        if task.html:  # <stem>.html, the browser viewer, is one more file of the set
+            from meshseg.viewer.sources import result_files
+
+            extra = result_files(task.stem, mesh, result, report, Path(task.path).name)
         written = write_outputs(
-            task.outdir, task.stem, mesh, result, render=task.render, report=report, started=start
+            task.outdir,
+            task.stem,
+            mesh,
+            result,
+            render=task.render,
+            report=report,
+            started=start,
+            extra=extra,
         )
         manifest = read_manifest(written[-1]) or {}
         stage_seconds: dict[str, float] = {}

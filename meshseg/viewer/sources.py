@@ -122,17 +122,6 @@ def result_files(
     return {f"{stem}.html": page}
 
 
-def report_pages(reports: Sequence[Path]) -> list[Path]:
-    """``<stem>.html`` beside each report that has none or an older one (``batch --html``)."""
-    written = []
-    for report in reports:
-        target = report.with_suffix(".html")
-        if target.is_file() and target.stat().st_mtime >= report.stat().st_mtime:
-            continue
-        written.append(write_page(target, report_page(report)))
-    return written
-
-
 def seg_page(
     mesh_path: str | os.PathLike[str],
     seg_paths: Sequence[str | os.PathLike[str]],
