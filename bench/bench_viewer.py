@@ -16,7 +16,9 @@ each time). Prints a table:
 - load: seconds from ``driver.get`` until the page signals ready (median), and
   the page's own ``performance.now()`` at ready;
 - frame: milliseconds to draw one frame after a camera turn (median of 20), in
-  SwiftShader (software WebGL on this machine's CPU; a GPU is far faster).
+  SwiftShader (software WebGL on this machine's CPU; a GPU is far faster), at
+  rest and while the view turns (the lighter copy the page draws then, above
+  50k drawn faces), side by side with the ratio.
 
 The budgets (meshseg.viewer.page): 8 MB per page and 5 s to load.
 """
@@ -57,9 +59,14 @@ return times;
 """
 
 
-def frame_ms(browser: Browser) -> float:
-    """Median milliseconds of a frame."""
-    return statistics.median(browser.js(FRAME_SCRIPT))
+def frame_ms(browser: Browser, turning: bool = False) -> float:
+    """Median milliseconds of a frame, at rest or while the view turns."""
+    flag = "true" if turning else "false"
+    browser.js(f"window.meshsegViewer.setTurning({flag})")
+    try:
+        return statistics.median(browser.js(FRAME_SCRIPT))
+    finally:
+        browser.js("window.meshsegViewer.setTurning(false)")
 
 
 def main_() -> int:
@@ -111,19 +118,21 @@ def main_() -> int:
                         statistics.median(loads),
                         statistics.median(ready),
                         frame_ms(browser),
+                        frame_ms(browser, turning=True),
                     )
                 )
                 print(f"{name}: done", file=sys.stderr)
         finally:
             browser.close()
     print(
-        "| mesh | faces | drawn | page MB | build s | load s | ready at s | frame ms |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|"
+        "| mesh | faces | drawn | page MB | build s | load s | ready at s | frame ms "
+        "| turning ms | rest / turning |\n"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
-    for name, faces, shown, size, build, load, ready, frame in rows:
+    for name, faces, shown, size, build, load, ready, frame, turning in rows:
         print(
             f"| {name} | {faces:,} | {shown:,} | {size:.2f} | {build:.2f} | {load:.2f} | "
-            f"{ready:.2f} | {frame:.0f} |"
+            f"{ready:.2f} | {frame:.0f} | {turning:.0f} | {frame / turning:.1f} |"
         )
     over = [r[0] for r in rows if r[3] * 1e6 > PAGE_BUDGET_BYTES or r[5] > LOAD_BUDGET_SECONDS]
     print(

@@ -387,3 +387,48 @@ def test_report_charts_the_automatic_k_curve_and_the_stage_timings(tmp_path) -> 
     page = (tmp_path / "p.html").read_text()
     assert page.count('<svg class="chart"') == 1 and f">k={embed['k_auto']}<" in page
     assert '<table class="timings">' in page and "<td>distance</td>" in page
+
+
+def test_only_meshes_above_the_turning_budget_get_a_lighter_copy() -> None:
+    mesh = load_mesh(EXAMPLE_MESH)
+    labels = (mesh.triangles_center[:, 0] > 0).astype(np.int64)
+    assert "turning" not in _meta(build_page(mesh, [Labelling("halves", labels)], title="t"))
+    page = build_page(mesh, [Labelling("halves", labels)], title="t", turning=1000)
+    light = _meta(page)["turning"]
+    assert light["faces"] <= 1050
+    source = _payload(page, light["source"])
+    assert len(source) == light["faces"] and 0 <= source.min() and source.max() < len(mesh.faces)
+    assert "lighter copy of" in page
+
+
+def test_a_lighter_copy_is_drawn_while_the_view_turns(browser, tmp_path) -> None:
+    mesh = load_mesh(EXAMPLE_MESH)
+    labels = (mesh.triangles_center[:, 0] > 0).astype(np.int64)
+    page = tmp_path / "turning.html"
+    page.write_text(build_page(mesh, [Labelling("halves", labels)], title="t", turning=1000))
+    browser.open(page, "unlit")
+    v = "window.meshsegViewer"
+    both = {tuple(int(x) for x in c) for c in segment_colors([0, 1])}
+    assert browser.js(f"return {v}.drawnFaces()") == len(mesh.faces)
+    browser.js(f"{v}.setTurning(true); {v}.render()")
+    assert browser.js(f"return {v}.drawnFaces()") <= 1050
+    shot = _colors(browser.canvas_png())
+    assert sum(shot.values()) > 5000 and set(shot) == both  # not blank, the same colors
+    browser.js(f"{v}.setTurning(false); {v}.render()")
+    assert browser.js(f"return {v}.drawnFaces()") == len(mesh.faces)
+    # a real drag: the controls switch to the lighter copy and back on release
+    browser.js(
+        f"window.seen = []; {v}.controls.addEventListener('change', "
+        f"() => window.seen.push({v}.drawnFaces()))"
+    )
+    box = browser.js("return document.getElementById('canvas-box').getBoundingClientRect()")
+    browser.drag(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, 80, 30)
+    seen = browser.js("return window.seen")
+    assert seen and max(seen) <= 1050  # every frame of the drag drew the lighter copy
+    assert browser.js(f"return {v}.drawnFaces()") == len(mesh.faces)
+    assert browser.js(f"return {v}.state().isolated") is None
+    # isolating a segment isolates it in the lighter copy too
+    browser.js(f"{v}.isolate(1); {v}.setTurning(true); {v}.render()")
+    one = {tuple(int(x) for x in segment_colors([1])[0])}
+    assert set(_colors(browser.canvas_png())) == one
+    browser.js(f"{v}.setTurning(false); {v}.isolate(null)")

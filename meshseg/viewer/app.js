@@ -32,32 +32,14 @@ function rgb(hex) {
   return [((n >> 16) & 255) / 255, ((n >> 8) & 255) / 255, (n & 255) / 255];
 }
 
-export async function start() {
-  const meta = JSON.parse($("meshseg-meta").textContent);
-  const positions = await typed(meta.positions);
-  const index = await typed(meta.index);
+// Shared vertices, one color per face: a face's color sits on its last vertex, the
+// provoking vertex whose value a `flat` varying takes for the whole triangle. Each face
+// is turned (keeping its winding) so that its last vertex is one no other face ends
+// with; a face whose three corners are all taken ends with a copy of one. That draws
+// about F vertices instead of the 3F of a triangle soup. Normals are flat from the
+// shading (flatShading), so they need no vertices of their own either.
+function flatDrawing(positions, index) {
   const F = index.length / 3;
-  const labellings = [];
-  for (const item of meta.labellings) {
-    const colors = {};
-    for (const [id, hex] of Object.entries(item.colors)) colors[id] = rgb(hex);
-    const segments = {};
-    for (const s of item.segments) segments[s.id] = s;
-    labellings.push({
-      ...item,
-      labels: await typed(item.labels),
-      boundary: await typed(item.boundary),
-      colorOf: (label) => colors[label] || UNLABELED,
-      segmentOf: segments,
-    });
-  }
-
-  // Shared vertices, one color per face: a face's color sits on its last vertex, the
-  // provoking vertex whose value a `flat` varying takes for the whole triangle. Each face
-  // is turned (keeping its winding) so that its last vertex is one no other face ends
-  // with; a face whose three corners are all taken ends with a copy of one. That draws
-  // about F vertices instead of the 3F of a triangle soup. Normals are flat from the
-  // shading (flatShading), so they need no vertices of their own either.
   const V = positions.length / 3;
   const drawn = new Uint32Array(F * 3);
   const copies = [];
@@ -81,6 +63,37 @@ export async function start() {
   for (let f = 0; f < F; f++) {
     lastOf[f] = drawn[3 * f + 2];
     faceOf[lastOf[f]] = f;
+  }
+  return { xyz, drawn, lastOf, faceOf, total };
+}
+
+export async function start() {
+  const meta = JSON.parse($("meshseg-meta").textContent);
+  const positions = await typed(meta.positions);
+  const index = await typed(meta.index);
+  const F = index.length / 3;
+  const labellings = [];
+  for (const item of meta.labellings) {
+    const colors = {};
+    for (const [id, hex] of Object.entries(item.colors)) colors[id] = rgb(hex);
+    const segments = {};
+    for (const s of item.segments) segments[s.id] = s;
+    labellings.push({
+      ...item,
+      labels: await typed(item.labels),
+      boundary: await typed(item.boundary),
+      colorOf: (label) => colors[label] || UNLABELED,
+      segmentOf: segments,
+    });
+  }
+
+  const { xyz, drawn, lastOf, faceOf, total } = flatDrawing(positions, index);
+  // a lighter copy drawn while the view turns (meta.turning), its faces mapped to drawn ones
+  let light = null;
+  if (meta.turning) {
+    const lp = await typed(meta.turning.positions);
+    const li = await typed(meta.turning.index);
+    light = { ...flatDrawing(lp, li), source: await typed(meta.turning.source), F: li.length / 3 };
   }
   const position = new THREE.BufferAttribute(xyz, 3);
   const corners = new THREE.BufferAttribute(positions, 3);
@@ -106,15 +119,8 @@ export async function start() {
   headlight.position.set(-0.25, 0.35, 1.0);
   camera.add(headlight);
 
-  const panes = meta.panes.map((spec) => {
-    const scene = new THREE.Scene();
-    scene.add(new THREE.AmbientLight(0xffffff, 0.28 * Math.PI));
-    const geometry = new THREE.BufferGeometry();
-    geometry.setAttribute("position", position);
-    geometry.setIndex(new THREE.BufferAttribute(drawn, 1));
-    const colors = new THREE.BufferAttribute(new Uint8Array(total * 3), 3, true);
-    geometry.setAttribute("color", colors);
-    const material = UNLIT
+  function surface() {
+    return UNLIT
       ? new THREE.MeshBasicMaterial({ vertexColors: true, side: THREE.DoubleSide })
       : new THREE.MeshLambertMaterial({
           vertexColors: true,
@@ -124,6 +130,16 @@ export async function start() {
           polygonOffsetFactor: 1,
           polygonOffsetUnits: 1,
         });
+  }
+  const panes = meta.panes.map((spec) => {
+    const scene = new THREE.Scene();
+    scene.add(new THREE.AmbientLight(0xffffff, 0.28 * Math.PI));
+    const geometry = new THREE.BufferGeometry();
+    geometry.setAttribute("position", position);
+    geometry.setIndex(new THREE.BufferAttribute(drawn, 1));
+    const colors = new THREE.BufferAttribute(new Uint8Array(total * 3), 3, true);
+    geometry.setAttribute("color", colors);
+    const material = surface();
     const mesh = new THREE.Mesh(geometry, material);
     const wire = new THREE.Mesh(
       geometry,
@@ -135,14 +151,39 @@ export async function start() {
     const lines = new THREE.LineSegments(lineGeometry, new THREE.LineBasicMaterial({ color: 0x1a1a1a }));
     lines.visible = !UNLIT;
     scene.add(mesh, wire, lines);
-    return { spec, scene, geometry, colors, mesh, wire, lines, labelling: spec.labelling };
+    let lighter = null;
+    if (light) {
+      const g = new THREE.BufferGeometry();
+      g.setAttribute("position", new THREE.BufferAttribute(light.xyz, 3));
+      g.setIndex(new THREE.BufferAttribute(light.drawn, 1));
+      const c = new THREE.BufferAttribute(new Uint8Array(light.total * 3), 3, true);
+      g.setAttribute("color", c);
+      lighter = { geometry: g, colors: c, mesh: new THREE.Mesh(g, material) };
+      lighter.mesh.visible = false;
+      scene.add(lighter.mesh);
+    }
+    return { spec, scene, geometry, colors, mesh, wire, lines, lighter, labelling: spec.labelling };
   });
 
   const controls = new OrbitControls(camera, renderer.domElement);
   controls.target.copy(center);
   controls.addEventListener("change", () => requestRender());
 
-  const state = { isolated: null, selected: null, highlight: null, level: null };
+  const state = { isolated: null, selected: null, highlight: null, level: null, turning: false };
+  // while the view turns, the lighter copy (if any) stands in for the drawn mesh
+  function setTurning(on) {
+    if (!light || state.turning === on) return;
+    state.turning = on;
+    for (const p of panes) {
+      p.mesh.visible = !on;
+      p.lighter.mesh.visible = on;
+      p.lines.visible = !on && !UNLIT && $("opt-lines").checked;
+      p.wire.visible = !on && $("opt-wire").checked;
+    }
+    requestRender();
+  }
+  controls.addEventListener("start", () => setTurning(true));
+  controls.addEventListener("end", () => setTurning(false));
 
   // ---------------------------------------------------------------- colors and labels
   function paint(pane) {
@@ -167,6 +208,24 @@ export async function start() {
       faces = new Uint32Array(picked);
     }
     pane.geometry.setIndex(new THREE.BufferAttribute(faces, 1));
+    if (pane.lighter) paintLighter(pane, L, keep);
+  }
+  function paintLighter(pane, L, keep) {
+    const data = pane.lighter.colors.array;
+    const picked = [];
+    for (let g = 0; g < light.F; g++) {
+      const f = light.source[g]; // the drawn face this one stands for
+      const c = keep && !keep[f] ? GRAY : L.colorOf(L.labels[f]);
+      const v = 3 * light.lastOf[g];
+      data[v] = Math.round(c[0] * 255);
+      data[v + 1] = Math.round(c[1] * 255);
+      data[v + 2] = Math.round(c[2] * 255);
+      if (state.isolated !== null && L.labels[f] === state.isolated)
+        picked.push(light.drawn[3 * g], light.drawn[3 * g + 1], light.drawn[3 * g + 2]);
+    }
+    pane.lighter.colors.needsUpdate = true;
+    const faces = state.isolated === null ? light.drawn : new Uint32Array(picked);
+    pane.lighter.geometry.setIndex(new THREE.BufferAttribute(faces, 1));
   }
   function paintAll() {
     panes.forEach(paint);
@@ -416,6 +475,7 @@ export async function start() {
   const loadSeconds = performance.now() / 1000;
   $("status").textContent =
     (m.decimated ? "showing " + m.shown_faces.toLocaleString() + " faces · " : "") +
+    (light ? light.F.toLocaleString() + " while turning · " : "") +
     "three.js " + meta.three + " · ready in " + loadSeconds.toFixed(2) + " s";
 
   // ---------------------------------------------------------------- test API
@@ -429,6 +489,14 @@ export async function start() {
     render,
     setView,
     isolate,
+    setTurning,
+    controls,
+    // faces pane 0 draws now: the lighter copy's while the view turns
+    drawnFaces() {
+      const p = panes[0];
+      const m = state.turning ? p.lighter.mesh : p.mesh;
+      return m.geometry.index.count / 3;
+    },
     // a pixel of pane `paneIndex` where a click lands on segment `label`, or null
     findPixel(paneIndex, label) {
       render();

@@ -20,6 +20,8 @@ from meshseg.errors import MeshsegError
 
 #: Above this many faces the page draws a decimated copy of the mesh (labels by nearest face).
 FACE_BUDGET = 200_000
+#: Above this many drawn faces a lighter copy of about this many is drawn while the view turns.
+TURNING_FACES = 50_000
 
 
 @dataclass
@@ -38,6 +40,34 @@ class Labelling:
     labels: np.ndarray
 
 
+def decimated_copy(
+    vertices: np.ndarray, faces: np.ndarray, target: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A copy decimated to about ``target`` faces, and where each of its faces came from.
+
+    Returns
+    -------
+    vertices : (v, 3) float64
+    faces : (f, 3) int64
+    source : (f,) int64
+        The input face nearest to each new face's centroid.
+    """
+    import fast_simplification
+    from scipy.spatial import cKDTree
+
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    reduction = 1.0 - target / len(faces)
+    small_v, small_f = fast_simplification.simplify(
+        vertices.astype(np.float32), faces.astype(np.int32), target_reduction=reduction
+    )
+    small_v = np.asarray(small_v, dtype=np.float64)
+    small_f = np.asarray(small_f, dtype=np.int64)
+    tree = cKDTree(vertices[faces].mean(axis=1))
+    _, source = tree.query(small_v[small_f].mean(axis=1), workers=1)
+    return small_v, small_f, np.asarray(source, dtype=np.int64)
+
+
 def display_mesh(
     mesh: trimesh.Trimesh, budget: int = FACE_BUDGET
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -54,18 +84,7 @@ def display_mesh(
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if len(faces) <= budget:
         return vertices, faces, None
-    import fast_simplification
-    from scipy.spatial import cKDTree
-
-    reduction = 1.0 - budget / len(faces)
-    small_v, small_f = fast_simplification.simplify(
-        vertices.astype(np.float32), faces.astype(np.int32), target_reduction=reduction
-    )
-    small_v = np.asarray(small_v, dtype=np.float64)
-    small_f = np.asarray(small_f, dtype=np.int64)
-    tree = cKDTree(np.asarray(mesh.triangles_center))
-    _, source = tree.query(small_v[small_f].mean(axis=1), workers=1)
-    return small_v, small_f, np.asarray(source, dtype=np.int64)
+    return decimated_copy(vertices, faces, budget)
 
 
 def segment_table(mesh: trimesh.Trimesh, labels: np.ndarray) -> list[dict[str, Any]]:

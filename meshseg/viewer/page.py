@@ -26,8 +26,10 @@ import trimesh
 from meshseg.mesh.frame import principal_frame
 from meshseg.viewer.model import (
     FACE_BUDGET,
+    TURNING_FACES,
     Labelling,
     boundary_edges,
+    decimated_copy,
     display_mesh,
     k_curves,
     segment_table,
@@ -176,6 +178,7 @@ def build_page(
     levels: Sequence[int] | None = None,
     notes: Sequence[str] = (),
     budget: int = FACE_BUDGET,
+    turning: int = TURNING_FACES,
 ) -> str:
     """The HTML of a viewer page.
 
@@ -197,6 +200,10 @@ def build_page(
         Lines shown under the title.
     budget : int
         Face budget; above it the page draws a decimated copy (and says so).
+    turning : int
+        Above this many drawn faces, a copy of about this many is drawn while
+        the view turns (orbit, zoom, pan), so it turns smoothly without a fast
+        GPU; the full display copy is back when the mouse is released.
     """
     n_faces = len(mesh.faces)
     for item in labellings:
@@ -245,6 +252,17 @@ def build_page(
         "panes": [{"title": p.title, "labelling": p.labelling} for p in panes],
         "tree": None,
     }
+    if len(faces) > turning:
+        light_v, light_f, light_source = decimated_copy(vertices, faces, turning)
+        meta["turning"] = {
+            "faces": len(light_f),
+            "positions": blobs.array(frame.apply(light_v), "<f4"),
+            "index": blobs.array(light_f, "<u4"),
+            "source": blobs.array(light_source, "<u4"),
+        }
+        page_notes.append(
+            f"While the view turns, a lighter copy of {len(light_f):,} faces is drawn."
+        )
     if tree is not None and levels:
         level_arrays = [np.asarray(labellings[i].labels) for i in levels]
         meta["tree"] = {"nodes": tree_levels(tree, level_arrays), "levels": list(levels)}
