@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from meshseg.errors import MeshsegError
 
 
 def add_override_options(parser: argparse.ArgumentParser, scope: str = "") -> None:
@@ -80,10 +83,6 @@ def check_cluster_options(args: argparse.Namespace) -> None:
     ------
     MeshsegError
     """
-    from pathlib import Path
-
-    from meshseg.errors import MeshsegError
-
     local = getattr(args, "local_cluster", None)
     if local is not None and local < 1:
         raise MeshsegError(f"--local-cluster {local}: give 1 or more")

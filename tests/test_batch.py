@@ -268,7 +268,7 @@ def test_a_fake_memory_figure_below_every_estimate_runs_one_mesh_at_a_time(
 ) -> None:
     src, _ = tree
     # the coordinator's figure only: every mesh alone exceeds it, so each one runs alone
-    monkeypatch.setattr("meshseg.batch.command.available_memory", lambda: 1 << 20)
+    monkeypatch.setattr("meshseg.batch.engine.available_memory", lambda: 1 << 20)
     out = tmp_path / "out"
     assert batch(capsys, str(src), *CONFIG, "-o", str(out), "--jobs", "2")[0] == 0
     spans = sorted((r["started"], r["finished"]) for r in rows(out).values())

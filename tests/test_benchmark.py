@@ -539,7 +539,7 @@ def test_the_meshes_run_on_a_batch_executor_under_the_memory_budget(
     run_benchmark(data, CONFIG, tmp_path / "free", executor=free)
     assert free.submitted == 3 and free.most == 2
     # a memory figure below every mesh's planned peak: each mesh runs alone
-    monkeypatch.setattr(bm, "available_memory", lambda: 1 << 20)
+    monkeypatch.setattr("meshseg.batch.engine.available_memory", lambda: 1 << 20)
     tight = CountingExecutor(2)
     result = run_benchmark(data, CONFIG, tmp_path / "tight", executor=tight)
     assert tight.submitted == 3 and tight.most == 1

@@ -51,7 +51,7 @@ from meshseg.io.atomic import (
     write_text_atomic,
 )
 from meshseg.parallel import Terminated, available_cpus
-from meshseg.resources import available_memory, gigabytes
+from meshseg.resources import gigabytes
 
 #: Seconds between progress lines when stderr is not a terminal.
 PROGRESS_SECONDS = 10.0
@@ -182,7 +182,7 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
     executor = _executor(args, tasks)
     jobs = executor.jobs
     # the memory gate is this machine's: Dask workers keep to their own --memory-limit
-    budget = None if on_cluster(args) else available_memory()
+    budget = executor.memory_budget()
     if not args.quiet:
         note = [f"{len(items)} meshes", f"{len(tasks)} to run"]
         if skipped_done:

@@ -128,6 +128,7 @@ class DaskExecutor(Executor):
 
     #: Seconds between looks at the cluster's thread count.
     REFRESH_SECONDS = 5.0
+    remote = True
 
     def __init__(
         self,
@@ -187,7 +188,7 @@ class DaskExecutor(Executor):
         self._looked = -1e9
 
     def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
-        name = str(getattr(task, "rel", None) or getattr(task, "key", "task"))
+        name = getattr(task, "key", "task")  # BatchTask and MeshTask name themselves
         future = self.client.submit(
             run_on_worker, task, fn, pure=False, key=f"meshseg-{name}-{uuid.uuid4().hex}"
         )

@@ -37,6 +37,7 @@ from meshseg.outputs import package_versions, write_outputs
 from meshseg.parallel import set_blas_threads, start_context, terminate_pool, worker_setup
 from meshseg.pipeline.config import PipelineSpec, config_from_data
 from meshseg.pipeline.runner import Pipeline, RunHooks
+from meshseg.resources import available_memory
 
 log = logging.getLogger("meshseg")
 
@@ -89,6 +90,11 @@ class BatchTask:
     @property
     def stem(self) -> str:
         return Path(self.path).stem
+
+    @property
+    def key(self) -> str:
+        """The task's name in logs and on a cluster's dashboard."""
+        return self.rel
 
 
 def config_hash(
@@ -186,10 +192,22 @@ class Executor:
     retries : int
         Times a task whose worker died is run again before its death is its
         outcome (a dead worker can take the tasks beside it down too).
+    remote : bool
+        Whether tasks run on other machines (a cluster): they then get the
+        config as data, and this machine's memory does not limit them.
     """
 
     jobs: int = 1
     retries: int = 0
+    remote: bool = False
+
+    def memory_budget(self) -> int | None:
+        """Bytes the running tasks' planned peaks may add up to here (None: no limit).
+
+        This machine's available memory for local workers; none on a cluster,
+        whose workers keep to their own memory limits.
+        """
+        return None if self.remote else available_memory()
 
     def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
         """Start ``fn(task)``; returns a future (``.result()`` gives or raises its outcome)."""
@@ -247,7 +265,7 @@ class Executor:
                         self.recover()
                         deaths[id(task)] = deaths.get(id(task), 0) + 1
                         if deaths[id(task)] <= self.retries:
-                            log.info("a worker died; running %r again", getattr(task, "key", ""))
+                            log.info("a worker died; running %r again", getattr(task, "key", task))
                             pending.insert(0, task)
                             continue
                         outcome = exc

@@ -88,7 +88,6 @@ from meshseg.evaluation.summary import summarize
 from meshseg.io.atomic import check_output_dir, write_files_atomic
 from meshseg.outputs import package_versions
 from meshseg.pipeline.config import PipelineSpec, config_from_data
-from meshseg.resources import available_memory
 
 __all__ = ["BenchmarkResult", "add_benchmark_parser", "run_benchmark"]
 
@@ -228,7 +227,7 @@ def run_benchmark(
             if n_jobs == 1
             else LocalExecutor(min(n_jobs, len(dataset.meshes)), mp_context, blas_threads)
         )
-    remote = not isinstance(executor, InlineExecutor | LocalExecutor)
+    remote = executor.remote
     jobs = executor.jobs
     forced = pool_overrides(spec, base) if jobs > 1 or remote else []
     run_overrides = (*base, *forced)
@@ -239,7 +238,7 @@ def run_benchmark(
         data = json.loads(shipped_config(spec))
         task_config = config_from_data(data, None, spec.source, allow_code=allow_code)
         task_overrides = ()
-    budget = None if remote else available_memory()
+    budget = executor.memory_budget()
 
     use_meta = mode == "model" and dataset.model_k is not None
     how = describe_k_from(mode, use_meta)

@@ -38,6 +38,13 @@ function rgb(hex) {
 // with; a face whose three corners are all taken ends with a copy of one. That draws
 // about F vertices instead of the 3F of a triangle soup. Normals are flat from the
 // shading (flatShading), so they need no vertices of their own either.
+// the color (0-1 RGB) of vertex `vertex` in a Uint8 color buffer
+function putColor(data, vertex, c) {
+  data[3 * vertex] = Math.round(c[0] * 255);
+  data[3 * vertex + 1] = Math.round(c[1] * 255);
+  data[3 * vertex + 2] = Math.round(c[2] * 255);
+}
+
 function flatDrawing(positions, index) {
   const F = index.length / 3;
   const V = positions.length / 3;
@@ -192,11 +199,7 @@ export async function start() {
     const keep = state.highlight;
     for (let f = 0; f < F; f++) {
       const label = L.labels[f];
-      const c = keep && !keep[f] ? GRAY : L.colorOf(label);
-      const v = 3 * lastOf[f];
-      data[v] = Math.round(c[0] * 255);
-      data[v + 1] = Math.round(c[1] * 255);
-      data[v + 2] = Math.round(c[2] * 255);
+      putColor(data, lastOf[f], keep && !keep[f] ? GRAY : L.colorOf(label));
     }
     pane.colors.needsUpdate = true;
     pane.lines.geometry.setIndex(new THREE.BufferAttribute(L.boundary, 1));
@@ -215,11 +218,7 @@ export async function start() {
     const picked = [];
     for (let g = 0; g < light.F; g++) {
       const f = light.source[g]; // the drawn face this one stands for
-      const c = keep && !keep[f] ? GRAY : L.colorOf(L.labels[f]);
-      const v = 3 * light.lastOf[g];
-      data[v] = Math.round(c[0] * 255);
-      data[v + 1] = Math.round(c[1] * 255);
-      data[v + 2] = Math.round(c[2] * 255);
+      putColor(data, light.lastOf[g], keep && !keep[f] ? GRAY : L.colorOf(L.labels[f]));
       if (state.isolated !== null && L.labels[f] === state.isolated)
         picked.push(light.drawn[3 * g], light.drawn[3 * g + 1], light.drawn[3 * g + 2]);
     }
