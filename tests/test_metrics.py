@@ -27,6 +27,27 @@ def test_seg_roundtrip(tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
+@pytest.mark.parametrize(
+    "labels",
+    [
+        [0],
+        [5, 5, 5],
+        [9, 10, 0, 99, 100, 7, 1000],  # lines of every width, in any order
+        [2**40, 3, 2**40 + 1],  # labels too large to be counted: sorted instead
+        list(range(30)) * 50,
+        np.random.default_rng(0).integers(0, 25, 20000).tolist(),
+    ],
+)
+def test_seg_text_writes_each_label_in_decimal_on_its_own_line(labels):
+    from meshseg.io.segfile import seg_text
+
+    expected = "".join(f"{v}\n" for v in labels)
+    assert seg_text(np.array(labels)) == expected
+    if max(labels) < 2**31:
+        assert seg_text(np.array(labels, dtype=np.int32)) == expected
+    assert seg_text(np.array(labels).reshape(-1, 1)) == expected
+
+
 def test_read_seg_trailing_blank_lines_and_crlf(tmp_path):
     path = tmp_path / "a.seg"
     path.write_bytes(b"1\n2\n0\n\n\n")

@@ -132,13 +132,30 @@ def seg_text(labels: np.ndarray) -> str:
 
     The text :func:`write_seg` writes; ``labels`` are not checked here.
     """
-    values = np.asarray(labels)
+    values = np.asarray(labels).astype(np.int64, copy=False).reshape(-1)
     if values.size == 0:
         return ""
-    # each distinct label is formatted once, then looked up per face
-    distinct, inverse = np.unique(values.astype(np.int64), return_inverse=True)
-    lines = np.array([f"{v}\n" for v in distinct.tolist()], dtype=object)
-    return "".join(lines[inverse.reshape(-1)].tolist())
+    # each distinct label is formatted once, as a row of bytes padded with zeros;
+    # the text is the rows of the faces' labels with the padding left out
+    distinct, inverse = _distinct(values)
+    table = [f"{v}\n".encode() for v in distinct.tolist()]
+    width = max(len(line) for line in table)
+    chars = np.zeros((len(table), width), dtype=np.uint8)
+    for row, line in enumerate(table):
+        chars[row, : len(line)] = np.frombuffer(line, dtype=np.uint8)
+    rows = chars[inverse]
+    if all(len(line) == width for line in table):
+        return rows.tobytes().decode("ascii")
+    return rows[rows != 0].tobytes().decode("ascii")
+
+
+def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(values, return_inverse=True)``, counted instead of sorted for small labels."""
+    if values.min() >= 0 and values.max() < 2 * len(values) + 1024:
+        present = np.bincount(values) > 0
+        return np.flatnonzero(present), (np.cumsum(present) - 1)[values]
+    distinct, inverse = np.unique(values, return_inverse=True)
+    return distinct, inverse.reshape(-1)
 
 
 def write_seg(path: str | os.PathLike[str], labels: np.ndarray) -> None:
