@@ -188,8 +188,9 @@ class DualGraph:
         pairs = self.pairs
         ids = np.arange(len(pairs), dtype=np.int64)
         rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
-        # the order within a face's row does not matter; int32 sorts faster
-        order = np.argsort(rows.astype(np.int32))
+        # stable: each face's neighbours in pair order, the same on every CPU
+        # (the default sort's ties depend on numpy's build); int32 sorts faster
+        order = np.argsort(rows.astype(np.int32), kind="stable")
         neighbour = np.concatenate([pairs[:, 1], pairs[:, 0]])[order]
         edge_id = np.concatenate([ids, ids])[order]
         indptr = np.zeros(self.n_faces + 1, dtype=np.int64)
@@ -391,7 +392,8 @@ def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Each key is packed with its index into one int64 when both fit, and those
     are sorted (several times faster than an argsort; ties by index); larger
-    keys are argsorted (ties in any order).
+    keys are argsorted stably, so ties are by index on both routes (numpy's
+    stable argsort is also the faster one on half-edge keys: ``bench_scale.py``).
     """
     key = np.asarray(key, dtype=np.int64)
     shift = max(int(len(key) - 1).bit_length(), 1)
@@ -399,7 +401,7 @@ def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if top < 1 << (62 - shift):
         packed = np.sort((key << shift) | np.arange(len(key), dtype=np.int64))
         return packed & ((1 << shift) - 1), packed >> shift
-    order = np.argsort(key)
+    order = np.argsort(key, kind="stable")
     return order, key[order]
 
 
@@ -547,7 +549,7 @@ def remember_adjacency(
 
     The input check computes them for the mesh the stages see; later calls
     on the same mesh object then reuse them instead of sorting its edges
-    again (about 1.5 s per call at 3.2M faces). They must be what
+    again (one of the costliest passes on a large mesh). They must be what
     :func:`face_adjacency` and :func:`pair_components` give for its faces.
     They are dropped when the mesh is freed, when its faces change (trimesh's
     hash of them) or by :func:`forget_adjacency`.
