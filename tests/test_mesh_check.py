@@ -441,6 +441,29 @@ def test_sort_order_is_exact() -> None:
         assert np.array_equal(key[order], ordered)
 
 
+def test_sort_order_breaks_ties_by_index_on_both_routes() -> None:
+    from meshseg.mesh.geometry import sort_order
+
+    rng = np.random.default_rng(1)
+    for top in (50, 1 << 61):  # packed with the index, and argsorted
+        key = rng.integers(0, top, 20000)
+        key[rng.integers(0, len(key), 5000)] = key[3]  # a long run of ties
+        order, _ = sort_order(key)
+        assert np.array_equal(order, np.lexsort((np.arange(len(key)), key)))
+
+
+def test_each_face_lists_its_neighbours_in_pair_order() -> None:
+    from meshseg.mesh.geometry import dual_graph
+
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    graph = dual_graph(mesh)
+    for face in (0, 17, len(mesh.faces) - 1):
+        row = slice(graph.indptr[face], graph.indptr[face + 1])
+        edges = graph.edge_id[row]
+        assert np.all(np.diff(edges) > 0)
+        assert set(graph.neighbour[row]) == set(graph.pairs[edges].ravel()) - {face}
+
+
 def test_group_rows_numbers_groups_by_first_appearance() -> None:
     from meshseg.mesh.geometry import group_rows
 
