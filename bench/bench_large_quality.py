@@ -10,15 +10,14 @@ takes the prestep), its labels carried back to the original faces (each
 face takes the label most of its children have) and scored against every
 human segmentation of the mesh with the benchmark's metrics:
 
-``whole``
-    meshoptimizer's prestep on the whole mesh in one call;
-``halves``
-    the prestep in two halves, in two threads (``simplify.prestep_halves``);
+``default``
+    the default config's two steps: meshoptimizer to 5 times the working
+    size, then fast-simplification;
 ``fast-simplification``
     the decimation before meshoptimizer (both steps by fast-simplification).
 
 Printed per variant: the mean 1 - Rand index and segment count, with
-each variant's mean difference to ``whole`` and its standard error over
+each variant's mean difference to ``default`` and its standard error over
 the meshes (paired), and how many meshes' labels differ at all. Times are
 per mesh inside a worker (``--jobs`` workers share the machine; see
 ``bench_scale.py`` for speed).
@@ -49,8 +48,7 @@ from meshseg.parallel import run_blas_threads
 
 #: the variants, as overrides of the default config (on top of ``PRESTEP``)
 VARIANTS = {
-    "whole": ["simplify.prestep_halves=false"],
-    "halves": ["simplify.prestep_halves=true"],
+    "default": [],
     "fast-simplification": ["simplify.prestep_backend=fast-simplification"],
 }
 #: every subdivided benchmark mesh (43k faces and up) takes the prestep

@@ -327,10 +327,8 @@ def run_blas_threads(threads: int = 1) -> Iterator[dict[str, int]]:
     For one run of ``meshseg segment``: at the default working size (4000 faces)
     every BLAS call is small or memory bound (ARPACK's products with the dense
     affinity, the K-means distances), and OpenBLAS's extra threads spin while
-    they wait for a busy core. On a shared 2-core machine at load 3-4, one
-    thread took ``embed`` from 0.66 s to 0.24 s and ``kmeans`` from 0.14 s to
-    0.03 s; at load 2, two threads were 0.1 s faster in ``embed`` and slower in
-    ``seed`` and ``kmeans``. One is also the count the benchmark runs every mesh
+    they wait for a busy core (the README's "One small mesh, start to finish"
+    has the measurements). One is also the count the benchmark runs every mesh
     with, so the command gives the benchmark's labels whatever the number of
     cores. Nothing changes when the user set one of :data:`BLAS_THREAD_VARIABLES`.
     """

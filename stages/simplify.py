@@ -59,10 +59,6 @@ BACKENDS = ("fast-simplification", "pymeshlab", "meshoptimizer")
 #: meshoptimizer's error bound (relative to the mesh extent): far above any real
 #: decimation's error, so the face count alone stops it
 MESHOPT_MAX_ERROR = 1.0
-#: halves whose locked borders leave more than this times the target are redone whole
-MESHOPT_SPLIT_SLACK = 1.5
-#: the halves go to this times the target; one pass over both, unlocked, ends the step
-MESHOPT_HALVES_TARGET = 2
 
 #: an input component may vanish only if its share of the face budget is below this
 TINY_COMPONENT_BUDGET = 10.0
@@ -261,97 +257,20 @@ def _carry_tags(
     return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64), out_tags
 
 
-def _meshopt_call(
-    indices: np.ndarray, points: np.ndarray, target: int, options: int = 0
-) -> np.ndarray:
-    """One ``meshoptimizer.simplify`` call: the kept faces' indices, (3 f',) uint32."""
+def _meshopt_raw(vertices: np.ndarray, faces: np.ndarray, target: int) -> np.ndarray:
+    """meshoptimizer's simplified faces (f', 3) uint32, indices into ``vertices``."""
     import meshoptimizer
 
+    indices = np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1)
     out = np.empty_like(indices)
     count = meshoptimizer.simplify(
         out,
         indices,
-        points,
+        np.ascontiguousarray(vertices, dtype=np.float32),
         target_index_count=3 * int(target),
         target_error=MESHOPT_MAX_ERROR,
-        options=options,
     )
-    return out[:count]
-
-
-def split_in_halves(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Which half of the mesh each face lies in, cut across its longest side.
-
-    Parameters
-    ----------
-    points : (v, 3) float
-    faces : (f, 3) int
-
-    Returns
-    -------
-    upper : (f,) bool
-        True for the faces whose first vertex lies above the median of the
-        bounding box's longest axis (half of the faces, ties below).
-    """
-    axis = int(np.argmax(points.max(axis=0) - points.min(axis=0)))
-    key = points[faces[:, 0], axis]
-    middle = len(key) // 2
-    return key > np.partition(key, middle)[middle]
-
-
-def _meshopt_raw(
-    vertices: np.ndarray, faces: np.ndarray, target: int, halves: bool = False
-) -> np.ndarray:
-    """meshoptimizer's simplified faces (f', 3) uint32, indices into ``vertices``.
-
-    With ``halves`` the mesh is decimated as two
-    halves (:func:`split_in_halves`), one in a second thread, each to its
-    share of the target, with its border vertices locked so the halves still
-    meet along the cut. The cut keeps its input resolution, which the next
-    decimation step removes. Two halves cost about a third of the whole mesh
-    in one call (meshoptimizer's cost grows faster than the face count, and it
-    releases the GIL), and the result is the same on any number of cores.
-    A mesh whose open borders leave too little to collapse (the halves stop
-    above :data:`MESHOPT_SPLIT_SLACK` times the target) is decimated whole.
-    """
-    import meshoptimizer
-
-    points = np.ascontiguousarray(vertices, dtype=np.float32)
-    faces32 = np.ascontiguousarray(faces, dtype=np.uint32)
-    if not halves:
-        return _meshopt_call(faces32.reshape(-1), points, target).reshape(-1, 3)
-    upper = split_in_halves(points, faces32)
-    halves_target = MESHOPT_HALVES_TARGET * target
-    share = round(halves_target * np.count_nonzero(upper) / len(upper))
-    options = meshoptimizer.SIMPLIFY_LOCK_BORDER | meshoptimizer.SIMPLIFY_SPARSE
-    halves: dict[bool, np.ndarray] = {}
-
-    def decimate(side: bool, goal: int) -> None:
-        indices = np.ascontiguousarray(faces32[upper == side]).reshape(-1)
-        halves[side] = _meshopt_call(indices, points, goal, options)
-
-    def upper_half() -> None:
-        try:
-            decimate(True, share)
-        except Exception as exc:  # noted; the whole mesh is decimated below, to raise here
-            logger.info("simplify: the upper half's decimation failed (%s)", exc)
-
-    helper = threading.Thread(target=upper_half, name="meshseg-simplify-half", daemon=True)
-    helper.start()
-    decimate(False, halves_target - share)
-    helper.join()
-    if True not in halves:  # the helper raised: decimate whole, which raises here
-        return _meshopt_call(faces32.reshape(-1), points, target).reshape(-1, 3)
-    out = np.concatenate([halves[False], halves[True]])
-    out = _meshopt_call(out, points, target, meshoptimizer.SIMPLIFY_SPARSE).reshape(-1, 3)
-    if len(out) > MESHOPT_SPLIT_SLACK * target:
-        logger.info(
-            "simplify: meshoptimizer's halves stopped at %d faces (target %d); decimating whole",
-            len(out),
-            target,
-        )
-        return _meshopt_call(faces32.reshape(-1), points, target).reshape(-1, 3)
-    return out
+    return out[:count].reshape(-1, 3)
 
 
 def _meshopt_carry(
@@ -379,19 +298,11 @@ def _carry(
 
 
 def _raw_decimate(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    target: int,
-    backend: str,
-    agg: float,
-    halves: bool = False,
+    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
 ) -> tuple | np.ndarray:
-    """The library call alone (fast-simplification or meshoptimizer), before tags are known.
-
-    ``halves`` (meshoptimizer only): decimate in two halves, see :func:`_meshopt_raw`.
-    """
+    """The library call alone (fast-simplification or meshoptimizer), before tags are known."""
     if backend == "meshoptimizer":
-        return _meshopt_raw(vertices, faces, target, halves)
+        return _meshopt_raw(vertices, faces, target)
     import fast_simplification
 
     out = fast_simplification.simplify(
@@ -411,19 +322,17 @@ def _decimate(
     target: int,
     backend: str,
     agg: float,
-    halves: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw decimation of a unit-scaled mesh by one backend.
 
     ``tags`` (v,) int is a per-vertex value carried to the surviving vertices
     (the input component of each vertex: an edge collapse never joins two
     components, so this tells exactly where each output vertex came from).
-    ``halves``: see :func:`_meshopt_raw`.
     """
     if backend in ("fast-simplification", "meshoptimizer"):
         if target >= len(faces):
             return vertices, faces, tags
-        raw = _raw_decimate(vertices, faces, target, backend, agg, halves)
+        raw = _raw_decimate(vertices, faces, target, backend, agg)
         return _carry(backend, vertices, faces, tags, raw)
     import pymeshlab
 
@@ -505,11 +414,7 @@ def _simplify_child(
 
 
 def _meshopt_beside(
-    points: np.ndarray,
-    triangles: np.ndarray,
-    target: int,
-    work: Callable[[], None],
-    halves: bool = False,
+    points: np.ndarray, triangles: np.ndarray, target: int, work: Callable[[], None]
 ) -> np.ndarray | None:
     """Run meshoptimizer in a thread while ``work()`` runs in this one.
 
@@ -522,7 +427,7 @@ def _meshopt_beside(
 
     def body() -> None:
         try:
-            answer["ok"] = _raw_decimate(points, triangles, target, "meshoptimizer", 0.0, halves)
+            answer["ok"] = _raw_decimate(points, triangles, target, "meshoptimizer", 0.0)
         except Exception as exc:  # reported; the caller reruns the call to raise it itself
             answer["error"] = f"{type(exc).__name__}: {exc}"
 
@@ -543,7 +448,6 @@ def _simplify_beside(
     agg: float,
     work: Callable[[], None],
     backend: str = "fast-simplification",
-    halves: bool = False,
 ) -> tuple | np.ndarray | None:
     """Run the first decimation beside ``work()``, which runs in this process.
 
@@ -551,7 +455,7 @@ def _simplify_beside(
     only overlap it from another process. The worker inherits the arrays by
     fork and returns the library's output unchanged (the same call gives the
     same result in any process). meshoptimizer releases the GIL and runs in
-    a thread instead (:func:`_meshopt_beside`), in two halves with ``halves``.
+    a thread instead (:func:`_meshopt_beside`).
 
     Returns
     -------
@@ -561,7 +465,7 @@ def _simplify_beside(
         in this process).
     """
     if backend == "meshoptimizer":
-        return _meshopt_beside(points, triangles, target, work, halves)
+        return _meshopt_beside(points, triangles, target, work)
     if not _can_fork_worker():
         return None
     ctx = multiprocessing.get_context("fork")
@@ -741,7 +645,6 @@ def simplify_mesh(
     beside: Callable[[], None] | None = None,
     prestep: float | None = None,
     prestep_backend: str | None = None,
-    prestep_halves: bool = False,
 ) -> trimesh.Trimesh:
     """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
 
@@ -784,10 +687,6 @@ def simplify_mesh(
         Decimator of the prestep (default: ``backend``); the rest runs with
         ``backend`` as usual. meshoptimizer reaches the prestep's target in
         one pass (no rerun); the last step is then ``backend``'s.
-    prestep_halves : bool
-        A meshoptimizer prestep decimates the mesh as two halves, each in
-        its own thread, then joins them (see :func:`_meshopt_raw`): faster
-        on millions of faces, with a slightly different working mesh.
 
     Returns
     -------
@@ -843,8 +742,7 @@ def simplify_mesh(
             if beside is not None:
                 beside()
 
-        halves = prestep_halves and middle is not None
-        raw = _simplify_beside(unit, faces, first_target, first[1], work, first[0], halves)
+        raw = _simplify_beside(unit, faces, first_target, first[1], work, first[0])
     if comp_in is None:
         comp_in = face_components(mesh)
     tags = np.zeros(len(vertices), dtype=np.int64)
@@ -854,7 +752,7 @@ def simplify_mesh(
     if middle is not None:
         name, level = first
         if raw is None:
-            step = _decimate(unit, faces, tags, middle, name, level, prestep_halves)
+            step = _decimate(unit, faces, tags, middle, name, level)
         else:
             step = _carry(name, unit, faces, tags, raw)
         raw = None
@@ -920,12 +818,6 @@ class SimplifyStage(Stage):
             "decimator of the prestep (null: backend); meshoptimizer is the faster (README: Speed)",
             choices=("fast-simplification", "meshoptimizer"),
         ),
-        "prestep_halves": Param(
-            bool,
-            False,
-            "a meshoptimizer prestep decimates two halves of the mesh in two threads, "
-            "then joins them (README: Speed)",
-        ),
     }
 
     def run(self, state: State) -> State:
@@ -946,7 +838,6 @@ class SimplifyStage(Stage):
             beside=beside,
             prestep=prestep,
             prestep_backend=self.prestep_backend,
-            prestep_halves=self.prestep_halves,
         )
         state.notes["prestep"] = prestep
         state.notes["faces_out"] = len(state.mesh.faces)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -313,88 +312,3 @@ def test_the_meshoptimizer_stage_projects_the_parts_back(prestep_faces: int) -> 
     labels = ProjectStage().run(state).labels
     assert labels.shape == truth.shape
     assert np.mean(labels == truth) > 0.99
-
-
-def test_split_in_halves_cuts_the_longest_side_at_the_median() -> None:
-    mesh = body_with_limbs(4, target_faces=20000)[0]
-    mesh.apply_scale([1.0, 3.0, 1.0])  # y is now the longest side
-    points = np.asarray(mesh.vertices, dtype=np.float32)
-    faces = np.asarray(mesh.faces)
-    upper = simplify_module.split_in_halves(points, faces)
-    # half the faces each, up to the faces tied at the median (one vertex's fan)
-    assert abs(int(upper.sum()) - len(faces) // 2) <= 10
-    key = points[faces[:, 0], 1]
-    assert key[upper].min() > key[~upper].max()
-
-
-def _count_meshopt_calls(monkeypatch: pytest.MonkeyPatch) -> list[int]:
-    """Record the index count of every meshoptimizer call."""
-    calls: list[int] = []
-    real = simplify_module._meshopt_call
-
-    def spy(indices, points, target, options=0):
-        calls.append(len(indices))
-        return real(indices, points, target, options)
-
-    monkeypatch.setattr(simplify_module, "_meshopt_call", spy)
-    return calls
-
-
-def test_the_prestep_in_halves_decimates_both_halves_and_joins_them(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    mesh = body_with_limbs(4, target_faces=40000)[0]
-    calls = _count_meshopt_calls(monkeypatch)
-    options = {"prestep": 3.0, "prestep_backend": "meshoptimizer"}
-    halves = simplify_mesh(mesh, 2000, prestep_halves=True, **options)
-    # one call per half (each about half the faces), then one over both
-    assert len(calls) == 3
-    assert abs(calls[0] - calls[1]) <= 3 * 10
-    assert calls[0] + calls[1] == 3 * len(mesh.faces)
-    assert calls[2] <= 3 * 1.2 * 6000 * simplify_module.MESHOPT_HALVES_TARGET
-    assert abs(len(halves.faces) - 2000) <= 0.05 * 2000
-    assert _n_components(halves) == 1
-    assert halves.is_watertight
-    assert _n_duplicates(halves.faces) == 0
-    assert np.allclose(halves.bounds, mesh.bounds, atol=0.05)
-    assert halves.volume == pytest.approx(mesh.volume, rel=0.08)
-    # the halves give another working mesh than one call, and the same one every time
-    calls.clear()
-    whole = simplify_mesh(mesh, 2000, prestep_halves=False, **options)
-    assert len(calls) == 1
-    assert not np.array_equal(whole.faces, halves.faces)
-    again = simplify_mesh(mesh, 2000, prestep_halves=True, **options)
-    assert np.array_equal(again.vertices, halves.vertices)
-    assert np.array_equal(again.faces, halves.faces)
-
-
-def test_halves_that_stop_short_are_decimated_whole(monkeypatch: pytest.MonkeyPatch) -> None:
-    # halves whose locked borders leave too much (here: any result) are redone in one call
-    mesh = body_with_limbs(4, target_faces=40000)[0]
-    options = {"prestep": 3.0, "prestep_backend": "meshoptimizer"}
-    whole = simplify_mesh(mesh, 2000, prestep_halves=False, **options)
-    monkeypatch.setattr(simplify_module, "MESHOPT_SPLIT_SLACK", 0.5)
-    calls = _count_meshopt_calls(monkeypatch)
-    fallback = simplify_mesh(mesh, 2000, prestep_halves=True, **options)
-    assert len(calls) == 4 and calls[3] == 3 * len(mesh.faces)
-    assert np.array_equal(fallback.faces, whole.faces)
-    assert np.array_equal(fallback.vertices, whole.vertices)
-
-
-def test_a_failed_half_is_decimated_whole(monkeypatch: pytest.MonkeyPatch) -> None:
-    mesh = body_with_limbs(4, target_faces=40000)[0]
-    options = {"prestep": 3.0, "prestep_backend": "meshoptimizer"}
-    whole = simplify_mesh(mesh, 2000, prestep_halves=False, **options)
-    real = simplify_module._meshopt_call
-    failed: list[str] = []
-
-    def flaky(indices, points, target, options=0):
-        if threading.current_thread().name == "meshseg-simplify-half":
-            failed.append("upper half")
-            raise MemoryError("no memory for this half")
-        return real(indices, points, target, options)
-
-    monkeypatch.setattr(simplify_module, "_meshopt_call", flaky)
-    fallback = simplify_mesh(mesh, 2000, prestep_halves=True, **options)
-    assert failed == ["upper half"]
-    assert np.array_equal(fallback.faces, whole.faces)
