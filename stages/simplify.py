@@ -793,7 +793,7 @@ class SimplifyStage(Stage):
         "backend": Param(
             str,
             "fast-simplification",
-            "decimator: fast-simplification (fast) or pymeshlab (best triangles, ~15x slower)",
+            "decimator: fast-simplification (fast) or pymeshlab (best triangles, far slower)",
             choices=BACKENDS,
         ),
         "agg": Param(

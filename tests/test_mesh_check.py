@@ -472,3 +472,25 @@ def test_group_rows_numbers_groups_by_first_appearance() -> None:
     assert first.tolist() == [0, 1, 3] and group.tolist() == [0, 1, 0, 2, 1]
     first, group = group_rows(rows[[0, 1, 3]])  # all distinct: the fast path
     assert first.tolist() == [0, 1, 2] and group.tolist() == [0, 1, 2]
+
+
+def test_the_dual_graphs_geometry_equals_trimeshs_bit_for_bit() -> None:
+    from meshseg.algorithms.refine import _centroid_distance
+    from meshseg.mesh.check import _cross
+    from meshseg.mesh.geometry import dual_graph, face_centroids
+
+    rng = np.random.default_rng(3)
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    mesh.vertices = mesh.vertices + rng.normal(0, 0.01, mesh.vertices.shape)
+    graph = dual_graph(mesh)
+    assert np.array_equal(face_centroids(mesh.vertices, mesh.faces), mesh.triangles_center)
+    ends = mesh.vertices[graph.edges]
+    assert np.array_equal(graph.edge_length, np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1))
+    centres = mesh.triangles_center[graph.pairs]
+    expected = np.linalg.norm(centres[:, 0] - centres[:, 1], axis=1)
+    assert np.array_equal(_centroid_distance(graph, mesh.triangles_center), expected)
+    corner, cross = _cross(mesh.vertices, mesh.faces)
+    assert np.array_equal(corner, mesh.triangles[:, 0])
+    assert np.array_equal(
+        cross, np.cross(*(mesh.triangles[:, 1:] - corner[:, None]).swapaxes(0, 1))
+    )

@@ -148,7 +148,9 @@ def _min_cut_scipy(cap: sp.csr_matrix, source: int, sink: int) -> tuple[np.ndarr
 
 def _centroid_distance(data: DualGraph, centroids: np.ndarray) -> np.ndarray:
     """Centroid-to-centroid distance of every dual edge, (m,), never exactly zero."""
-    dist = np.linalg.norm(centroids[data.pairs[:, 0]] - centroids[data.pairs[:, 1]], axis=1)
+    step = np.take(centroids, data.pairs[:, 0], axis=0)
+    step -= np.take(centroids, data.pairs[:, 1], axis=0)
+    dist = np.linalg.norm(step, axis=1)
     # a zero weight would drop the edge from the sparse graph
     return np.maximum(dist, 1e-12 * max(float(dist.max(initial=0.0)), 1e-300))
 

@@ -82,9 +82,12 @@ class CheckedMesh:
 
 def _cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First corners (n, 3) and edge cross products (n, 3) of the faces."""
-    a = vertices[faces[:, 0]]
-    u = vertices[faces[:, 1]] - a
-    w = vertices[faces[:, 2]] - a
+    # np.take gathers rows about twice as fast as fancy indexing, with the same values
+    a = np.take(vertices, faces[:, 0], axis=0)
+    u = np.take(vertices, faces[:, 1], axis=0)
+    u -= a
+    w = np.take(vertices, faces[:, 2], axis=0)
+    w -= a
     cross = np.empty_like(u)
     cross[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
     cross[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]

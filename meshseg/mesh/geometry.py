@@ -147,7 +147,9 @@ class DualGraph:
     @cached_property
     def edge_length(self) -> np.ndarray:
         v = self.vertices
-        return np.linalg.norm(v[self.edges[:, 0]] - v[self.edges[:, 1]], axis=1)
+        ends = np.take(v, self.edges[:, 0], axis=0)
+        ends -= np.take(v, self.edges[:, 1], axis=0)
+        return np.linalg.norm(ends, axis=1)
 
     def _cos(self, idx) -> np.ndarray:
         normals = self.normals
@@ -486,8 +488,13 @@ def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
-    # the same additions in the same order as triangles.mean(axis=1), without the (n, 3, 3) copy
-    return (vertices[faces[:, 0]] + vertices[faces[:, 1]] + vertices[faces[:, 2]]) / 3.0
+    # the same additions in the same order as triangles.mean(axis=1), without the (n, 3, 3)
+    # copy; np.take gathers rows about twice as fast as fancy indexing, with the same values
+    total = np.take(vertices, faces[:, 0], axis=0)
+    total += np.take(vertices, faces[:, 1], axis=0)
+    total += np.take(vertices, faces[:, 2], axis=0)
+    total /= 3.0
+    return total
 
 
 def unshared_vertex(faces: np.ndarray, pairs: np.ndarray, edges: np.ndarray) -> np.ndarray:
