@@ -58,16 +58,43 @@ def as_labels(
     return values.astype(np.int64, copy=False)
 
 
+def distinct(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct labels and where each label is among them.
+
+    ``np.unique(labels, return_inverse=True)``, but small non-negative
+    labels (the usual case: below twice their count) are counted instead of
+    sorted, which on millions of faces takes a fraction of the time.
+
+    Parameters
+    ----------
+    labels : (n,) int
+
+    Returns
+    -------
+    ids : (k,) int
+        The distinct labels, ascending.
+    inverse : (n,) int64
+        Index of each label in ``ids``.
+    """
+    labels = np.asarray(labels).reshape(-1)
+    if len(labels) and labels.min() >= 0 and labels.max() < 2 * len(labels) + 1024:
+        present = np.bincount(labels) > 0
+        return np.flatnonzero(present), (np.cumsum(present) - 1)[labels]
+    ids, inverse = np.unique(labels, return_inverse=True)
+    return ids, inverse.reshape(-1).astype(np.int64, copy=False)
+
+
 def renumber(labels: np.ndarray) -> np.ndarray:
     """Relabel to 0..k-1 in order of first appearance, shape (n,) int64."""
-    labels = np.asarray(labels)
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    ids, inverse = distinct(labels)
+    first = np.full(len(ids), len(inverse), dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(len(inverse), dtype=np.int64))
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))
-    return rank[inverse.reshape(-1)]
+    return rank[inverse]
 
 
 def compact(labels: np.ndarray) -> tuple[np.ndarray, int]:
     """Labels renumbered 0..k-1 in sorted id order, shape (n,) int64, and k."""
-    uniq, inverse = np.unique(labels, return_inverse=True)
-    return inverse.reshape(-1).astype(np.int64, copy=False), len(uniq)
+    ids, inverse = distinct(labels)
+    return inverse, len(ids)

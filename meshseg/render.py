@@ -39,6 +39,7 @@ import trimesh
 
 from meshseg.errors import MeshsegError
 from meshseg.io.atomic import write_bytes_atomic
+from meshseg.labels import distinct
 from meshseg.mesh.frame import principal_frame
 from meshseg.resources import check_memory
 
@@ -161,9 +162,9 @@ def segment_colors(labels: np.ndarray | Sequence[int]) -> np.ndarray:
         RGB per entry of ``labels``.
     """
     arr = _as_labels(labels)
-    unique, inverse = np.unique(arr, return_inverse=True)
-    table = np.array([_label_color(int(u)) for u in unique], dtype=np.uint8).reshape(-1, 3)
-    return table[inverse.reshape(-1)]
+    ids, inverse = distinct(arr)
+    table = np.array([_label_color(int(u)) for u in ids], dtype=np.uint8).reshape(-1, 3)
+    return table[inverse]
 
 
 def match_labels(labels: np.ndarray, reference: np.ndarray) -> np.ndarray:

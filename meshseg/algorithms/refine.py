@@ -44,7 +44,7 @@ from scipy.sparse import csgraph
 
 from meshseg.algorithms.katz_tal import ETA
 from meshseg.errors import MeshsegError
-from meshseg.labels import as_labels
+from meshseg.labels import as_labels, distinct
 from meshseg.mesh.geometry import (
     DualGraph,
     angular_distance,
@@ -409,19 +409,6 @@ def _update_boundary(
     return _Region(region.inside, region.graph, boundary)
 
 
-def _dense_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(labels, return_inverse=True)``: the ids (k,) and labels 0..k-1 (n,) int64.
-
-    Small non-negative ids (the usual case) are counted instead of sorted.
-    """
-    if len(labels) and labels.min() >= 0 and labels.max() < 2 * len(labels) + 1024:
-        present = np.bincount(labels) > 0
-        ids = np.flatnonzero(present)
-        return ids, (np.cumsum(present) - 1)[labels]
-    ids, inverse = np.unique(labels, return_inverse=True)
-    return ids, inverse.reshape(-1).astype(np.int64)
-
-
 def refine_boundaries(
     mesh: trimesh.Trimesh,
     labels: np.ndarray,
@@ -506,7 +493,7 @@ def refine_boundaries(
     if len(data.pairs) == 0:
         return labels
     # work on labels 0..k-1 whatever the caller's ids are
-    ids, labels = _dense_labels(labels)
+    ids, labels = distinct(labels)
     la, lb = labels[data.pairs[:, 0]], labels[data.pairs[:, 1]]
     cross = la != lb
     boundary_pairs = np.unique(

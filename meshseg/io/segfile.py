@@ -16,7 +16,7 @@ import numpy as np
 
 from meshseg.errors import SegFileError
 from meshseg.io.atomic import atomic_open
-from meshseg.labels import as_labels
+from meshseg.labels import as_labels, distinct
 
 _INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
 #: Line breaks of a .seg file. Not str.splitlines(), which also breaks at form feeds,
@@ -137,8 +137,8 @@ def seg_text(labels: np.ndarray) -> str:
         return ""
     # each distinct label is formatted once, as a row of bytes padded with zeros;
     # the text is the rows of the faces' labels with the padding left out
-    distinct, inverse = _distinct(values)
-    table = [f"{v}\n".encode() for v in distinct.tolist()]
+    ids, inverse = distinct(values)
+    table = [f"{v}\n".encode() for v in ids.tolist()]
     width = max(len(line) for line in table)
     chars = np.zeros((len(table), width), dtype=np.uint8)
     for row, line in enumerate(table):
@@ -147,15 +147,6 @@ def seg_text(labels: np.ndarray) -> str:
     if all(len(line) == width for line in table):
         return rows.tobytes().decode("ascii")
     return rows[rows != 0].tobytes().decode("ascii")
-
-
-def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(values, return_inverse=True)``, counted instead of sorted for small labels."""
-    if values.min() >= 0 and values.max() < 2 * len(values) + 1024:
-        present = np.bincount(values) > 0
-        return np.flatnonzero(present), (np.cumsum(present) - 1)[values]
-    distinct, inverse = np.unique(values, return_inverse=True)
-    return distinct, inverse.reshape(-1)
 
 
 def write_seg(path: str | os.PathLike[str], labels: np.ndarray) -> None:
