@@ -349,6 +349,34 @@ class WorkersUnavailable(Exception):
     """Worker processes or their shared buffer could not be created."""
 
 
+def in_thread(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Callable[[], Any]:
+    """Start ``work(*args)`` in a thread; the function returned waits and gives its result.
+
+    For work on large arrays that numpy runs without the GIL (sorts, gathers,
+    arithmetic), so it overlaps the caller's own. The function returned
+    raises what ``work`` raised. Call it on every path, errors included, so
+    no thread outlives its caller's arrays in use.
+    """
+    answer: dict[str, Any] = {}
+
+    def body() -> None:
+        try:
+            answer["value"] = work(*args)
+        except BaseException as exc:  # handed to the caller, which raises it
+            answer["error"] = exc
+
+    thread = threading.Thread(target=body, name=name, daemon=True)
+    thread.start()
+
+    def result() -> Any:
+        thread.join()
+        if "error" in answer:
+            raise answer["error"]
+        return answer["value"]
+
+    return result
+
+
 def run_phases(phases: list[Callable[[int], None]], n_jobs: int, name: str = "meshseg") -> None:
     """Run every phase on ``n_jobs`` workers (this process is worker 0), in lock step.
 

@@ -415,6 +415,45 @@ def test_the_check_keeps_the_adjacency_and_components_of_the_mesh_it_returns():
         assert geometry.known_adjacency(checked.mesh) is None
 
 
+def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypatch) -> None:
+    # above THREADED_EDGES_FACES the edges of all faces are sorted beside the face
+    # tests and used when no face is set aside; the result must be the serial one
+    import threading
+
+    from meshseg.mesh import check, geometry
+
+    sphere = trimesh.creation.icosphere(3)
+    faces = sphere.faces.copy()
+    faces[:40] = faces[:40][:, [0, 2, 1]]  # flipped: a working mesh of its own
+    flipped = trimesh.Trimesh(sphere.vertices, faces, process=False)
+    with_twins = trimesh.Trimesh(sphere.vertices, np.r_[faces, faces[:5]], process=False)
+    threads: list[str] = []
+    real = check.edge_structure
+
+    def spy(faces):
+        threads.append(threading.current_thread().name)
+        return real(faces)
+
+    monkeypatch.setattr(check, "edge_structure", spy)
+    monkeypatch.setattr(check, "available_cpus", lambda: 2)
+    for mesh in (sphere, flipped, with_twins):
+        results = []
+        for threshold in (10**12, 1):
+            monkeypatch.setattr(check, "THREADED_EDGES_FACES", threshold)
+            threads.clear()
+            checked = check.check_mesh(mesh)
+            known = geometry.known_adjacency(checked.mesh)
+            results.append((checked, [np.asarray(a).copy() for a in known], list(threads)))
+        (serial, serial_known, serial_threads), (threaded, threaded_known, used) = results
+        assert serial.report == threaded.report
+        assert np.array_equal(serial.mesh.faces, threaded.mesh.faces)
+        assert all(np.array_equal(a, b) for a, b in zip(serial_known, threaded_known, strict=True))
+        assert serial_threads == ["MainThread"]
+        # the threaded sort runs first, and a second sort only when faces were set aside
+        assert used[0] == "meshseg-check-edges"
+        assert used[1:] == (["MainThread"] if mesh is with_twins else [])
+
+
 def test_edge_structure_equals_trimesh_adjacency_on_large_vertex_ids() -> None:
     """The packed sort and the argsort (ids too large to pack) give trimesh's pairs and edges."""
     from meshseg.mesh import geometry

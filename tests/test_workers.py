@@ -221,3 +221,25 @@ def test_the_command_line_stops_numpy_asking_for_huge_pages_unless_told(given, e
     assert proc.returncode == 0, proc.stderr
     # this process's numpy, and what a child process (a spawned worker) inherits
     assert proc.stderr.strip().splitlines()[-1] == expected
+
+
+def test_in_thread_gives_the_result_or_raises_the_error_of_its_work() -> None:
+    import threading
+
+    from meshseg.parallel import in_thread
+
+    names: list[str] = []
+
+    def work(a: int, b: int) -> int:
+        names.append(threading.current_thread().name)
+        return a + b
+
+    assert in_thread(work, 2, 3, name="meshseg-test")() == 5
+    assert names == ["meshseg-test"]
+
+    def fails() -> None:
+        raise MemoryError("no room for the edges")
+
+    result = in_thread(fails)
+    with pytest.raises(MemoryError, match="no room"):
+        result()

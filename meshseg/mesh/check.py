@@ -41,6 +41,10 @@ from meshseg.mesh.geometry import (
     pair_components,
     remember_adjacency,
 )
+from meshseg.parallel import available_cpus, in_thread
+
+#: Meshes with at least this many faces sort their edges in a thread beside the face tests.
+THREADED_EDGES_FACES = 200_000
 
 #: Components with less area than this share of the largest one are dust.
 DUST_FRACTION = 0.01
@@ -236,11 +240,19 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     n = len(faces)
-    low, high = vertices.min(axis=0), vertices.max(axis=0)
-    corner, cross = _cross(vertices - (low + high) / 2, faces)
-    degenerate = degenerate_faces(faces, cross, float(np.linalg.norm(high - low)))
-    duplicate = duplicate_faces(faces) & ~degenerate
-    usable = np.flatnonzero(~(degenerate | duplicate))
+    # on a large mesh the edges of all faces are sorted in a thread meanwhile:
+    # when no face is set aside (the usual case) that is the structure needed
+    all_edges = None
+    if n >= THREADED_EDGES_FACES and available_cpus() > 1:
+        all_edges = in_thread(edge_structure, faces, name="meshseg-check-edges")
+    try:
+        low, high = vertices.min(axis=0), vertices.max(axis=0)
+        corner, cross = _cross(vertices - (low + high) / 2, faces)
+        degenerate = degenerate_faces(faces, cross, float(np.linalg.norm(high - low)))
+        duplicate = duplicate_faces(faces) & ~degenerate
+        usable = np.flatnonzero(~(degenerate | duplicate))
+    finally:
+        speculative = all_edges() if all_edges is not None else None
     if len(usable) == 0:
         raise MeshError(
             f"{source}: all {n} faces are degenerate (a repeated vertex or no area); "
@@ -249,7 +261,9 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     kept = faces if len(usable) == n else faces[usable]
     if len(usable) < n:
         corner, cross = corner[usable], cross[usable]
-    structure = edge_structure(kept)
+    structure = speculative if len(usable) == n and speculative is not None else None
+    if structure is None:
+        structure = edge_structure(kept)
     component = pair_components(len(kept), structure.pairs)
     count = int(component.max()) + 1
     area = np.bincount(component, weights=np.linalg.norm(cross, axis=1), minlength=count)
