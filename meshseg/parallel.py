@@ -354,8 +354,8 @@ def in_thread(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Ca
 
     For work on large arrays that numpy runs without the GIL (sorts, gathers,
     arithmetic), so it overlaps the caller's own. The function returned
-    raises what ``work`` raised. Call it on every path, errors included, so
-    no thread outlives its caller's arrays in use.
+    raises what ``work`` raised. The thread is a daemon: if the caller never
+    waits (it raised first), the work runs to its end unobserved.
     """
     answer: dict[str, Any] = {}
 

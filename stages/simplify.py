@@ -36,7 +36,6 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
-import threading
 import time
 from collections.abc import Callable
 
@@ -48,7 +47,7 @@ from scipy.spatial import cKDTree
 
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import face_components
-from meshseg.parallel import stop_process, worker_setup
+from meshseg.parallel import in_thread, stop_process, worker_setup
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
 from meshseg.pipeline.state import State
@@ -423,22 +422,15 @@ def _meshopt_beside(
     the library's output (as :func:`_raw_decimate`), or None after ``work``
     ran when the call failed (the caller then decimates again, to raise).
     """
-    answer: dict[str, object] = {}
-
-    def body() -> None:
-        try:
-            answer["ok"] = _raw_decimate(points, triangles, target, "meshoptimizer", 0.0)
-        except Exception as exc:  # reported; the caller reruns the call to raise it itself
-            answer["error"] = f"{type(exc).__name__}: {exc}"
-
-    thread = threading.Thread(target=body, name="meshseg-simplify", daemon=True)
-    thread.start()
+    decimated = in_thread(
+        _raw_decimate, points, triangles, target, "meshoptimizer", 0.0, name="meshseg-simplify"
+    )
     work()
-    thread.join()
-    if "ok" not in answer:
-        logger.info("simplify: the decimation thread failed (%s)", answer.get("error"))
+    try:
+        return decimated()
+    except Exception as exc:  # reported; the caller reruns the call to raise it itself
+        logger.info("simplify: the decimation thread failed (%s: %s)", type(exc).__name__, exc)
         return None
-    return answer["ok"]
 
 
 def _simplify_beside(

@@ -290,6 +290,35 @@ def test_meshoptimizer_overlaps_in_a_thread_with_the_same_result(
     assert np.array_equal(beside.faces, here.faces)
 
 
+def test_a_failed_decimation_thread_is_redone_here(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import threading
+
+    mesh = body_with_limbs(4, target_faces=20000)[0]
+    monkeypatch.setattr(simplify_module, "OVERLAP_MIN_FACES", 10**9)
+    expected = simplify_mesh(mesh, 1000, "meshoptimizer")
+    monkeypatch.setattr(simplify_module, "OVERLAP_MIN_FACES", 10_000)
+    real = simplify_module._raw_decimate
+    where: list[str] = []
+
+    def flaky(*args):
+        where.append(threading.current_thread().name)
+        if where[-1] == "meshseg-simplify":
+            raise MemoryError("no room in the thread")
+        return real(*args)
+
+    monkeypatch.setattr(simplify_module, "_raw_decimate", flaky)
+    called = []
+    with caplog.at_level("INFO", logger="meshseg"):
+        out = simplify_mesh(mesh, 1000, "meshoptimizer", beside=lambda: called.append(True))
+    assert called == [True]
+    assert where == ["meshseg-simplify", "MainThread"]
+    assert "decimation thread failed (MemoryError: no room in the thread)" in caplog.text
+    assert np.array_equal(out.faces, expected.faces)
+    assert np.array_equal(out.vertices, expected.vertices)
+
+
 @pytest.mark.parametrize("prestep_faces", [1000, 10**9])
 def test_the_meshoptimizer_stage_projects_the_parts_back(prestep_faces: int) -> None:
     from meshseg.mesh.geometry import face_centroids
