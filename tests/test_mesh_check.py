@@ -454,6 +454,31 @@ def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypat
         assert used[1:] == (["MainThread"] if mesh is with_twins else [])
 
 
+def test_an_error_in_the_face_tests_is_raised_after_the_edge_thread_ends(monkeypatch) -> None:
+    import threading
+
+    from meshseg.mesh import check
+
+    ended = threading.Event()
+    real = check.edge_structure
+
+    def slow_and_failing(faces):
+        real(faces)
+        ended.set()
+        raise MemoryError("the thread's own error")
+
+    def face_tests_fail(faces):
+        raise ValueError("the face tests' error")
+
+    monkeypatch.setattr(check, "edge_structure", slow_and_failing)
+    monkeypatch.setattr(check, "duplicate_faces", face_tests_fail)
+    monkeypatch.setattr(check, "available_cpus", lambda: 2)
+    monkeypatch.setattr(check, "THREADED_EDGES_FACES", 1)
+    with pytest.raises(ValueError, match="face tests"):
+        check.check_mesh(trimesh.creation.icosphere(2))
+    assert ended.is_set()
+
+
 def test_edge_structure_equals_trimesh_adjacency_on_large_vertex_ids() -> None:
     """The packed sort and the argsort (ids too large to pack) give trimesh's pairs and edges."""
     from meshseg.mesh import geometry

@@ -23,6 +23,7 @@ oriented (a Möbius strip) are left as they are and reported.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -251,8 +252,12 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
         degenerate = degenerate_faces(faces, cross, float(np.linalg.norm(high - low)))
         duplicate = duplicate_faces(faces) & ~degenerate
         usable = np.flatnonzero(~(degenerate | duplicate))
-    finally:
-        speculative = all_edges() if all_edges is not None else None
+    except BaseException:
+        if all_edges is not None:  # wait for the thread, but raise this error, not its own
+            with contextlib.suppress(BaseException):
+                all_edges()
+        raise
+    speculative = all_edges() if all_edges is not None else None
     if len(usable) == 0:
         raise MeshError(
             f"{source}: all {n} faces are degenerate (a repeated vertex or no area); "
