@@ -16,7 +16,9 @@ the process that started them:
   for single processes;
 * the command line turns SIGTERM into :class:`Terminated`, a
   :class:`KeyboardInterrupt`, so a ``kill`` unwinds the run (temporary files
-  removed, workers stopped) just like Ctrl-C (:func:`sigterm_raises`).
+  removed, workers stopped) just like Ctrl-C (:func:`sigterm_raises`). A
+  child forked meanwhile takes SIGTERM's default action from the fork on,
+  before it reaches :func:`worker_setup`.
 """
 
 from __future__ import annotations
@@ -51,6 +53,24 @@ class Terminated(KeyboardInterrupt):
 
 def _raise_terminated(signum: int, frame: Any) -> None:
     raise Terminated(f"signal {signum}")
+
+
+def _default_sigterm_in_child() -> None:
+    """After a fork: a child forked inside :func:`sigterm_raises` takes SIGTERM's default action.
+
+    Otherwise a SIGTERM between the fork and :func:`worker_setup` (the
+    parent stopping its workers as it ends) would raise :class:`Terminated`
+    inside multiprocessing's start-up code, which prints a traceback.
+    """
+    try:
+        if signal.getsignal(signal.SIGTERM) is _raise_terminated:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    except ValueError:  # not the main thread: nothing Python-level to undo
+        pass
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_default_sigterm_in_child)
 
 
 @contextlib.contextmanager

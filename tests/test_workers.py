@@ -243,3 +243,20 @@ def test_in_thread_gives_the_result_or_raises_the_error_of_its_work() -> None:
     result = in_thread(fails)
     with pytest.raises(MemoryError, match="no room"):
         result()
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_child_forked_while_sigterm_raises_takes_the_default_action() -> None:
+    # a SIGTERM between the fork and worker_setup must not raise Terminated inside
+    # multiprocessing's start-up code (it printed a traceback)
+    from meshseg.parallel import sigterm_raises
+
+    with sigterm_raises():
+        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+        pid = os.fork()
+        if pid == 0:  # the child: report what it has, then go
+            os._exit(0 if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL else 1)
+        _, status = os.waitpid(pid, 0)
+        assert os.waitstatus_to_exitcode(status) == 0
+        # the parent still raises
+        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
