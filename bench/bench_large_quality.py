@@ -33,18 +33,17 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from meshseg.api import segment
+from meshseg.batch.engine import LocalExecutor
 from meshseg.evaluation.dataset import parse_ids, scan_dataset
 from meshseg.evaluation.metrics import MeshScorer
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
-from meshseg.parallel import run_blas_threads
 
 #: the variants, as overrides of the default config (on top of ``PRESTEP``)
 VARIANTS = {
@@ -77,13 +76,12 @@ def carried_back(labels: np.ndarray, parent: np.ndarray, n_faces: int) -> np.nda
 
 
 def score_one(task: tuple[int, str, str, list[str], int]) -> dict:
-    """Segment one subdivided mesh with one variant and score it (runs in a worker)."""
+    """Segment one subdivided mesh with one variant and score it (in a worker, one BLAS thread)."""
     mesh_id, off, variant, segs, rounds = task
     mesh = load_mesh(off)
     big, parent = subdivided(mesh, rounds)
     start = time.perf_counter()
-    with run_blas_threads(1):
-        result = segment(big, overrides=PRESTEP + VARIANTS[variant])
+    result = segment(big, overrides=PRESTEP + VARIANTS[variant])
     seconds = time.perf_counter() - start
     labels = carried_back(np.asarray(result.labels), parent, len(mesh.faces))
     humans = [read_seg(path, len(mesh.faces)) for path in segs]
@@ -149,8 +147,16 @@ def main() -> None:
     )
     preload()
     start = time.perf_counter()
-    with ProcessPoolExecutor(args.jobs) as pool:
-        rows = list(pool.map(score_one, tasks))
+    # the benchmark's pool: one BLAS thread per worker, workers die with this process
+    executor = LocalExecutor(args.jobs)
+    try:
+        rows = []
+        for task, outcome in executor.map_unordered(score_one, tasks):
+            if isinstance(outcome, BaseException):
+                raise SystemExit(f"mesh {task[0]} ({task[2]}) failed: {outcome}")
+            rows.append(outcome)
+    finally:
+        executor.close()
     print(f"done in {time.perf_counter() - start:.0f} s\n")
     by = {(r["id"], r["variant"]): r for r in rows}
     ids = [e.id for e in dataset.meshes]

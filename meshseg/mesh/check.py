@@ -266,8 +266,9 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     kept = faces if len(usable) == n else faces[usable]
     if len(usable) < n:
         corner, cross = corner[usable], cross[usable]
-    structure = speculative if len(usable) == n and speculative is not None else None
-    if structure is None:
+    if speculative is not None and len(usable) == n:
+        structure = speculative
+    else:
         structure = edge_structure(kept)
     component = pair_components(len(kept), structure.pairs)
     count = int(component.max()) + 1
