@@ -17,7 +17,7 @@ the process that started them:
 * the command line turns SIGTERM into :class:`Terminated`, a
   :class:`KeyboardInterrupt`, so a ``kill`` unwinds the run (temporary files
   removed, workers stopped) just like Ctrl-C (:func:`sigterm_raises`). A
-  child forked meanwhile takes SIGTERM's default action from the fork on,
+  child forked meanwhile has a worker's signal settings from the fork on,
   before it reaches :func:`worker_setup`.
 """
 
@@ -55,22 +55,26 @@ def _raise_terminated(signum: int, frame: Any) -> None:
     raise Terminated(f"signal {signum}")
 
 
-def _default_sigterm_in_child() -> None:
-    """After a fork: a child forked inside :func:`sigterm_raises` takes SIGTERM's default action.
+def _signals_of_a_worker_in_child() -> None:
+    """After a fork inside :func:`sigterm_raises`: the child has a worker's signals at once.
 
-    Otherwise a SIGTERM between the fork and :func:`worker_setup` (the
-    parent stopping its workers as it ends) would raise :class:`Terminated`
-    inside multiprocessing's start-up code, which prints a traceback.
+    Every child the command line forks is a worker, and :func:`worker_setup`
+    gives it these signal settings (SIGINT ignored, SIGTERM's default
+    action); here it has them from the fork on. Otherwise a Ctrl-C at the
+    terminal (the whole process group) or the parent's SIGTERM as it stops
+    its workers, arriving before ``worker_setup``, would raise inside
+    multiprocessing's start-up code, which prints a traceback.
     """
     try:
         if signal.getsignal(signal.SIGTERM) is _raise_terminated:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
     except ValueError:  # not the main thread: nothing Python-level to undo
         pass
 
 
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_default_sigterm_in_child)
+    os.register_at_fork(after_in_child=_signals_of_a_worker_in_child)
 
 
 @contextlib.contextmanager

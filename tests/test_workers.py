@@ -246,17 +246,26 @@ def test_in_thread_gives_the_result_or_raises_the_error_of_its_work() -> None:
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
-def test_a_child_forked_while_sigterm_raises_takes_the_default_action() -> None:
-    # a SIGTERM between the fork and worker_setup must not raise Terminated inside
-    # multiprocessing's start-up code (it printed a traceback)
+def test_a_child_forked_while_sigterm_raises_has_a_workers_signals_at_once() -> None:
+    # a SIGTERM or Ctrl-C between the fork and worker_setup must not raise inside
+    # multiprocessing's start-up code (it printed "Process ForkProcess-2:" and a traceback)
     from meshseg.parallel import sigterm_raises
 
     with sigterm_raises():
         assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
         pid = os.fork()
         if pid == 0:  # the child: report what it has, then go
-            os._exit(0 if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL else 1)
+            term = signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+            interrupt = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            os._exit(0 if term and interrupt else 1)
         _, status = os.waitpid(pid, 0)
         assert os.waitstatus_to_exitcode(status) == 0
-        # the parent still raises
+        # the parent still raises on both
         assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+        assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
+    # outside the command line's block a fork changes nothing
+    pid = os.fork()
+    if pid == 0:
+        os._exit(0 if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
