@@ -539,3 +539,33 @@ def test_merge_islands_equals_merging_on_the_faces_every_round(seed):
     assert np.array_equal(
         merge_islands(data, noisy), _reference_merge_islands(data.pairs, data.edge_length, noisy)
     )
+
+
+def test_preparing_in_two_threads_gives_the_same_arrays(monkeypatch: pytest.MonkeyPatch):
+    import meshseg.algorithms.refine as refine_module
+
+    mesh = body_with_limbs(4, target_faces=20000)[0]
+    monkeypatch.setattr(refine_module, "available_cpus", lambda: 2)
+    threads: list[str] = []
+    real = refine_module._by_face_and_lengths
+
+    def spy(data):
+        import threading
+
+        threads.append(threading.current_thread().name)
+        real(data)
+
+    monkeypatch.setattr(refine_module, "_by_face_and_lengths", spy)
+    monkeypatch.setattr(refine_module, "THREADED_PREPARE_FACES", 10**9)
+    serial = refine_module.prepare_refinement(mesh)
+    assert threads == []
+    monkeypatch.setattr(refine_module, "THREADED_PREPARE_FACES", 1000)
+    threaded = refine_module.prepare_refinement(mesh)
+    assert threads == ["meshseg-prepare"]
+    for name in ("centroids", "weight", "sample_cos", "sample_convex"):
+        assert np.array_equal(getattr(serial, name), getattr(threaded, name)), name
+    assert serial.area == threaded.area and serial.mean_edge_length == threaded.mean_edge_length
+    for name in ("indptr", "neighbour", "edge_id", "edge_length", "normals"):
+        assert np.array_equal(getattr(serial.data, name), getattr(threaded.data, name)), name
+    difference = serial.distance_graph != threaded.distance_graph
+    assert difference.nnz == 0

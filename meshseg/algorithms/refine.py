@@ -52,6 +52,7 @@ from meshseg.mesh.geometry import (
     face_adjacency,
     face_centroids,
 )
+from meshseg.parallel import available_cpus, in_thread
 
 logger = logging.getLogger(__name__)
 
@@ -61,6 +62,8 @@ _EDGE_CAP = 1_000_000
 _FLOW_CAP = 1_000_000_000
 # At most this many edges are used to estimate the mean angular distance.
 _MEAN_SAMPLE = 200_000
+#: meshes of this many faces and more prepare in two threads (:func:`prepare_refinement`)
+THREADED_PREPARE_FACES = 200_000
 
 
 def _edge_data(mesh: trimesh.Trimesh, graph: DualGraph | None = None) -> DualGraph:
@@ -202,6 +205,12 @@ class PreparedMesh:
         return mean if mean > 0 else 1.0
 
 
+def _by_face_and_lengths(data: DualGraph) -> None:
+    """Compute ``data``'s by-face layout and edge lengths (kept in its cache)."""
+    data.edge_id  # noqa: B018 - computes and caches the layout
+    data.edge_length  # noqa: B018
+
+
 def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) -> PreparedMesh:
     """Compute the label-independent arrays of ``mesh`` that refinement reads.
 
@@ -217,10 +226,19 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
     PreparedMesh
     """
     data = _edge_data(mesh, graph)
-    area = data.area
     n = data.n_faces
-    centroids = face_centroids(data.vertices, data.faces)
-    weight = _centroid_distance(data, centroids)
+    by_face = None
+    if n >= THREADED_PREPARE_FACES and available_cpus() > 1:
+        # the by-face layout (a sort) and the edge lengths in a thread, beside
+        # the normals and centroids here: numpy runs both without the GIL
+        by_face = in_thread(_by_face_and_lengths, data, name="meshseg-prepare")
+    try:
+        area = data.area
+        centroids = face_centroids(data.vertices, data.faces)
+        weight = _centroid_distance(data, centroids)
+    finally:
+        if by_face is not None:
+            by_face()
     distance_graph = sp.csr_matrix(
         (weight[data.edge_id], data.neighbour, data.indptr), shape=(n, n)
     )
