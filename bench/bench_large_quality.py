@@ -12,7 +12,13 @@ human segmentation of the mesh with the benchmark's metrics:
 
 ``default``
     the default config's two steps: meshoptimizer to 5 times the working
-    size, then fast-simplification;
+    size (from a grid clustering to 10 times that, on inputs above it),
+    then fast-simplification;
+``no-grid``
+    the same without the grid clustering (meshoptimizer's edge collapses
+    from the input);
+``grid-2x``
+    the grid clustering to twice the first step's size, so on every mesh;
 ``fast-simplification``
     the decimation before meshoptimizer (both steps by fast-simplification).
 
@@ -48,6 +54,8 @@ from meshseg.io.segfile import read_seg
 #: the variants, as overrides of the default config (on top of ``PRESTEP``)
 VARIANTS = {
     "default": [],
+    "no-grid": ["simplify.prestep_sloppy=null"],
+    "grid-2x": ["simplify.prestep_sloppy=2"],
     "fast-simplification": ["simplify.prestep_backend=fast-simplification"],
 }
 #: every subdivided benchmark mesh (43k faces and up) takes the prestep

@@ -13,7 +13,15 @@ stages:
   # meshoptimizer (one pass, ~5x faster than fast-simplification at 3.2M
   # faces), then to 4000 by fast-simplification; every benchmark mesh is
   # below that (meshoptimizer all the way to 4000 scores worse: 1-RI 0.122).
-  - simplify: {target_faces: 4000, prestep: 5.0, prestep_faces: 200000, prestep_backend: meshoptimizer}
+  # Above 200k faces meshoptimizer first clusters the mesh on a grid to 200k
+  # (prestep_sloppy x 20k; 0.6 s at 3.2M against 7 s of edge collapses),
+  # which scores alike on the benchmark subdivided 16x (README: Speed).
+  - simplify:
+      target_faces: 4000
+      prestep: 5.0
+      prestep_faces: 200000
+      prestep_backend: meshoptimizer
+      prestep_sloppy: 10.0
   # Katz & Tal's face distance on the dual graph. delta weighs geodesic
   # against angular distance; eta 0.02 (paper: 0.1-0.2) lets only concave
   # creases separate faces, so sharp convex rims do not cut parts in two.

@@ -5,7 +5,7 @@
 # of large meshes: parts under 2000 faces or 2% of the area are leaves).
 seed: 0
 stages:
-  - simplify: {target_faces: 4000, prestep: 5.0, prestep_backend: meshoptimizer}
+  - simplify: {target_faces: 4000, prestep: 5.0, prestep_backend: meshoptimizer, prestep_sloppy: 10.0}
   - distance: {delta: 0.03, eta: 0.02}
   - affinity: {kernel: laplace}
   - embed: {k: 30}
@@ -20,7 +20,7 @@ stages:
       min_contrast: 0.0     # the merge stage's threshold decides
       eta: 0.02             # cut contrast with distance's eta
       stages:
-        - simplify: {target_faces: 3000, prestep: 5.0, prestep_backend: meshoptimizer}  # each large part
+        - simplify: {target_faces: 3000, prestep: 5.0, prestep_backend: meshoptimizer, prestep_sloppy: 10.0}  # each large part
         - distance: {delta: 0.03, eta: 0.02}
         - affinity: {kernel: laplace}
         - embed: {k: 10}

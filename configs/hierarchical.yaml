@@ -6,7 +6,7 @@
 # <stem>.tree.json (browse it with `meshseg tree <stem>.tree.json`).
 seed: 0
 stages:
-  - simplify: {target_faces: 4000, prestep: 5.0, prestep_backend: meshoptimizer}  # two steps above 200k faces
+  - simplify: {target_faces: 4000, prestep: 5.0, prestep_backend: meshoptimizer, prestep_sloppy: 10.0}  # two steps above 200k faces
   - distance: {delta: 0.03, eta: 0.02}
   - affinity: {kernel: laplace}
   - embed: {k: 30}

@@ -11,7 +11,7 @@
 seed: 0
 stages:
   # fast-simplification; inputs above 200k faces in two steps (to 100k, then 20k)
-  - simplify: {target_faces: 20000, prestep: 5.0, prestep_backend: meshoptimizer}
+  - simplify: {target_faces: 20000, prestep: 5.0, prestep_backend: meshoptimizer, prestep_sloppy: 10.0}
   # Nystrom: distances from 400 landmark faces only, eigenvectors extended to
   # all faces; 30 of them for the over-segmentation. delta/eta/kernel as in the
   # default's distance and affinity stages.

@@ -46,7 +46,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from meshseg.errors import StageError
-from meshseg.mesh.geometry import face_components
+from meshseg.mesh.geometry import face_adjacency, face_components, pair_components
 from meshseg.parallel import in_thread, stop_process, worker_setup
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
@@ -59,6 +59,9 @@ BACKENDS = ("fast-simplification", "pymeshlab", "meshoptimizer")
 #: decimation's error, so the face count alone stops it
 MESHOPT_MAX_ERROR = 1.0
 
+#: a piece with under this share of the faces of its component's largest piece is
+#: loose debris of a decimation (:func:`drop_debris`)
+DEBRIS_SHARE = 0.01
 #: an input component may vanish only if its share of the face budget is below this
 TINY_COMPONENT_BUDGET = 10.0
 #: a result within this factor of the target counts as having reached it
@@ -256,16 +259,36 @@ def _carry_tags(
     return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64), out_tags
 
 
-def _meshopt_raw(vertices: np.ndarray, faces: np.ndarray, target: int) -> np.ndarray:
-    """meshoptimizer's simplified faces (f', 3) uint32, indices into ``vertices``."""
+def _meshopt_raw(
+    vertices: np.ndarray, faces: np.ndarray, target: int, sloppy: float | None = None
+) -> np.ndarray:
+    """meshoptimizer's simplified faces (f', 3) uint32, indices into ``vertices``.
+
+    With ``sloppy``, an input of more than ``sloppy * target`` faces is first
+    reduced to about that many by the library's grid clustering
+    (``simplify_sloppy``, a single fast pass that keeps input vertices and
+    may leave duplicate faces and loose debris, see :func:`_drop_debris`),
+    and the usual edge collapses start from there.
+    """
     import meshoptimizer
 
     indices = np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1)
+    points = np.ascontiguousarray(vertices, dtype=np.float32)
+    if sloppy is not None and len(faces) > sloppy * target:
+        grid = np.empty_like(indices)
+        count = meshoptimizer.simplify_sloppy(
+            grid,
+            indices,
+            points,
+            target_index_count=3 * int(sloppy * target),
+            target_error=MESHOPT_MAX_ERROR,
+        )
+        indices = grid[:count]
     out = np.empty_like(indices)
     count = meshoptimizer.simplify(
         out,
         indices,
-        np.ascontiguousarray(vertices, dtype=np.float32),
+        points,
         target_index_count=3 * int(target),
         target_error=MESHOPT_MAX_ERROR,
     )
@@ -297,11 +320,19 @@ def _carry(
 
 
 def _raw_decimate(
-    vertices: np.ndarray, faces: np.ndarray, target: int, backend: str, agg: float
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    target: int,
+    backend: str,
+    agg: float,
+    sloppy: float | None = None,
 ) -> tuple | np.ndarray:
-    """The library call alone (fast-simplification or meshoptimizer), before tags are known."""
+    """The library call alone (fast-simplification or meshoptimizer), before tags are known.
+
+    ``sloppy`` is meshoptimizer's (:func:`_meshopt_raw`); the others ignore it.
+    """
     if backend == "meshoptimizer":
-        return _meshopt_raw(vertices, faces, target)
+        return _meshopt_raw(vertices, faces, target, sloppy)
     import fast_simplification
 
     out = fast_simplification.simplify(
@@ -321,6 +352,7 @@ def _decimate(
     target: int,
     backend: str,
     agg: float,
+    sloppy: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw decimation of a unit-scaled mesh by one backend.
 
@@ -331,7 +363,7 @@ def _decimate(
     if backend in ("fast-simplification", "meshoptimizer"):
         if target >= len(faces):
             return vertices, faces, tags
-        raw = _raw_decimate(vertices, faces, target, backend, agg)
+        raw = _raw_decimate(vertices, faces, target, backend, agg, sloppy)
         return _carry(backend, vertices, faces, tags, raw)
     import pymeshlab
 
@@ -413,7 +445,11 @@ def _simplify_child(
 
 
 def _meshopt_beside(
-    points: np.ndarray, triangles: np.ndarray, target: int, work: Callable[[], None]
+    points: np.ndarray,
+    triangles: np.ndarray,
+    target: int,
+    work: Callable[[], None],
+    sloppy: float | None = None,
 ) -> np.ndarray | None:
     """Run meshoptimizer in a thread while ``work()`` runs in this one.
 
@@ -423,7 +459,14 @@ def _meshopt_beside(
     ran when the call failed (the caller then decimates again, to raise).
     """
     decimated = in_thread(
-        _raw_decimate, points, triangles, target, "meshoptimizer", 0.0, name="meshseg-simplify"
+        _raw_decimate,
+        points,
+        triangles,
+        target,
+        "meshoptimizer",
+        0.0,
+        sloppy,
+        name="meshseg-simplify",
     )
     work()
     try:
@@ -440,6 +483,7 @@ def _simplify_beside(
     agg: float,
     work: Callable[[], None],
     backend: str = "fast-simplification",
+    sloppy: float | None = None,
 ) -> tuple | np.ndarray | None:
     """Run the first decimation beside ``work()``, which runs in this process.
 
@@ -447,7 +491,7 @@ def _simplify_beside(
     only overlap it from another process. The worker inherits the arrays by
     fork and returns the library's output unchanged (the same call gives the
     same result in any process). meshoptimizer releases the GIL and runs in
-    a thread instead (:func:`_meshopt_beside`).
+    a thread instead (:func:`_meshopt_beside`), ``sloppy`` being its own.
 
     Returns
     -------
@@ -457,7 +501,7 @@ def _simplify_beside(
         in this process).
     """
     if backend == "meshoptimizer":
-        return _meshopt_beside(points, triangles, target, work)
+        return _meshopt_beside(points, triangles, target, work, sloppy)
     if not _can_fork_worker():
         return None
     ctx = multiprocessing.get_context("fork")
@@ -494,6 +538,55 @@ def _simplify_beside(
         if answered:  # the worker is done and exits on its own
             proc.join(timeout=5.0)
         stop_process(proc)  # interrupted or failed: stop it now
+
+
+def drop_debris(
+    vertices: np.ndarray, faces: np.ndarray, index: np.ndarray, tags: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Remove the loose bits a decimation broke off a component.
+
+    A piece (faces connected across edges) is debris when another piece
+    from the same input component has over ``1 / DEBRIS_SHARE`` times its
+    faces: a face left hanging by one vertex after grid clustering, say.
+    A component that split into comparable pieces keeps them all, for
+    :func:`component_problems` to report.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (f, 3) int
+    index : (v,) int
+        Any per-vertex array to keep in step with ``vertices`` (the input
+        vertex of each vertex, as :func:`clean_faces` returns it).
+    tags : (v,) int
+        Input component of each vertex.
+
+    Returns
+    -------
+    vertices, faces, index
+        Without the debris faces and the vertices only they used; the
+        arguments themselves when there is none.
+    """
+    pieces = pair_components(len(faces), face_adjacency(faces)[0])
+    n_pieces = int(pieces.max()) + 1 if len(pieces) else 0
+    if n_pieces <= 1:
+        return vertices, faces, index
+    size = np.bincount(pieces, minlength=n_pieces)
+    origin = np.empty(n_pieces, dtype=np.int64)
+    origin[pieces] = np.asarray(tags)[faces[:, 0]]
+    biggest = np.zeros(int(origin.max()) + 1, dtype=np.int64)
+    np.maximum.at(biggest, origin, size)
+    debris = size * (1.0 / DEBRIS_SHARE) < biggest[origin]
+    if not debris.any():
+        return vertices, faces, index
+    keep = ~debris[pieces]
+    logger.info(
+        "simplify: dropped %d loose faces in %d pieces",
+        int(len(faces) - keep.sum()),
+        int(debris.sum()),
+    )
+    used, inverse = np.unique(faces[keep].reshape(-1), return_inverse=True)
+    return vertices[used], inverse.reshape(-1, 3).astype(np.int64), index[used]
 
 
 def component_problems(
@@ -584,13 +677,15 @@ def _run_attempts(
     raw: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     frame: tuple[np.ndarray, float],
     n_in: int,
+    drop_loose: bool = False,
 ) -> tuple[trimesh.Trimesh | None, list[str]]:
     """Try the backends in turn on a unit-scaled mesh; the first good result, or None.
 
     ``frame`` (center, scale) maps the unit mesh back. A result that stopped
-    above the target is kept as a fallback when nothing reaches it. Returns
-    the result (None when every attempt broke a component) and one line per
-    failed attempt.
+    above the target is kept as a fallback when nothing reaches it. With
+    ``drop_loose``, each result loses its loose debris (:func:`drop_debris`)
+    before its components are checked. Returns the result (None when every
+    attempt broke a component) and one line per failed attempt.
     """
     center, scale = frame
     report: list[str] = []
@@ -599,6 +694,8 @@ def _run_attempts(
         t0 = time.perf_counter()
         out_v, out_f, origin = _decimate_clean(unit, faces, tags, target, name, level, raw)
         raw = None  # only the first attempt's first decimation was computed ahead
+        if drop_loose:
+            out_v, out_f, origin = drop_debris(out_v, out_f, origin, origin)
         result = trimesh.Trimesh(out_v * scale + center, out_f, process=False)
         label = f"{name} agg={level:g}" if name == "fast-simplification" else name
         problems = component_problems(comp_in, result, origin, target)
@@ -637,6 +734,7 @@ def simplify_mesh(
     beside: Callable[[], None] | None = None,
     prestep: float | None = None,
     prestep_backend: str | None = None,
+    prestep_sloppy: float | None = None,
 ) -> trimesh.Trimesh:
     """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
 
@@ -674,11 +772,20 @@ def simplify_mesh(
         cleaning removes too much of a direct decimation it is redone from
         the input (two full-size decimations); with the prestep one
         full-size decimation and the small ones from there suffice. The
-        working mesh differs slightly from the direct one.
+        working mesh differs slightly from the direct one. After each of the
+        two steps, bits a decimation broke loose from a component are dropped
+        (:func:`drop_debris`) instead of failing the component check.
     prestep_backend : {"fast-simplification", "meshoptimizer"}, optional
         Decimator of the prestep (default: ``backend``); the rest runs with
         ``backend`` as usual. meshoptimizer reaches the prestep's target in
         one pass (no rerun); the last step is then ``backend``'s.
+    prestep_sloppy : float, optional
+        Off by default; only with a meshoptimizer prestep. With a factor
+        ``g > 1``, an input of more than ``g`` times the prestep's target is
+        first clustered on a grid (meshoptimizer's ``simplify_sloppy``) to
+        about that many faces, and the prestep's edge collapses start from
+        there. At 3.2M faces to 200k this takes about 0.6 s, against 7-8 s
+        for the collapses from the input (README: Speed).
 
     Returns
     -------
@@ -707,6 +814,8 @@ def simplify_mesh(
             f"unknown prestep_backend {prestep_backend!r}; choose "
             "fast-simplification or meshoptimizer"
         )
+    if prestep_sloppy is not None and not (np.isfinite(prestep_sloppy) and prestep_sloppy > 1):
+        raise StageError(f"prestep_sloppy={prestep_sloppy!r} must be a factor above 1, or None")
     target = int(target_faces)
     n_in = len(mesh.faces)
     if n_in <= target:
@@ -724,6 +833,7 @@ def simplify_mesh(
     first_target = target if middle is None else middle
     # the first decimation: the prestep's when there is one, else the first attempt's
     first = attempts[0] if middle is None else (prestep_backend or backend, agg)
+    sloppy = prestep_sloppy if middle is not None else None
     comp_in = None
     raw = None
     if n_in >= OVERLAP_MIN_FACES and first[0] != "pymeshlab":
@@ -734,7 +844,7 @@ def simplify_mesh(
             if beside is not None:
                 beside()
 
-        raw = _simplify_beside(unit, faces, first_target, first[1], work, first[0])
+        raw = _simplify_beside(unit, faces, first_target, first[1], work, first[0], sloppy)
     if comp_in is None:
         comp_in = face_components(mesh)
     tags = np.zeros(len(vertices), dtype=np.int64)
@@ -744,14 +854,24 @@ def simplify_mesh(
     if middle is not None:
         name, level = first
         if raw is None:
-            step = _decimate(unit, faces, tags, middle, name, level)
+            step = _decimate(unit, faces, tags, middle, name, level, sloppy)
         else:
             step = _carry(name, unit, faces, tags, raw)
         raw = None
         step_v, step_f, index = clean_faces(step[0], step[1], return_index=True)
+        step_v, step_f, index = drop_debris(step_v, step_f, index, step[2][index])
         logger.info("simplify: first step %d -> %d faces", n_in, len(step_f))
         result, report = _run_attempts(
-            attempts, step_v, step_f, step[2][index], target, comp_in, None, frame, n_in
+            attempts,
+            step_v,
+            step_f,
+            step[2][index],
+            target,
+            comp_in,
+            None,
+            frame,
+            n_in,
+            drop_loose=True,
         )
         if result is not None:
             logger.info("simplify: done in %.2f s", time.perf_counter() - start)
@@ -810,6 +930,14 @@ class SimplifyStage(Stage):
             "decimator of the prestep (null: backend); meshoptimizer is the faster (README: Speed)",
             choices=("fast-simplification", "meshoptimizer"),
         ),
+        "prestep_sloppy": Param(
+            float,
+            None,
+            "meshoptimizer prestep: an input above prestep_sloppy x the prestep's faces is "
+            "first grid-clustered to that many (null: off)",
+            low=1.0,
+            low_open=True,
+        ),
     }
 
     def run(self, state: State) -> State:
@@ -830,6 +958,7 @@ class SimplifyStage(Stage):
             beside=beside,
             prestep=prestep,
             prestep_backend=self.prestep_backend,
+            prestep_sloppy=self.prestep_sloppy,
         )
         state.notes["prestep"] = prestep
         state.notes["faces_out"] = len(state.mesh.faces)

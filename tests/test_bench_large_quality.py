@@ -50,3 +50,13 @@ def test_every_variant_is_a_valid_default_config_with_the_prestep_taken() -> Non
         assert simplify["prestep_faces"] == 30000
         # 16 times the smallest benchmark mesh (2.7k faces) is above it
         assert 16 * 2700 > simplify["prestep_faces"]
+
+
+def test_the_grid_variants_differ_from_the_default_only_in_the_grid() -> None:
+    def simplify(variant: str) -> dict:
+        return resolve_config("default", bench.PRESTEP + bench.VARIANTS[variant]).stages[0].values
+
+    default = simplify("default")
+    assert default["prestep_sloppy"] == 10.0 and default["prestep_backend"] == "meshoptimizer"
+    assert simplify("no-grid") == {**default, "prestep_sloppy": None}
+    assert simplify("grid-2x") == {**default, "prestep_sloppy": 2.0}

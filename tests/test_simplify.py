@@ -341,3 +341,109 @@ def test_the_meshoptimizer_stage_projects_the_parts_back(prestep_faces: int) -> 
     labels = ProjectStage().run(state).labels
     assert labels.shape == truth.shape
     assert np.mean(labels == truth) > 0.99
+
+
+def _icosphere_at(x: float, subdivisions: int) -> trimesh.Trimesh:
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    sphere.apply_translation([x, 0.0, 0.0])
+    return sphere
+
+
+def test_drop_debris_removes_loose_bits_and_keeps_real_parts() -> None:
+    from meshseg.stages.simplify import drop_debris
+
+    big, small = _icosphere_at(0.0, 4), _icosphere_at(5.0, 1)
+    nb, ns = len(big.vertices), len(small.vertices)
+    # one face hanging by a vertex of the big sphere: a piece of the big sphere's component
+    loose_v = np.array([[0.0, 0.0, 1.5], [0.1, 0.0, 1.6]])
+    vertices = np.vstack([big.vertices, small.vertices, loose_v])
+    top = int(np.argmax(big.vertices[:, 2]))
+    faces = np.vstack([big.faces, small.faces + nb, [[top, nb + ns, nb + ns + 1]]])
+    tags = np.concatenate([np.zeros(nb), np.ones(ns), np.zeros(2)]).astype(np.int64)
+    index = np.arange(len(vertices)) + 100
+    out_v, out_f, out_index = drop_debris(vertices, faces, index, tags)
+    # the loose face and its two vertices went; the small sphere, a component of its own, stayed
+    assert len(out_f) == len(faces) - 1
+    assert np.array_equal(out_index, np.arange(nb + ns) + 100)
+    assert np.array_equal(out_v, vertices[: nb + ns])
+    assert np.array_equal(out_f, faces[:-1])
+    # two comparable pieces of one component are a split to report, not debris
+    same = np.zeros(len(vertices), dtype=np.int64)
+    kept = drop_debris(vertices[: nb + ns], faces[:-1], index[: nb + ns], same[: nb + ns])
+    assert kept[1] is faces[:-1] or np.array_equal(kept[1], faces[:-1])
+    assert len(kept[0]) == nb + ns
+
+
+def test_the_grid_clustering_runs_first_only_above_its_factor(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import meshoptimizer
+
+    mesh = trimesh.creation.icosphere(subdivisions=6)  # 81920 faces
+    asked: list[int] = []
+    real = meshoptimizer.simplify_sloppy
+
+    def spy(out, indices, points, target_index_count, target_error):
+        asked.append(target_index_count // 3)
+        return real(
+            out, indices, points, target_index_count=target_index_count, target_error=target_error
+        )
+
+    monkeypatch.setattr(meshoptimizer, "simplify_sloppy", spy)
+    raw = simplify_module._meshopt_raw(mesh.vertices, mesh.faces, 2000, sloppy=4.0)
+    assert asked == [8000]
+    assert abs(len(raw) - 2000) <= 100
+    assert raw.max() < len(mesh.vertices)  # indices into the input's vertices
+    # an input under the factor times the target goes straight to the edge collapses
+    simplify_module._meshopt_raw(mesh.vertices, mesh.faces, 30000, sloppy=4.0)
+    assert asked == [8000]
+
+
+def test_a_grid_clustered_prestep_keeps_the_parts_whole(monkeypatch: pytest.MonkeyPatch) -> None:
+    # two spheres and a body with limbs; the prestep clusters on a grid first
+    body = body_with_limbs(4, target_faces=40000)[0]
+    mesh = trimesh.util.concatenate([body, _icosphere_at(6.0, 5)])
+    assert _n_components(mesh) == 2
+    calls: list[float | None] = []
+    real = simplify_module._meshopt_raw
+
+    def spy(vertices, faces, target, sloppy=None):
+        calls.append(sloppy)
+        return real(vertices, faces, target, sloppy)
+
+    monkeypatch.setattr(simplify_module, "_meshopt_raw", spy)
+    out = simplify_mesh(
+        mesh,
+        1000,
+        prestep=5.0,
+        prestep_backend="meshoptimizer",
+        prestep_sloppy=3.0,
+    )
+    assert calls == [3.0]
+    assert abs(len(out.faces) - 1000) <= 50
+    assert _n_components(out) == 2
+    assert _n_duplicates(out.faces) == 0
+
+
+def test_prestep_sloppy_must_be_a_factor_above_one() -> None:
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    with pytest.raises(StageError, match=r"prestep_sloppy=1\.0 must be a factor above 1"):
+        simplify_mesh(mesh, 100, prestep=3.0, prestep_sloppy=1.0)
+
+
+def test_the_stage_passes_prestep_sloppy_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    from meshseg.pipeline.state import State
+    from meshseg.stages.simplify import SimplifyStage
+
+    seen: list[float | None] = []
+    real = simplify_module.simplify_mesh
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("prestep_sloppy"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(simplify_module, "simplify_mesh", spy)
+    mesh = trimesh.creation.icosphere(subdivisions=4)
+    state = State(mesh=mesh, full_mesh=mesh, rng=np.random.default_rng(0))
+    SimplifyStage(target_faces=500, prestep=3.0, prestep_faces=1000, prestep_sloppy=2.0).run(state)
+    assert seen == [2.0]
