@@ -558,3 +558,20 @@ def test_the_dual_graphs_geometry_equals_trimeshs_bit_for_bit() -> None:
     assert np.array_equal(
         cross, np.cross(*(mesh.triangles[:, 1:] - corner[:, None]).swapaxes(0, 1))
     )
+
+
+@pytest.mark.parametrize("degenerate", [False, True])
+def test_face_normals_and_area_equal_trimeshs_bit_for_bit(degenerate: bool) -> None:
+    from meshseg.mesh.geometry import face_normals_and_area, surface_area
+
+    rng = np.random.default_rng(5)
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    vertices = mesh.vertices * rng.uniform(0.5, 2.0, 3) + rng.normal(0, 0.01, mesh.vertices.shape)
+    faces = mesh.faces.copy()
+    if degenerate:  # zero-area faces have zero normals, as trimesh gives them
+        faces[[3, 40]] = faces[[3, 40]][:, [0, 0, 1]]
+    reference = trimesh.Trimesh(vertices, faces, process=False)
+    normals, area = face_normals_and_area(vertices, faces)
+    assert np.array_equal(normals, reference.face_normals)
+    assert area == reference.area and surface_area(vertices, faces) == reference.area
+    assert not np.any(normals[[3, 40]]) if degenerate else np.all(np.any(normals, axis=1))

@@ -427,13 +427,34 @@ def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return structure.pairs, structure.edges
 
 
+def _edge_crosses(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``trimesh.triangles.cross`` of the faces' triangles, bit for bit, (n, 3) float64.
+
+    The same products and differences in the same order (``(p1 - p0) x (p2 - p1)``
+    as :func:`numpy.cross` computes it), from three row gathers instead of the
+    (n, 3, 3) array of triangles.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    p0 = np.take(vertices, faces[:, 0], axis=0)
+    u = np.take(vertices, faces[:, 1], axis=0)
+    w = np.take(vertices, faces[:, 2], axis=0)
+    w -= u  # p2 - p1
+    u -= p0  # p1 - p0
+    crosses = np.empty_like(u)
+    crosses[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
+    crosses[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
+    crosses[:, 2] = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    return crosses
+
+
 def face_normals_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
     """Unit face normals and total area from one cross product per face.
 
     The normals equal :attr:`trimesh.Trimesh.face_normals` (zero for a
     degenerate face) and the area :attr:`trimesh.Trimesh.area`, bit for bit:
-    the same trimesh functions on the same arrays, without the cached-property
-    machinery.
+    the same arithmetic as trimesh's functions, without the cached-property
+    machinery or the (n, 3, 3) array of triangles.
 
     Parameters
     ----------
@@ -445,7 +466,7 @@ def face_normals_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.n
     normals : (n, 3) float64
     area : float
     """
-    crosses = trimesh.triangles.cross(np.asarray(vertices, dtype=np.float64)[faces])
+    crosses = _edge_crosses(vertices, faces)
     area = float(trimesh.triangles.area(crosses=crosses).sum())
     unit, valid = trimesh.triangles.normals(crosses=crosses)
     if valid.all():
@@ -474,8 +495,7 @@ def surface_area(vertices: np.ndarray, faces: np.ndarray) -> float:
     vertices : (v, 3) float
     faces : (n, 3) int
     """
-    crosses = trimesh.triangles.cross(np.asarray(vertices, dtype=np.float64)[faces])
-    return float(trimesh.triangles.area(crosses=crosses).sum())
+    return float(trimesh.triangles.area(crosses=_edge_crosses(vertices, faces)).sum())
 
 
 def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
