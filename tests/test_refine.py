@@ -384,29 +384,20 @@ def test_refine_rejects_bad_parameters():
 
 
 def _reference_refine(mesh: trimesh.Trimesh, labels: np.ndarray) -> np.ndarray:
-    """refine_boundaries' default cut written plainly: the whole region graph for every pair.
+    """refine_boundaries' default cut written plainly: the whole dual graph for every pair.
 
-    The region (faces within two band radii of a boundary) is its own graph;
-    for every pair of adjacent labels, in sorted order, the band is found by
-    Dijkstra over all of it and the boundary edges by a scan of all its edges.
+    For every pair of adjacent labels, in sorted order, the band is found by
+    Dijkstra over the whole mesh and the boundary edges by a scan of all its edges.
     """
     data = dual_graph(mesh)
     n = data.n_faces
     centroids = mesh.triangles_center
     weight = np.linalg.norm(centroids[data.pairs[:, 0]] - centroids[data.pairs[:, 1]], axis=1)
-    full = data.adjacency(weight)
+    graph = data.adjacency(weight)
     radius = 0.025 * np.sqrt(mesh.area)
     ids, labels = np.unique(labels, return_inverse=True)
     labels = labels.astype(np.int64)
     cross = labels[data.pairs[:, 0]] != labels[data.pairs[:, 1]]
-    seeds = np.unique(data.pairs[cross])
-    dist = csgraph.dijkstra(full, indices=seeds, min_only=True, limit=2 * radius)
-    faces = np.flatnonzero(np.isfinite(dist))
-    graph = full[faces][:, faces]
-    position = np.full(n, -1)
-    position[faces] = np.arange(len(faces))
-    ends = position[data.pairs]
-    region_pairs = ends[(ends >= 0).all(axis=1)]
     m = len(data.pairs)
     sample = np.arange(0, m, max(1, m // 200_000))
     mean_ang = float(data.angular(0.15, sample).mean())
@@ -417,18 +408,18 @@ def _reference_refine(mesh: trimesh.Trimesh, labels: np.ndarray) -> np.ndarray:
         for p in zip(labels[data.pairs[cross, 0]], labels[data.pairs[cross, 1]], strict=True)
     }
     for a, b in sorted(pairs_ab):
-        lab = labels[faces]
-        la, lb = lab[region_pairs[:, 0]], lab[region_pairs[:, 1]]
+        lab = labels.copy()
+        la, lb = lab[data.pairs[:, 0]], lab[data.pairs[:, 1]]
         on_ab = ((la == a) & (lb == b)) | ((la == b) & (lb == a))
         d = csgraph.dijkstra(
-            graph, indices=np.unique(region_pairs[on_ab]), min_only=True, limit=radius
+            graph, indices=np.unique(data.pairs[on_ab]), min_only=True, limit=radius
         )
         band = np.isfinite(d) & ((lab == a) | (lab == b))
         for side in (a, b):
             side_band = band & (lab == side)
             if side_band.sum() == counts[side]:
                 band &= ~(side_band & (d >= 0.5 * d[side_band].max()))
-        nodes, near = faces[band], d[band]
+        nodes, near = np.flatnonzero(band), d[band]
         p = len(nodes)
         local = np.full(n, -1)
         local[nodes] = np.arange(p)
@@ -459,7 +450,7 @@ def _reference_refine(mesh: trimesh.Trimesh, labels: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("rings", [1, 3])
-def test_refine_equals_the_plain_whole_region_cut(limbs_case, rings):
+def test_refine_equals_the_plain_whole_mesh_cut(limbs_case, rings):
     """Bands found per pair from the boundary edges alone give the plain cut, face for face."""
     full, _, _ = limbs_case
     coarse, coarse_truth = body_with_limbs(4, 2000)

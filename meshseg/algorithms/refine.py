@@ -258,46 +258,6 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
     )
 
 
-@dataclass(frozen=True)
-class _Region:
-    """The faces near any boundary, where every band of every pair lies.
-
-    Attributes
-    ----------
-    inside : (n,) bool
-        Faces within the region's radius of a boundary face.
-    graph : (n, n) sparse
-        The centroid-distance dual graph among those faces, at the full
-        mesh's size: edges at faces outside the region are infinitely long.
-    boundary : (e,) int64
-        Dual edges with both faces inside that join different labels.
-    """
-
-    inside: np.ndarray
-    graph: sp.csr_matrix
-    boundary: np.ndarray
-
-
-def _region(
-    prepared: PreparedMesh, labels: np.ndarray, cross: np.ndarray, radius: float
-) -> _Region:
-    """Faces within ``radius`` of any boundary: every band of every later pair lies in it.
-
-    ``cross`` (m,) bool marks the dual edges between different labels.
-    """
-    data, full = prepared.data, prepared.distance_graph
-    seeds = np.unique(data.pairs[cross])
-    inside = np.isfinite(csgraph.dijkstra(full, indices=seeds, min_only=True, limit=radius))
-    # edges with a face outside are never taken: their length is infinite (a path
-    # is at most a band radius long), rows are contiguous runs of entries
-    keep = np.repeat(inside, np.diff(full.indptr)) & inside[full.indices]
-    graph = sp.csr_matrix(
-        (np.where(keep, full.data, np.inf), full.indices, full.indptr), shape=full.shape
-    )
-    both = inside[data.pairs[:, 0]] & inside[data.pairs[:, 1]]
-    return _Region(inside, graph, np.flatnonzero(cross & both))
-
-
 def _pair_seeds(pairs: np.ndarray, labels: np.ndarray, boundary: np.ndarray, a: int, b: int):
     """Faces (ascending) on a dual edge of ``boundary`` between labels ``a`` and ``b``."""
     ends = pairs[boundary]
@@ -331,7 +291,8 @@ def _refine_pair(
     counts: np.ndarray,
     a: int,
     b: int,
-    region: _Region,
+    graph: sp.csr_matrix,
+    boundary: np.ndarray,
     data: DualGraph,
     local: np.ndarray,
     angular: np.ndarray,
@@ -344,17 +305,19 @@ def _refine_pair(
 ) -> tuple[int, np.ndarray]:
     """Re-cut the boundary between segments ``a`` and ``b`` in place.
 
-    ``counts`` (number of faces per label) is updated too. ``local`` (n,)
+    ``graph`` (n, n) is the centroid-distance dual graph and ``boundary`` (e,)
+    the dual edges that join different labels now. ``counts`` (number of
+    faces per label) is updated too. ``local`` (n,)
     int64 is scratch space holding -1 everywhere, and is left so;
     ``angular`` (m,) the angular distances found so far (NaN: not yet). Returns
     the number of faces changed and the dual edges (r,) at the band faces,
     whose labels may differ now.
     """
     none = np.zeros(0, dtype=np.int64)
-    seeds = _pair_seeds(data.pairs, labels, region.boundary, a, b)
+    seeds = _pair_seeds(data.pairs, labels, boundary, a, b)
     if len(seeds) == 0:
         return 0, none
-    dist = csgraph.dijkstra(region.graph, indices=seeds, min_only=True, limit=radius)
+    dist = csgraph.dijkstra(graph, indices=seeds, min_only=True, limit=radius)
     nodes, near = _band(dist, labels, counts, a, b)
     p = len(nodes)
     if p == 0:
@@ -412,19 +375,18 @@ def _cached_angular(data: DualGraph, eta: float, edge: np.ndarray, cache: np.nda
 
 
 def _update_boundary(
-    region: _Region, data: DualGraph, labels: np.ndarray, touched: np.ndarray
-) -> _Region:
-    """``region`` with its boundary edges re-read at the edges ``touched`` (r,).
+    boundary: np.ndarray, data: DualGraph, labels: np.ndarray, touched: np.ndarray
+) -> np.ndarray:
+    """The boundary edges ``boundary`` (e,), re-read at the edges ``touched`` (r,).
 
     Labels change only at band faces, so an edge joins different labels now
-    only if it did before or touches a band face.
+    only if it did before or touches a band face. Returns the dual edges
+    (e',) ascending that join different labels.
     """
-    edges = np.concatenate([region.boundary, touched])
+    edges = np.concatenate([boundary, touched])
     ends = data.pairs[edges]
-    first, second = ends[:, 0], ends[:, 1]
-    now = (labels[first] != labels[second]) & region.inside[first] & region.inside[second]
-    boundary = np.unique(edges[now])
-    return _Region(region.inside, region.graph, boundary)
+    now = labels[ends[:, 0]] != labels[ends[:, 1]]
+    return np.unique(edges[now])
 
 
 def refine_boundaries(
@@ -519,8 +481,9 @@ def refine_boundaries(
         axis=0,
     )
     if len(boundary_pairs):
-        # a boundary moves at most one radius, so every later band is within 2 radii
-        region = _region(prepared, labels, cross, 2.0 * radius)
+        # every band is found from the boundary edges alone, by a Dijkstra that stops
+        # at the band radius, so it touches the faces near that boundary only
+        boundary = np.flatnonzero(cross)
         counts = np.bincount(labels)
         mean_ang = prepared.mean_angular(eta)
         mean_len = prepared.mean_edge_length
@@ -533,7 +496,8 @@ def refine_boundaries(
                 counts,
                 int(a),
                 int(b),
-                region,
+                prepared.distance_graph,
+                boundary,
                 data,
                 local,
                 angular,
@@ -546,11 +510,10 @@ def refine_boundaries(
             )
             total += changed
             if changed:
-                region = _update_boundary(region, data, labels, touched)
+                boundary = _update_boundary(boundary, data, labels, touched)
         logger.debug(
-            "refined %d boundaries over %d faces: %d label changes, band radius %.4g",
+            "refined %d boundaries: %d label changes, band radius %.4g",
             len(boundary_pairs),
-            int(region.inside.sum()),
             total,
             radius,
         )
