@@ -560,3 +560,33 @@ def test_preparing_in_two_threads_gives_the_same_arrays(monkeypatch: pytest.Monk
         assert np.array_equal(getattr(serial.data, name), getattr(threaded.data, name)), name
     difference = serial.distance_graph != threaded.distance_graph
     assert difference.nnz == 0
+
+
+def test_cached_angular_computes_each_edge_once_and_equals_the_direct_value(monkeypatch):
+    import meshseg.algorithms.refine as refine_module
+    from meshseg.mesh.geometry import DualGraph
+
+    mesh = body_with_limbs(4, target_faces=3000)[0]
+    data = dual_graph(mesh)
+    rng = np.random.default_rng(0)
+    m = len(data.pairs)
+    cache = np.full(m, np.nan)
+    asked: list[np.ndarray] = []
+    real = DualGraph.angular
+
+    def spy(self, eta, idx=None):
+        asked.append(np.asarray(idx).copy())
+        return real(self, eta, idx)
+
+    monkeypatch.setattr(DualGraph, "angular", spy)
+    first = rng.integers(0, m, 500)
+    edge = np.concatenate([first, first[::-1], first[:50]])  # each edge two or three times
+    values = refine_module._cached_angular(data, 0.1, edge, cache)
+    assert np.array_equal(values, real(data, 0.1, edge))
+    assert len(asked) == 1 and np.array_equal(np.sort(asked[0]), np.unique(first))
+    assert np.array_equal(np.flatnonzero(~np.isnan(cache)), np.unique(first))
+    # a second ask reads the cache for known edges and computes only the new ones
+    more = np.concatenate([first[:10], [e for e in range(m) if e not in set(first)][:5]])
+    again = refine_module._cached_angular(data, 0.1, more, cache)
+    assert np.array_equal(again, real(data, 0.1, more))
+    assert len(asked) == 2 and len(asked[1]) == 5

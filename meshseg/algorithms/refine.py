@@ -368,7 +368,13 @@ def _cached_angular(data: DualGraph, eta: float, edge: np.ndarray, cache: np.nda
     values = cache[edge]
     missing = np.isnan(values)
     if missing.any():
-        todo = np.unique(edge[missing])
+        todo = edge[missing]
+        # one copy of each edge, without a sort: each position is written at its
+        # edge and one write per edge stays; the distances are found edge by edge,
+        # so their order does not matter
+        position = np.arange(len(todo), dtype=np.float64)
+        cache[todo] = position
+        todo = todo[cache[todo] == position]
         cache[todo] = data.angular(eta, todo)
         values = cache[edge]
     return values
