@@ -447,3 +447,20 @@ def test_the_stage_passes_prestep_sloppy_on(monkeypatch: pytest.MonkeyPatch) -> 
     state = State(mesh=mesh, full_mesh=mesh, rng=np.random.default_rng(0))
     SimplifyStage(target_faces=500, prestep=3.0, prestep_faces=1000, prestep_sloppy=2.0).run(state)
     assert seen == [2.0]
+
+
+def test_the_grid_keeps_two_nearly_touching_spheres_apart() -> None:
+    # a gap far below the grid's cells: no face may join the two
+    a = trimesh.creation.icosphere(subdivisions=6)
+    b = a.copy()
+    b.apply_translation([2.0001, 0.0, 0.0])
+    out = simplify_mesh(
+        trimesh.util.concatenate([a, b]),
+        1000,
+        prestep=5.0,
+        prestep_backend="meshoptimizer",
+        prestep_sloppy=3.0,
+    )
+    assert _n_components(out) == 2
+    sides = out.triangles_center[:, 0] > 1.00005
+    assert 400 <= int(sides.sum()) <= 600  # each sphere keeps its share
