@@ -575,3 +575,38 @@ def test_face_normals_and_area_equal_trimeshs_bit_for_bit(degenerate: bool) -> N
     assert np.array_equal(normals, reference.face_normals)
     assert area == reference.area and surface_area(vertices, faces) == reference.area
     assert not np.any(normals[[3, 40]]) if degenerate else np.all(np.any(normals, axis=1))
+
+
+def test_the_by_face_layout_from_slots_equals_the_sorted_one() -> None:
+    from meshseg.mesh.geometry import DualGraph, dual_graph
+
+    sphere = trimesh.creation.icosphere(3)
+    faces = sphere.faces.copy()
+    faces[::7] = faces[::7][:, [0, 2, 1]]  # some reversed
+    fin = [[faces[0, 0], faces[0, 1], len(sphere.vertices)]]  # a third face on an edge
+    open_part = faces[10:]  # a hole: boundary edges
+    twins = faces[:4]  # duplicates: pairs of twin faces
+    degenerate = [[faces[5, 0], faces[5, 0], faces[5, 1]]]  # an edge used twice by one face
+    vertices = np.vstack([sphere.vertices, [[0.0, 0.0, 2.0]]])
+    for extra in (
+        faces,
+        np.r_[faces, fin],
+        open_part,
+        np.r_[faces, twins],
+        np.r_[faces, degenerate],
+    ):
+        mesh = trimesh.Trimesh(vertices, extra, process=False)
+        graph = dual_graph(mesh)
+        assert graph.slots is not None
+        sorted_graph = DualGraph(
+            graph.n_faces, graph.pairs, graph.edges, graph.vertices, graph.faces
+        )
+        for name in ("indptr", "neighbour", "edge_id"):
+            assert np.array_equal(getattr(graph, name), getattr(sorted_graph, name)), name
+    # the check's remembered adjacency carries slots to the stages' dual graph
+    checked = check_mesh(trimesh.Trimesh(sphere.vertices, faces, process=False))
+    graph = dual_graph(checked.mesh)
+    assert graph.slots is not None
+    resorted = DualGraph(graph.n_faces, graph.pairs, graph.edges, graph.vertices, graph.faces)
+    assert np.array_equal(graph.neighbour, resorted.neighbour)
+    assert np.array_equal(graph.edge_id, resorted.edge_id)

@@ -295,16 +295,19 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     report["non_orientable_components"] = non_orientable
     report["repairs"] = _repairs(report, n - len(usable))
     if len(usable) == n and not flip.any():
-        remember_adjacency(mesh, structure.pairs, structure.edges, component)
+        remember_adjacency(mesh, structure.pairs, structure.edges, component, structure.slots)
         return CheckedMesh(mesh, None, n, report)
     oriented = np.where(flip[:, None], kept[:, [0, 2, 1]], kept)
     used, compact = np.unique(oriented, return_inverse=True)
     working = trimesh.Trimesh(vertices[used], compact.reshape(-1, 3), process=False, validate=False)
     # reversing faces keeps every pair and shared edge, and the renumbering of the
     # vertices keeps their order, so the structure holds for the working mesh too
+    # (a reversed face's cells move, but stay distinct: slots remain valid)
     renumber = np.zeros(len(vertices), dtype=np.int64)
     renumber[used] = np.arange(len(used))
-    remember_adjacency(working, structure.pairs, renumber[structure.edges], component)
+    remember_adjacency(
+        working, structure.pairs, renumber[structure.edges], component, structure.slots
+    )
     return CheckedMesh(working, None if len(usable) == n else usable, n, report)
 
 

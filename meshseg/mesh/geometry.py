@@ -74,6 +74,49 @@ def edge_convexity(
     return projection < CONVEX_TOLERANCE
 
 
+def _by_face_from_slots(
+    n: int, pairs: np.ndarray, slots: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:attr:`DualGraph.indptr`, ``neighbour`` and ``edge_id`` without a sort.
+
+    Each pair end goes into its face's cell ``slots``; a cell holds ``e`` for
+    the pair's first face and ``m + e`` for its second. Sorting each row of
+    three then gives the stable sort's order by face (first faces by edge,
+    then second faces by edge), in a few passes over the faces.
+    """
+    m = len(pairs)
+    empty = 2 * m  # above every key
+    table = np.full(3 * n, empty, dtype=np.int64)
+    ids = np.arange(m, dtype=np.int64)
+    table[3 * pairs[:, 0] + slots[:, 0]] = ids
+    ids += m
+    table[3 * pairs[:, 1] + slots[:, 1]] = ids
+    a, b, c = table[0::3], table[1::3], table[2::3]
+    rows = np.empty((n, 3), dtype=np.int64)
+    low, mid, high = rows[:, 0], rows[:, 1], rows[:, 2]
+    np.minimum(a, b, out=low)
+    np.minimum(low, c, out=low)
+    np.maximum(a, b, out=high)
+    np.maximum(high, c, out=high)
+    np.add(a, b, out=mid)
+    mid += c
+    mid -= low
+    mid -= high
+    keys = rows.reshape(-1)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    full = n > 0 and bool((high < empty).all())
+    if full:  # every face has three neighbours: the usual closed mesh
+        np.cumsum(np.full(n, 3, dtype=np.int64), out=indptr[1:])
+    else:
+        np.cumsum((a < empty).astype(np.int64) + (b < empty) + (c < empty), out=indptr[1:])
+        keys = keys[keys < empty]
+    second = keys >= m
+    edge_id = keys - m * second
+    # the other face: pairs[e, 1] for a first face, pairs[e, 0] for a second
+    neighbour = np.take(pairs.reshape(-1), 2 * edge_id + 1 - second)
+    return indptr, neighbour, edge_id
+
+
 @dataclass(frozen=True, eq=False)
 class DualGraph:
     """Adjacent face pairs of a mesh, with the geometry Katz & Tal's distance needs, lazily.
@@ -109,7 +152,13 @@ class DualGraph:
         Unit face normals (zero for a degenerate face); ``area`` the total area.
     indptr, neighbour, edge_id
         The dual edges by face, CSR layout: the edges of face ``f`` are
-        ``edge_id[indptr[f]:indptr[f + 1]]``, leading to faces ``neighbour[...]``.
+        ``edge_id[indptr[f]:indptr[f + 1]]``, leading to faces ``neighbour[...]``;
+        those where ``f`` is ``pairs[e, 0]`` come first, each group by edge.
+    slots : (m, 2) int8, optional
+        A cell 0-2 for each pair at each of its faces, distinct among a
+        face's pairs (:attr:`EdgeStructure.slots`). With it the by-face
+        layout is filled in a table of three cells per face instead of
+        sorted; the layout is the same.
     """
 
     n_faces: int
@@ -117,6 +166,7 @@ class DualGraph:
     edges: np.ndarray
     vertices: np.ndarray = field(repr=False)
     faces: np.ndarray = field(repr=False)
+    slots: np.ndarray | None = field(default=None, repr=False)
 
     @cached_property
     def _normals_and_area(self) -> tuple[np.ndarray, float]:
@@ -187,6 +237,8 @@ class DualGraph:
 
     @cached_property
     def _by_face(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.slots is not None:
+            return _by_face_from_slots(self.n_faces, self.pairs, self.slots)
         pairs = self.pairs
         ids = np.arange(len(pairs), dtype=np.int64)
         rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
@@ -324,6 +376,10 @@ class EdgeStructure:
         Edges of one face.
     non_manifold_edges : int
         Edges of three or more faces.
+    slots : (m, 2) int8
+        For each pair's two faces, the corner (0-2) their shared edge starts
+        from in that face: distinct among the pairs of a face, so a face's
+        pairs fit a row of three (:attr:`DualGraph.slots`).
     """
 
     pairs: np.ndarray
@@ -331,6 +387,7 @@ class EdgeStructure:
     agree: np.ndarray
     boundary_edges: int
     non_manifold_edges: int
+    slots: np.ndarray
 
 
 def edge_structure(faces: np.ndarray) -> EdgeStructure:
@@ -353,7 +410,8 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0:
         empty = np.zeros((0, 2), dtype=np.int64)
-        return EdgeStructure(empty, empty.copy(), np.zeros(0, dtype=bool), 0, 0)
+        no_slots = np.zeros((0, 2), dtype=np.int8)
+        return EdgeStructure(empty, empty.copy(), np.zeros(0, dtype=bool), 0, 0, no_slots)
     # half-edge 3 f + j runs from corner j to corner j + 1 of face f
     start = faces.reshape(-1)
     end = np.empty_like(faces)
@@ -380,12 +438,19 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
     np.maximum(f0, f1, out=pairs[:, 1])
     edges = np.empty((len(first), 2), dtype=np.int64)
     edges[:, 0], edges[:, 1] = lo[first], hi[first]
+    # half-edge 3 f + j starts at corner j of face f
+    swap = f0 > f1
+    slot_first, slot_second = (first - 3 * f0).astype(np.int8), (second - 3 * f1).astype(np.int8)
+    slots = np.empty((len(first), 2), dtype=np.int8)
+    slots[:, 0] = np.where(swap, slot_second, slot_first)
+    slots[:, 1] = np.where(swap, slot_first, slot_second)
     return EdgeStructure(
         pairs,
         edges,
         start[first] != start[second],
         int(((run_length == 1) & proper).sum()),
         int(((run_length > 2) & proper).sum()),
+        slots,
     )
 
 
@@ -561,29 +626,41 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     known = known_adjacency(mesh)
-    pairs, edges = known[:2] if known is not None else face_adjacency(faces)
-    return DualGraph(n_faces=len(faces), pairs=pairs, edges=edges, vertices=vertices, faces=faces)
+    if known is not None:
+        pairs, edges, _, slots = known
+    else:
+        structure = edge_structure(faces)
+        pairs, edges, slots = structure.pairs, structure.edges, structure.slots
+    return DualGraph(
+        n_faces=len(faces), pairs=pairs, edges=edges, vertices=vertices, faces=faces, slots=slots
+    )
 
 
-# id(mesh) -> (weak reference, hash of its faces, pairs, edges, components)
+# id(mesh) -> (weak reference, hash of its faces, pairs, edges, components, slots)
 _ADJACENCY: dict[int, tuple] = {}
 
 
 def remember_adjacency(
-    mesh: trimesh.Trimesh, pairs: np.ndarray, edges: np.ndarray, components: np.ndarray
+    mesh: trimesh.Trimesh,
+    pairs: np.ndarray,
+    edges: np.ndarray,
+    components: np.ndarray,
+    slots: np.ndarray | None = None,
 ) -> None:
     """Keep the face adjacency and components of ``mesh`` for later calls on it.
 
     The input check computes them for the mesh the stages see; later calls
     on the same mesh object then reuse them instead of sorting its edges
     again (one of the costliest passes on a large mesh). They must be what
-    :func:`face_adjacency` and :func:`pair_components` give for its faces.
+    :func:`face_adjacency` and :func:`pair_components` give for its faces;
+    ``slots`` (m, 2), if given, cells distinct among each face's pairs
+    (:attr:`EdgeStructure.slots`).
     They are dropped when the mesh is freed, when its faces change (trimesh's
     hash of them) or by :func:`forget_adjacency`.
     """
     key = id(mesh)
     ref = weakref.ref(mesh, lambda _ref, key=key: _ADJACENCY.pop(key, None))
-    _ADJACENCY[key] = (ref, hash(mesh.faces), pairs, edges, components)
+    _ADJACENCY[key] = (ref, hash(mesh.faces), pairs, edges, components, slots)
 
 
 def forget_adjacency(mesh: trimesh.Trimesh) -> None:
@@ -593,15 +670,15 @@ def forget_adjacency(mesh: trimesh.Trimesh) -> None:
         del _ADJACENCY[id(mesh)]
 
 
-def known_adjacency(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(pairs, edges, components) kept by :func:`remember_adjacency` for ``mesh``, or None."""
+def known_adjacency(mesh: trimesh.Trimesh) -> tuple | None:
+    """(pairs, edges, components, slots or None) kept by :func:`remember_adjacency`, or None."""
     entry = _ADJACENCY.get(id(mesh))
     if entry is None or entry[0]() is not mesh:
         return None
     if entry[1] != hash(mesh.faces):  # changed in place since
         del _ADJACENCY[id(mesh)]
         return None
-    return entry[2], entry[3], entry[4]
+    return entry[2], entry[3], entry[4], entry[5]
 
 
 def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
