@@ -267,7 +267,7 @@ def _meshopt_raw(
     With ``sloppy``, an input of more than ``sloppy * target`` faces is first
     reduced to about that many by the library's grid clustering
     (``simplify_sloppy``, a single fast pass that keeps input vertices and
-    may leave duplicate faces and loose debris, see :func:`_drop_debris`),
+    may leave duplicate faces and loose debris, see :func:`drop_debris`),
     and the usual edge collapses start from there.
     """
     import meshoptimizer

@@ -229,7 +229,7 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
     n = data.n_faces
     by_face = None
     if n >= THREADED_PREPARE_FACES and available_cpus() > 1:
-        # the by-face layout (a sort) and the edge lengths in a thread, beside
+        # the by-face layout and the edge lengths in a thread, beside
         # the normals and centroids here: numpy runs both without the GIL
         by_face = in_thread(_by_face_and_lengths, data, name="meshseg-prepare")
     try:
