@@ -47,7 +47,7 @@ from pathlib import Path
 from meshseg.api import resolve_config
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
-from meshseg.parallel import run_blas_threads
+from meshseg.parallel import keep_freed_memory, prefer_small_pages, run_blas_threads
 from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.stages.simplify import simplify_mesh
 
@@ -102,6 +102,9 @@ def _peak_rss_mb() -> float:
 
 def segment_run(mesh_path: Path, outdir: Path, config: str, overrides: list[str]) -> dict:
     """What ``meshseg segment`` does, timed: read, stages (one BLAS thread), write the outputs."""
+    # the command line's memory settings: small pages for numpy, freed memory kept
+    prefer_small_pages()
+    keep_freed_memory()
     spec = resolve_config(config, overrides)
     pipeline = Pipeline.from_spec(spec)
     start, cpu0 = time.perf_counter(), _cpu()

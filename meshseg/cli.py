@@ -32,6 +32,7 @@ from meshseg.io.meshes import load_mesh
 from meshseg.outputs import format_tree, package_versions, write_outputs
 from meshseg.parallel import (
     Terminated,
+    keep_freed_memory,
     prefer_small_pages,
     run_blas_threads,
     sigterm_raises,
@@ -97,6 +98,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
     mesh_path = EXAMPLE_MESH if args.example else Path(args.mesh)
     spec = resolve_config(args.config, _overrides(args), allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir) if args.outdir else mesh_path.parent)
+    keep_freed_memory()  # see meshseg.parallel: one mesh per process, faster at 3.2M faces
     start = time.perf_counter()
     mesh = load_mesh(mesh_path)
     read_seconds = time.perf_counter() - start

@@ -200,6 +200,49 @@ def prefer_small_pages() -> bool:
     return True
 
 
+#: glibc's ``mallopt`` parameters (``malloc.h``)
+_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4
+#: variables through which a user tunes glibc's malloc (then left alone)
+MALLOC_VARIABLES = (
+    "MALLOC_MMAP_MAX_",
+    "MALLOC_MMAP_THRESHOLD_",
+    "MALLOC_TRIM_THRESHOLD_",
+    "GLIBC_TUNABLES",
+)
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc keep freed large arrays in this process for the next ones.
+
+    glibc gives every allocation above 32 MB its own ``mmap`` and returns it
+    to the system when freed, so each of a run's many large temporaries is
+    faulted in afresh, page by page, and every ``munmap`` stalls the other
+    threads' page faults. Here allocations come from the heap instead
+    (``M_MMAP_MAX`` 0) and freed memory stays in it (``M_TRIM_THRESHOLD``
+    2 GB), to be reused. The peak memory grows a little (README: Speed);
+    the memory is only given back when the process ends, so ``meshseg
+    segment`` calls this, not the long-lived workers of ``batch``. Forked
+    children inherit it.
+
+    Returns
+    -------
+    bool
+        Whether it switched anything: not where the C library is not glibc,
+        nor when one of :data:`MALLOC_VARIABLES` is set (the user's choice).
+    """
+    if any(name in os.environ for name in MALLOC_VARIABLES):
+        return False
+    try:
+        if not os.confstr("CS_GNU_LIBC_VERSION"):
+            return False
+        mallopt = ctypes.CDLL(None).mallopt
+    except (AttributeError, OSError, ValueError):  # not glibc, or no confstr name here
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    return mallopt(_M_MMAP_MAX, 0) == 1 and mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1
+
+
 # --------------------------------------------------------------------------- how many workers
 
 

@@ -223,6 +223,55 @@ def test_the_command_line_stops_numpy_asking_for_huge_pages_unless_told(given, e
     assert proc.stderr.strip().splitlines()[-1] == expected
 
 
+MALLOC_PROBE = """
+import sys
+import numpy as np
+from meshseg.parallel import keep_freed_memory
+switched = keep_freed_memory() if sys.argv[1] == "keep" else False
+big = np.ones(50_000_000)  # 400 MB: glibc would give it a mapping of its own
+address = big.ctypes.data
+for line in open("/proc/self/maps"):
+    if line.rstrip().endswith("[heap]"):
+        low, high = (int(x, 16) for x in line.split()[0].split("-"))
+        break
+print(switched, low <= address < high)
+"""
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or not os.confstr("CS_GNU_LIBC_VERSION"),
+    reason="glibc's malloc only",
+)
+@pytest.mark.parametrize(
+    ("mode", "user_set", "expected"),
+    [("keep", False, "True True"), ("keep", True, "False False"), ("plain", False, "False False")],
+)
+def test_keep_freed_memory_puts_large_arrays_on_the_heap_unless_told(mode, user_set, expected):
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MALLOC_", "GLIBC_TUNABLES"))}
+    if user_set:  # the user's own setting (glibc's default) is left alone
+        env["MALLOC_MMAP_MAX_"] = "65536"
+    proc = subprocess.run(
+        [sys.executable, "-c", MALLOC_PROBE, mode],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == expected.split()
+
+
+def test_segment_keeps_freed_memory_and_the_other_commands_do_not(tmp_path, monkeypatch):
+    import meshseg.cli as cli
+
+    calls: list[str] = []
+    monkeypatch.setattr(cli, "keep_freed_memory", lambda: calls.append("kept") or True)
+    assert cli.main(["stages"]) == 0
+    assert calls == []
+    assert cli.main(["segment", "--example", "-q", "-o", str(tmp_path)]) == 0
+    assert calls == ["kept"]
+
+
 def test_in_thread_gives_the_result_or_raises_the_error_of_its_work() -> None:
     import threading
 
