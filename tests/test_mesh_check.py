@@ -610,3 +610,15 @@ def test_the_by_face_layout_from_slots_equals_the_sorted_one() -> None:
     resorted = DualGraph(graph.n_faces, graph.pairs, graph.edges, graph.vertices, graph.faces)
     assert np.array_equal(graph.neighbour, resorted.neighbour)
     assert np.array_equal(graph.edge_id, resorted.edge_id)
+
+
+def test_row_norms_equal_numpys_norm_bit_for_bit() -> None:
+    from meshseg.mesh.geometry import row_norms
+
+    rng = np.random.default_rng(11)
+    rows = rng.normal(size=(20_000, 3)) * rng.uniform(1e-8, 1e8, (20_000, 1))
+    rows[:3] = [[0.0, 0.0, 0.0], [np.inf, 1.0, 0.0], [3.0, 4.0, 12.0]]
+    assert np.array_equal(row_norms(rows), np.linalg.norm(rows, axis=1))
+    assert row_norms(rows)[2] == 13.0
+    flat = rng.normal(size=(5, 2))  # other shapes go to numpy itself
+    assert np.array_equal(row_norms(flat), np.linalg.norm(flat, axis=-1))

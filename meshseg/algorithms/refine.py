@@ -51,6 +51,7 @@ from meshseg.mesh.geometry import (
     dual_graph,
     face_adjacency,
     face_centroids,
+    row_norms,
 )
 from meshseg.parallel import available_cpus, in_thread
 
@@ -153,7 +154,7 @@ def _centroid_distance(data: DualGraph, centroids: np.ndarray) -> np.ndarray:
     """Centroid-to-centroid distance of every dual edge, (m,), never exactly zero."""
     step = np.take(centroids, data.pairs[:, 0], axis=0)
     step -= np.take(centroids, data.pairs[:, 1], axis=0)
-    dist = np.linalg.norm(step, axis=1)
+    dist = row_norms(step)
     # a zero weight would drop the edge from the sparse graph
     return np.maximum(dist, 1e-12 * max(float(dist.max(initial=0.0)), 1e-300))
 

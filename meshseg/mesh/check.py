@@ -41,6 +41,7 @@ from meshseg.mesh.geometry import (
     group_rows,
     pair_components,
     remember_adjacency,
+    row_norms,
 )
 from meshseg.parallel import available_cpus, in_thread
 
@@ -199,7 +200,7 @@ def orientation_flips(
         flip ^= (flipped > np.bincount(component, minlength=count) / 2)[component]
     sign = np.where(flip, -1.0, 1.0)
     # signed volume about the component's centre c: sum of s (a - c) . N
-    area = np.bincount(component, weights=0.5 * np.linalg.norm(cross, axis=1), minlength=count)
+    area = np.bincount(component, weights=0.5 * row_norms(cross), minlength=count)
     centre = (
         np.stack(
             [np.bincount(component, weights=corner[:, j], minlength=count) for j in range(3)],
@@ -272,7 +273,7 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
         structure = edge_structure(kept)
     component = pair_components(len(kept), structure.pairs)
     count = int(component.max()) + 1
-    area = np.bincount(component, weights=np.linalg.norm(cross, axis=1), minlength=count)
+    area = np.bincount(component, weights=row_norms(cross), minlength=count)
     dust = area < DUST_FRACTION * area.max()
     report: dict[str, Any] = {
         "faces": n,

@@ -199,7 +199,7 @@ class DualGraph:
         v = self.vertices
         ends = np.take(v, self.edges[:, 0], axis=0)
         ends -= np.take(v, self.edges[:, 1], axis=0)
-        return np.linalg.norm(ends, axis=1)
+        return row_norms(ends)
 
     def _cos(self, idx) -> np.ndarray:
         normals = self.normals
@@ -492,6 +492,22 @@ def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return structure.pairs, structure.edges
 
 
+def row_norms(rows: np.ndarray) -> np.ndarray:
+    """Length of each row of ``rows`` (r, 3) float64, equal to ``np.linalg.norm(rows, axis=1)``.
+
+    The same squares summed in the same order, ``(x * x + y * y) + z * z``,
+    column by column: numpy's reduction along rows of three is several
+    times slower on large arrays.
+    """
+    rows = np.asarray(rows, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != 3:
+        return np.linalg.norm(rows, axis=-1)
+    squares = rows * rows
+    out = squares[:, 0] + squares[:, 1]
+    out += squares[:, 2]
+    return np.sqrt(out, out=out)
+
+
 def _edge_crosses(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """``trimesh.triangles.cross`` of the faces' triangles, bit for bit, (n, 3) float64.
 
@@ -533,9 +549,13 @@ def face_normals_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.n
     """
     crosses = _edge_crosses(vertices, faces)
     area = float(trimesh.triangles.area(crosses=crosses).sum())
+    # trimesh.util.unitize's arithmetic; when every face has a normal, without its masks
+    norm = np.sqrt(np.dot(crosses * crosses, [1.0, 1.0, 1.0]))
+    if (norm > trimesh.util.TOL_ZERO).all():
+        np.reciprocal(norm, out=norm)
+        crosses *= norm.reshape((-1, 1))
+        return crosses, area
     unit, valid = trimesh.triangles.normals(crosses=crosses)
-    if valid.all():
-        return unit, area
     padded = np.zeros((len(crosses), 3), dtype=np.float64)
     padded[valid] = unit
     return padded, area
