@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import ctypes.util
+import functools
 import logging
 import multiprocessing
 import multiprocessing.connection
@@ -98,13 +98,21 @@ def sigterm_raises() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+@functools.cache
+def _libc() -> ctypes.CDLL | None:
+    """The C library this process runs on (its own symbols), or None where ctypes has none."""
+    try:
+        return ctypes.CDLL(None, use_errno=True)
+    except (OSError, TypeError):  # Windows takes no None
+        return None
+
+
 def _set_parent_death_signal(signum: int) -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        return libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
-    except (OSError, AttributeError):
+        return _libc().prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
+    except (OSError, AttributeError):  # AttributeError: no libc, or no prctl in it
         return False
 
 
@@ -235,7 +243,7 @@ def keep_freed_memory() -> bool:
     try:
         if not os.confstr("CS_GNU_LIBC_VERSION"):
             return False
-        mallopt = ctypes.CDLL(None).mallopt
+        mallopt = _libc().mallopt
     except (AttributeError, OSError, ValueError):  # not glibc, or no confstr name here
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]

@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 from meshseg.errors import MeshError
 from meshseg.mesh.geometry import (
     EdgeStructure,
+    cross_rows,
     edge_structure,
     face_centroids,
     group_rows,
@@ -94,11 +95,7 @@ def _cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndar
     u -= a
     w = np.take(vertices, faces[:, 2], axis=0)
     w -= a
-    cross = np.empty_like(u)
-    cross[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
-    cross[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
-    cross[:, 2] = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
-    return a, cross
+    return a, cross_rows(u, w)
 
 
 def degenerate_faces(faces: np.ndarray, cross: np.ndarray, scale: float) -> np.ndarray:

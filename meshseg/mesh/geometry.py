@@ -522,6 +522,15 @@ def _edge_crosses(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     w = np.take(vertices, faces[:, 2], axis=0)
     w -= u  # p2 - p1
     u -= p0  # p1 - p0
+    return cross_rows(u, w)
+
+
+def cross_rows(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (n, 3) float64 arrays, as :func:`numpy.cross`, bit for bit.
+
+    The same products and differences in the same order, written out per
+    column: numpy's own function moves axes and copies its inputs first.
+    """
     crosses = np.empty_like(u)
     crosses[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
     crosses[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
