@@ -274,25 +274,54 @@ def start_context(name: str | None = None) -> multiprocessing.context.BaseContex
     return multiprocessing.get_context(name)
 
 
-def default_n_jobs(size: int, min_size: int) -> int:
+def resident_bytes() -> int | None:
+    """Resident memory of this process in bytes (``/proc/self/statm``), None where unknown."""
+    try:
+        with open("/proc/self/statm") as statm:
+            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+
+
+def default_n_jobs(size: int, min_size: int, max_resident: int | None = None) -> int:
     """Worker processes for a job of ``size`` by default: every CPU, or one.
 
     One in-process worker when ``size < min_size``, when ``fork`` is not
     available, or when this process is itself a multiprocessing child (a
     benchmark runner with ``--jobs`` already keeps the CPUs busy, and daemonic
     workers may not start processes); otherwise every available CPU.
+
+    Also one when this process holds more than ``max_resident`` bytes
+    (:func:`resident_bytes`). A fork's cost grows with the parent, not with
+    the job: the parent's page tables are copied, and every page the parent
+    writes afterwards faults once more (copy-on-write), for the rest of the
+    run. A small job forked from a large process (the 4000-face working mesh
+    of a 3.2M-face input) loses more that way than its workers save
+    (README: Speed).
     """
     if size < min_size or not can_fork():
         return 1
     if multiprocessing.parent_process() is not None:
         return 1
+    if max_resident is not None:
+        resident = resident_bytes()
+        if resident is not None and resident > max_resident:
+            log.info(
+                "%.0f MB resident, above %.0f MB for this job: running in one process",
+                resident / 2**20,
+                max_resident / 2**20,
+            )
+            return 1
     return available_cpus()
 
 
-def resolve_n_jobs(n_jobs: int | None, size: int, min_size: int, what: str) -> int:
+def resolve_n_jobs(
+    n_jobs: int | None, size: int, min_size: int, what: str, max_resident: int | None = None
+) -> int:
     """The number of processes to use for a request of ``n_jobs`` on a job of ``size``.
 
-    ``None`` gives :func:`default_n_jobs`, ``-1`` every available CPU. A number
+    ``None`` gives :func:`default_n_jobs` (with ``max_resident``), ``-1`` every
+    available CPU. A number
     is an upper bound: jobs below ``min_size`` always run in one process
     (starting workers would cost more than it saves), and so does every request
     where workers cannot be started: no ``fork`` start method, or this process
@@ -304,7 +333,7 @@ def resolve_n_jobs(n_jobs: int | None, size: int, min_size: int, what: str) -> i
         If ``n_jobs`` is not None, -1 or a positive integer (``what`` names the caller).
     """
     if n_jobs is None:
-        return default_n_jobs(size, min_size)
+        return default_n_jobs(size, min_size, max_resident)
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int | np.integer):
         raise StageError(f"{what}: n_jobs={n_jobs!r} must be a positive integer, -1 or None")
     jobs = int(n_jobs)

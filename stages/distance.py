@@ -69,7 +69,8 @@ class DistanceStage(Stage):
         "n_jobs": Param(
             int,
             "auto",
-            "worker processes for the shortest paths ('auto': by mesh size)",
+            "worker processes for the shortest paths ('auto': by mesh size, one process when "
+            "this one holds over 8x the distance matrix)",
             low=1,
             high=256,
             literals=("auto",),

@@ -283,9 +283,10 @@ def test_dense_input_and_trivial_graphs() -> None:
     assert shortest_paths.all_pairs_shortest_paths(sp.csr_matrix((0, 0))).shape == (0, 0)
 
 
-def test_n_jobs_resolution() -> None:
+def test_n_jobs_resolution(monkeypatch) -> None:
     cpus = parallel.available_cpus()
     assert cpus >= 1
+    monkeypatch.setattr(parallel, "resident_bytes", lambda: 1)  # a small process
     small, large = shortest_paths.PARALLEL_MIN_FACES - 1, shortest_paths.PARALLEL_MIN_FACES
     assert shortest_paths.resolve_n_jobs(None, small) == 1
     assert shortest_paths.resolve_n_jobs(4, small) == 1  # an upper bound, not a demand
@@ -293,6 +294,36 @@ def test_n_jobs_resolution() -> None:
     assert shortest_paths.resolve_n_jobs(3, large) == 3
     assert shortest_paths.resolve_n_jobs(1, large) == 1
     assert shortest_paths.default_n_jobs(large) == cpus
+
+
+def test_default_n_jobs_stays_in_one_process_when_this_one_is_large(monkeypatch) -> None:
+    n = 4000
+    limit = shortest_paths.FORK_RESIDENT_FACTOR * 4 * n * n  # 512 MB
+    cpus = parallel.available_cpus()
+    monkeypatch.setattr(parallel, "resident_bytes", lambda: limit)
+    assert shortest_paths.default_n_jobs(n) == cpus
+    assert shortest_paths.resolve_n_jobs(None, n) == cpus
+    monkeypatch.setattr(parallel, "resident_bytes", lambda: limit + 1)
+    assert shortest_paths.default_n_jobs(n) == 1
+    assert shortest_paths.resolve_n_jobs(None, n) == 1
+    assert shortest_paths.resolve_n_jobs(2, n) == 2  # a number asked for is kept
+    assert shortest_paths.default_n_jobs(2 * n) == cpus  # four times the matrix: forks again
+    monkeypatch.setattr(parallel, "resident_bytes", lambda: None)  # unknown: as before
+    assert shortest_paths.default_n_jobs(n) == cpus
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="Linux /proc only")
+def test_resident_bytes_counts_the_pages_this_process_touched() -> None:
+    import mmap
+
+    size = 200 * 2**20
+    before = parallel.resident_bytes()
+    with mmap.mmap(-1, size) as block:  # a fresh mapping: its pages are new to the process
+        for offset in range(0, size, mmap.PAGESIZE):
+            block[offset] = 1
+        after = parallel.resident_bytes()
+    assert before is not None and after is not None
+    assert after - before > 150 * 2**20
 
 
 def _in_pool_worker(graph: sp.csr_matrix) -> tuple[int, int, bool, np.ndarray]:

@@ -67,6 +67,11 @@ logger = logging.getLogger(__name__)
 SEPARATOR_MIN_FACES = 300
 #: Below this many faces one process does all the work (fork and sync cost more than they save).
 PARALLEL_MIN_FACES = 1500
+#: By default workers are forked only while this process holds at most this many
+#: times the distance matrix (4 n^2 bytes): 512 MB at 4000 faces, where the workers
+#: gain about 0.1 s from a 100-200 MB process and lose more than that from a
+#: 1.4 GB one (a 3.2M-face input; see :func:`meshseg.parallel.default_n_jobs`).
+FORK_RESIDENT_FACTOR = 8
 #: Hop radius that keeps partition seeds apart: patches of about r^2 / 2 faces (tuned at 4000-8000).
 PATCH_RADIUS = 10
 #: Columns per block in the min-plus kernels (keeps the working set in L2 cache).
@@ -212,9 +217,15 @@ def all_pairs_shortest_paths(
 def default_n_jobs(n: int) -> int:
     """Worker processes :func:`all_pairs_shortest_paths` uses for ``n`` nodes by default.
 
-    See :func:`meshseg.parallel.default_n_jobs`, with ``PARALLEL_MIN_FACES``.
+    See :func:`meshseg.parallel.default_n_jobs`, with ``PARALLEL_MIN_FACES`` and
+    :data:`FORK_RESIDENT_FACTOR`.
     """
-    return parallel.default_n_jobs(n, PARALLEL_MIN_FACES)
+    return parallel.default_n_jobs(n, PARALLEL_MIN_FACES, _max_resident(n))
+
+
+def _max_resident(n: int) -> int:
+    """Resident bytes above which the default runs ``n`` nodes in one process."""
+    return FORK_RESIDENT_FACTOR * 4 * n * n
 
 
 def resolve_n_jobs(n_jobs: int | None, n: int) -> int:
@@ -228,7 +239,7 @@ def resolve_n_jobs(n_jobs: int | None, n: int) -> int:
     StageError
         If ``n_jobs`` is not None, -1 or a positive integer.
     """
-    return parallel.resolve_n_jobs(n_jobs, n, PARALLEL_MIN_FACES, "distance")
+    return parallel.resolve_n_jobs(n_jobs, n, PARALLEL_MIN_FACES, "distance", _max_resident(n))
 
 
 def undirected_graph(graph: sp.spmatrix | sp.sparray | np.ndarray) -> sp.csr_matrix:
