@@ -7,7 +7,10 @@ in its own process: trimesh's face adjacency with the same Katz & Tal weights,
 scipy's Dijkstra from every face (a dense all-pairs matrix), ``exp(-d / mean)``,
 a dense ``scipy.linalg.eigh`` for the 30 leading eigenvectors (scipy's ARPACK
 route crashes on that mesh, issue 10) and ``scipy.cluster.vq.kmeans2`` into 30
-clusters, with the ratios (scipy over meshseg).
+clusters, with the ratios (scipy over meshseg). Below that, the floor: the
+interpreter with only the imports any process running the method needs
+(numpy, scipy's sparse eigensolver and graph routines), then with trimesh too,
+each timed as a process of its own.
 
     .venv/bin/python bench/bench_startup.py
     .venv/bin/python bench/bench_startup.py --mesh some_4000_face_mesh.off --repeat 5
@@ -40,6 +43,16 @@ DELTA, ETA, VECTORS = 0.03, 0.02, 30
 #: Recorded whole-process seconds on the default mesh (best of 5, shared 2-core
 #: machine): before issue 10, and before its full-mesh speed work; the goal.
 RECORDED = {"before issue 10": 1.46, "previous": 1.29, "goal": 0.7}
+
+#: What any process running the method must import, and the mesh library meshseg is
+#: built on (its ``__init__`` loads scipy.spatial, scipy.optimize and more): timed as
+#: processes of their own, the floor under the whole-process time.
+FLOOR_IMPORTS = {
+    "numpy + scipy's sparse eigensolver and graphs": (
+        "import numpy, scipy.sparse.linalg, scipy.sparse.csgraph"
+    ),
+    "the same + trimesh": "import numpy, scipy.sparse.linalg, scipy.sparse.csgraph, trimesh",
+}
 
 
 def baseline(path: str) -> None:
@@ -140,6 +153,10 @@ def main() -> None:
         mesh = args.mesh.resolve() if args.mesh else working_mesh(folder)
         out = folder / "out"
         bare, _ = best_process([python, "-c", "pass"], args.repeat)
+        floor = {
+            name: best_process([python, "-c", code], args.repeat)[0]
+            for name, code in FLOOR_IMPORTS.items()
+        }
         imports, _ = best_process([python, "-c", "import meshseg.cli"], args.repeat)
         ours = segment_runs(
             python, [str(mesh), "-o", str(out)], out / f"{mesh.stem}.json", args.repeat
@@ -180,6 +197,9 @@ def main() -> None:
     if not args.mesh:
         recorded = ", ".join(f"{k} {v:g} s" for k, v in RECORDED.items())
         print(f"whole process {ours['wall']:.3f} s; recorded: {recorded}")
+    print("\nthe floor: interpreter start-up and imports alone, as processes of their own")
+    for name, seconds in floor.items():
+        print(f"  {name:60} {seconds:6.3f}s")
     print(
         f"\nmeshseg segment --example (5842 faces, decimated in the run): {example['wall']:.3f} s"
     )
