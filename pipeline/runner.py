@@ -34,7 +34,14 @@ from meshseg.pipeline.config import (
 )
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
-from meshseg.pipeline.state import OUTPUT_NAME, ComponentInfo, OutputFile, Outputs, State
+from meshseg.pipeline.state import (
+    BACKGROUND_FULL_FACES,
+    OUTPUT_NAME,
+    ComponentInfo,
+    OutputFile,
+    Outputs,
+    State,
+)
 
 log = logging.getLogger("meshseg")
 
@@ -180,6 +187,23 @@ class Result:
     def k(self) -> int:
         """Number of segments."""
         return int(self.labels.max()) + 1 if len(self.labels) else 0
+
+
+def _start_working_data(state: State, replaced: bool) -> None:
+    """Start the later stages' working-mesh data once a stage replaced a large input's mesh.
+
+    See :meth:`~meshseg.pipeline.state.FullMeshMemo.start_with_working`: it
+    then runs in threads beside the stages up to the one that asks for it.
+    """
+    memo = state.full_mesh_memo
+    if (
+        replaced
+        and state.mesh is not state.full_mesh
+        and memo is not None
+        and memo.mesh is state.full_mesh
+        and len(state.full_mesh.faces) >= BACKGROUND_FULL_FACES
+    ):
+        memo.start_with_working(state.mesh)
 
 
 def _restore_outputs(
@@ -332,6 +356,8 @@ class Pipeline:
         for stage in self.stages:  # full-mesh data an earlier stage may compute while it waits
             for name, compute in stage.full_mesh_needs().items():
                 state.full_mesh_memo.want(name, compute)
+            for name, compute in stage.working_mesh_needs().items():
+                state.full_mesh_memo.want_with_working(name, compute)
         records: list[dict[str, Any]] = []
         i = 0
         while i < len(self.stages):
@@ -452,8 +478,10 @@ class Pipeline:
         state.notes = {}
         hooks.before_stage(index, stage, faces)
         tick = time.perf_counter()
+        working = state.mesh
         state = self._call(index, stage, state)
         seconds = time.perf_counter() - tick
+        _start_working_data(state, replaced=state.mesh is not working)
         hooks.after_stage(index, stage, faces, seconds)
         records.append(
             {

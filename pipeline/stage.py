@@ -30,7 +30,7 @@ import trimesh
 
 from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.pipeline.params import Param, check_params
-from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State
+from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State, WorkingCompute
 
 #: Where a stage's work sits relative to the mesh's connected components.
 MESH_SCOPE = "mesh"
@@ -182,6 +182,22 @@ class Stage:
         runner registers it before the first stage runs, so an earlier stage
         that waits (``simplify``, while its decimator runs in another process)
         computes it meanwhile; it is computed once either way. Default: none.
+        """
+        return {}
+
+    def working_mesh_needs(self) -> Mapping[str, WorkingCompute]:
+        """Data of the working and the full mesh this stage will ask for, by name.
+
+        ``compute(working_mesh, memo)`` depends on those two meshes alone
+        (``memo.mesh`` is the full mesh; ``memo.peek`` gives full-mesh data
+        already computed). The stage gets it with
+        ``state.working_mesh_data(name, compute)``. Declared here, on an input
+        of :data:`~meshseg.pipeline.state.BACKGROUND_FULL_FACES` faces or more
+        the runner starts it in a thread as soon as a stage has replaced the
+        working mesh (``simplify``), so it overlaps the stages in between:
+        ``compute`` should spend its time where the GIL is released (numpy,
+        scipy's KD-tree) and must not start processes. Stages replace the
+        working mesh, never modify it in place. Default: none.
         """
         return {}
 

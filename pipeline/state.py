@@ -38,6 +38,13 @@ STATE_FIELDS = (
 #: Fields every state has before the first stage runs.
 INITIAL_FIELDS = frozenset({"mesh", "full_mesh"})
 
+#: ``compute(working_mesh, memo)`` of a working-mesh value (:meth:`FullMeshMemo.get_with_working`)
+WorkingCompute = Callable[[trimesh.Trimesh, "FullMeshMemo"], Any]
+
+#: Inputs of at least this many faces get their working-mesh values computed in a thread
+#: (:meth:`FullMeshMemo.start_with_working`); below it they are small work, computed when asked.
+BACKGROUND_FULL_FACES = 200_000
+
 
 @dataclass(frozen=True)
 class ComponentInfo:
@@ -81,6 +88,14 @@ class FullMeshMemo:
     another process) calls :meth:`prefetch` to compute it meanwhile. Nothing
     is computed twice, and nothing a stage did not declare is computed early.
 
+    Data of the working mesh and the full mesh together (``project``'s
+    nearest working face of every full face) is declared in
+    :meth:`~meshseg.pipeline.stage.Stage.working_mesh_needs` and registered
+    with :meth:`want_with_working`. When a stage has replaced the working
+    mesh of a large input, the runner calls :meth:`start_with_working`, which
+    computes it in a thread while the stages in between run; the stage gets it
+    with :meth:`get_with_working` (``state.working_mesh_data(name, compute)``).
+
     Parameters
     ----------
     mesh : trimesh.Trimesh
@@ -91,6 +106,8 @@ class FullMeshMemo:
         self.mesh = mesh
         self._values: dict[str, Any] = {}
         self._wanted: dict[str, Callable[[trimesh.Trimesh], Any]] = {}
+        self._with_working: dict[str, WorkingCompute] = {}
+        self._started: dict[str, tuple[trimesh.Trimesh, Callable[[], Any]]] = {}
 
     def get(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> Any:
         """The value ``name``, computed as ``compute(self.mesh)`` on the first ask."""
@@ -118,16 +135,48 @@ class FullMeshMemo:
         for name, compute in list(self._wanted.items()):
             self.get(name, compute)
 
+    def want_with_working(self, name: str, compute: WorkingCompute) -> None:
+        """Register ``name``, ``compute(working_mesh, memo)``, for :meth:`start_with_working`."""
+        self._with_working.setdefault(name, compute)
+
+    def start_with_working(self, working: trimesh.Trimesh) -> None:
+        """Start every registered working-mesh value for ``working``, each in a thread.
+
+        ``compute(working, self)`` runs in the thread; it may read values
+        already computed here with :meth:`peek`. A value started for an
+        earlier working mesh is dropped (its thread ends unobserved).
+        """
+        from meshseg.parallel import in_thread
+
+        for name, compute in self._with_working.items():
+            result = in_thread(compute, working, self, name=f"meshseg-{name}")
+            self._started[name] = (working, result)
+
+    def get_with_working(self, name: str, compute: WorkingCompute, working: trimesh.Trimesh) -> Any:
+        """The value ``name`` for ``working``: the one started for it, or ``compute`` now.
+
+        A value started for another working mesh object is not used. Once
+        given, it is forgotten (each is asked for once); an error in its
+        thread is raised here.
+        """
+        started = self._started.pop(name, None)
+        if started is not None and started[0] is working:
+            return started[1]()
+        return compute(working, self)
+
     def clear(self) -> None:
         """Forget every value (the runner does so when the run ends, to free memory).
 
         That includes the face adjacency the input check kept for the mesh
-        (:func:`meshseg.mesh.geometry.remember_adjacency`).
+        (:func:`meshseg.mesh.geometry.remember_adjacency`) and working-mesh
+        values started and never asked for (their threads end unobserved).
         """
         from meshseg.mesh.geometry import forget_adjacency
 
         self._values.clear()
         self._wanted.clear()
+        self._with_working.clear()
+        self._started.clear()
         forget_adjacency(self.mesh)
 
     def __contains__(self, name: object) -> bool:
@@ -247,7 +296,8 @@ class State:
         Namespaced plugin data.
     full_mesh_memo : FullMeshMemo
         Data computed once from :attr:`full_mesh` and shared between stages;
-        ask with :meth:`full_mesh_data`.
+        ask with :meth:`full_mesh_data` (and :meth:`working_mesh_data` for
+        data of the working and the full mesh together).
     outputs : Outputs
         Files stages add to the run's output set (see :class:`OutputFile`).
     """
@@ -281,6 +331,16 @@ class State:
         if self.full_mesh_memo is None or self.full_mesh_memo.mesh is not self.full_mesh:
             self.full_mesh_memo = FullMeshMemo(self.full_mesh)
         return self.full_mesh_memo.get(name, compute)
+
+    def working_mesh_data(self, name: str, compute: WorkingCompute) -> Any:
+        """``compute(mesh, memo)`` for this working mesh: started early by the runner, or now.
+
+        See :meth:`FullMeshMemo.get_with_working`; a memo made for another mesh
+        object is replaced by a fresh one first.
+        """
+        if self.full_mesh_memo is None or self.full_mesh_memo.mesh is not self.full_mesh:
+            self.full_mesh_memo = FullMeshMemo(self.full_mesh)
+        return self.full_mesh_memo.get_with_working(name, compute, self.mesh)
 
     def present(self) -> frozenset[str]:
         """Names of the state fields that currently hold a value."""

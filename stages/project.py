@@ -24,7 +24,7 @@ from meshseg.errors import StageError
 from meshseg.mesh.geometry import face_centroids
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
-from meshseg.pipeline.state import State
+from meshseg.pipeline.state import FullMeshMemo, State, WorkingCompute
 
 logger = logging.getLogger(__name__)
 
@@ -48,12 +48,14 @@ def nearest_face_labels(
     candidates: int = 1,
     chunk: int = 100_000,
     full_centroids: np.ndarray | None = None,
+    nearest: np.ndarray | None = None,
 ) -> np.ndarray:
     """Label every face of ``full_mesh`` with the label of the nearest working face.
 
     Nearness is between face centroids (KD-tree, all cores); with
     ``candidates > 1`` the working face chosen is, among that many nearest
-    by centroid, the one whose triangle is closest to the full face's centroid.
+    by centroid, the one whose triangle is closest to the full face's centroid
+    (:func:`nearest_working_faces`).
 
     Parameters
     ----------
@@ -71,6 +73,9 @@ def nearest_face_labels(
         Full faces handled per batch when ``candidates > 1`` (bounds memory).
     full_centroids : (n, 3) float, optional
         The face centroids of ``full_mesh`` if the caller has them.
+    nearest : (n,) int, optional
+        :func:`nearest_working_faces` of these meshes if the caller has it
+        (``candidates``, ``chunk`` and ``full_centroids`` then go unused).
 
     Returns
     -------
@@ -84,8 +89,6 @@ def nearest_face_labels(
         When ``working_labels`` does not have one label per working face, or
         the working mesh has no faces while the full mesh has some.
     """
-    if isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1:
-        raise StageError(f"candidates={candidates!r} must be an integer >= 1")
     labels = np.asarray(working_labels)
     n_work = len(working_mesh.faces)
     if labels.ndim != 1 or len(labels) != n_work:
@@ -99,6 +102,37 @@ def nearest_face_labels(
     labels = labels.astype(np.int64)
     if same_mesh(working_mesh, full_mesh):
         return labels.copy()
+    if nearest is None:
+        nearest = nearest_working_faces(working_mesh, full_mesh, candidates, chunk, full_centroids)
+    elif nearest.shape != (len(full_mesh.faces),):
+        raise StageError(
+            f"got {nearest.shape} nearest faces for a full mesh of {len(full_mesh.faces)} faces"
+        )
+    return labels[nearest]
+
+
+def nearest_working_faces(
+    working_mesh: trimesh.Trimesh,
+    full_mesh: trimesh.Trimesh,
+    candidates: int = 1,
+    chunk: int = 100_000,
+    full_centroids: np.ndarray | None = None,
+) -> np.ndarray:
+    """Index of the working face nearest to every face of ``full_mesh``, (n,) int64.
+
+    The working face whose centroid is nearest to the full face's (KD-tree,
+    all cores); with ``candidates > 1``, among that many nearest by centroid,
+    the one whose triangle is closest to the full face's centroid. Parameters
+    as :func:`nearest_face_labels`.
+
+    Raises
+    ------
+    StageError
+        When the working mesh has no faces while the full mesh has some.
+    """
+    if isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1:
+        raise StageError(f"candidates={candidates!r} must be an integer >= 1")
+    n_work = len(working_mesh.faces)
     n_full = len(full_mesh.faces)
     if n_full == 0:
         return np.zeros(0, dtype=np.int64)
@@ -125,7 +159,6 @@ def nearest_face_labels(
             nearest[lo : lo + chunk] = _closest_candidate(
                 tree, triangles, points[lo : lo + chunk], k
             )
-    result = labels[nearest]
     logger.info(
         "project: %d -> %d faces by nearest centroid (%d candidates) in %.2f s",
         n_work,
@@ -133,7 +166,7 @@ def nearest_face_labels(
         k,
         time.perf_counter() - start,
     )
-    return result
+    return np.asarray(nearest, dtype=np.int64)
 
 
 def _closest_candidate(
@@ -151,6 +184,16 @@ def _closest_candidate(
 #: Name of :func:`~meshseg.algorithms.refine.prepare_refinement` of the full mesh in
 #: the full-mesh memo (:meth:`~meshseg.pipeline.state.State.full_mesh_data`).
 REFINEMENT_DATA = "refinement"
+#: Name of :func:`nearest_working_faces` in the memo's working-mesh data
+#: (:meth:`~meshseg.pipeline.state.State.working_mesh_data`).
+NEAREST_DATA = "nearest-faces"
+
+
+def _nearest_of_memo(working: trimesh.Trimesh, memo: FullMeshMemo) -> np.ndarray:
+    """:func:`nearest_working_faces` of ``working`` and ``memo.mesh``, with centroids prepared."""
+    prepared = memo.peek(REFINEMENT_DATA)
+    centroids = prepared.centroids if prepared is not None else None
+    return nearest_working_faces(working, memo.mesh, full_centroids=centroids)
 
 
 # ---------------------------------------------------------------------------
@@ -193,6 +236,10 @@ class ProjectStage(Stage):
         # declared, so simplify computes it while its decimator runs
         return {REFINEMENT_DATA: prepare_refinement} if self.refine == "mincut" else {}
 
+    def working_mesh_needs(self) -> dict[str, WorkingCompute]:
+        # declared, so on a large input it runs beside the stages after simplify
+        return {NEAREST_DATA: _nearest_of_memo}
+
     def run(self, state: State) -> State:
         working, full = state.mesh, state.full_mesh
         simplified = not same_mesh(working, full)
@@ -202,12 +249,10 @@ class ProjectStage(Stage):
         else:
             memo = state.full_mesh_memo
             prepared = memo.peek(REFINEMENT_DATA) if memo and memo.mesh is full else None
-        labels = nearest_face_labels(
-            working,
-            state.labels,
-            full,
-            full_centroids=prepared.centroids if prepared is not None else None,
-        )
+        nearest = None
+        if simplified:
+            nearest = state.working_mesh_data(NEAREST_DATA, _nearest_of_memo)
+        labels = nearest_face_labels(working, state.labels, full, nearest=nearest)
         if refine:
             tick = time.perf_counter()
             projected = labels

@@ -111,3 +111,36 @@ def test_bad_inputs_are_errors(labelled: Labelled) -> None:
     empty = trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), process=False)
     with pytest.raises(StageError, match="no faces"):
         nearest_face_labels(empty, np.zeros(0, dtype=np.int64), full)
+    with pytest.raises(StageError, match="nearest faces"):
+        nearest_face_labels(working, _analytic_labels(working), full, nearest=np.zeros(3, int))
+
+
+def test_the_stage_finds_the_same_labels_with_the_nearest_faces_found_beside(
+    labelled: Labelled, monkeypatch
+) -> None:
+    # on a large input the runner starts the nearest-face query in a thread when
+    # simplify has replaced the mesh; here the threshold is lowered to this mesh
+    import threading
+
+    import meshseg.pipeline.runner as runner
+    import meshseg.stages.project as project
+    from meshseg.pipeline.config import config_from_data
+    from meshseg.pipeline.runner import Pipeline, RunHooks
+
+    full, _, _ = labelled
+    stages = ["simplify", "distance", "affinity", {"embed": {"k": 5}}, "seed", "kmeans", "project"]
+    spec = config_from_data({"stages": stages})
+    threads: list[str] = []
+    query = project.nearest_working_faces
+
+    def recorded(*args, **kwargs):
+        threads.append(threading.current_thread().name)
+        return query(*args, **kwargs)
+
+    monkeypatch.setattr(project, "nearest_working_faces", recorded)
+    plain = Pipeline.from_spec(spec).run(full, hooks=RunHooks())
+    monkeypatch.setattr(runner, "BACKGROUND_FULL_FACES", 0)
+    beside = Pipeline.from_spec(spec).run(full, hooks=RunHooks())
+    assert threads == ["MainThread", "meshseg-nearest-faces"]
+    np.testing.assert_array_equal(beside.labels, plain.labels)
+    assert len(np.unique(plain.labels)) == 5

@@ -217,3 +217,87 @@ def test_a_state_for_another_mesh_gets_its_own_memo(mesh) -> None:
     state.full_mesh = other
     assert state.full_mesh_data("faces", expensive) == len(other.faces)
     assert CALLS == [1, 1]
+
+
+# --------------------------------------------------------------------------- working-mesh data
+
+WORKING_CALLS: list[tuple[int, str]] = []
+
+
+def working_faces(working: trimesh.Trimesh, memo: FullMeshMemo) -> tuple[int, int]:
+    import threading
+
+    WORKING_CALLS.append((len(working.faces), threading.current_thread().name))
+    return len(working.faces), len(memo.mesh.faces)
+
+
+class Halve(Stage):
+    """Replaces the working mesh with its first half of faces (as simplify replaces it)."""
+
+    replaces_mesh = True
+
+    def run(self, state: State) -> State:
+        faces = np.arange(len(state.mesh.faces) // 2)
+        state.mesh = state.mesh.submesh([faces], append=True)
+        return state
+
+
+class AsksWorking(Stage):
+    """Declares working-mesh data, asks for it, and carries labels to the full mesh."""
+
+    requires = ("labels",)
+    provides = ("labels",)
+    restores_mesh = True
+
+    def working_mesh_needs(self):
+        return {"sizes": working_faces}
+
+    def run(self, state: State) -> State:
+        state.notes["sizes"] = state.working_mesh_data("sizes", working_faces)
+        state.labels = np.zeros(len(state.full_mesh.faces), dtype=np.int64)
+        state.mesh = state.full_mesh
+        return state
+
+
+@pytest.mark.parametrize(("threshold", "in_thread"), [(0, True), (10**9, False)])
+def test_working_mesh_data_starts_in_a_thread_after_the_mesh_is_replaced(
+    mesh, monkeypatch, threshold, in_thread
+) -> None:
+    import meshseg.pipeline.runner as runner
+
+    monkeypatch.setattr(runner, "BACKGROUND_FULL_FACES", threshold)
+    WORKING_CALLS.clear()
+    result = Pipeline([Halve(), *spectral(AsksWorking(), k=2)]).run(mesh, hooks=RunHooks())
+    half = len(mesh.faces) // 2
+    notes = [r["notes"] for r in result.report["stages"] if r["stage"] == "asksworking"]
+    assert notes == [{"sizes": (half, len(mesh.faces))}]
+    # computed once; on a large input in its own thread, else when asked
+    assert len(WORKING_CALLS) == 1 and WORKING_CALLS[0][0] == half
+    assert (WORKING_CALLS[0][1] == "meshseg-sizes") is in_thread
+    assert result.state.full_mesh_memo._started == {}  # nothing left behind
+
+
+def test_working_mesh_data_started_for_another_mesh_is_not_used(mesh) -> None:
+    other = body_with_limbs(3, 400)[0]
+    memo = FullMeshMemo(mesh)
+    memo.want_with_working("sizes", working_faces)
+    WORKING_CALLS.clear()
+    memo.start_with_working(other)
+    assert memo.get_with_working("sizes", working_faces, mesh) == (len(mesh.faces),) * 2
+    assert (len(mesh.faces), "MainThread") in WORKING_CALLS  # computed again, for this mesh
+    WORKING_CALLS.clear()
+    memo.start_with_working(other)
+    got = memo.get_with_working("sizes", working_faces, other)  # waits for the thread
+    assert got == (len(other.faces), len(mesh.faces))
+    assert WORKING_CALLS == [(len(other.faces), "meshseg-sizes")]  # the thread's, none here
+
+
+def test_an_error_in_the_working_mesh_thread_is_raised_where_it_is_asked_for(mesh) -> None:
+    def broken(working, memo):
+        raise ValueError("no nearest face")
+
+    memo = FullMeshMemo(mesh)
+    memo.want_with_working("broken", broken)
+    memo.start_with_working(mesh)
+    with pytest.raises(ValueError, match="no nearest face"):
+        memo.get_with_working("broken", broken, mesh)
