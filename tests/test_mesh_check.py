@@ -577,6 +577,31 @@ def test_face_normals_and_area_equal_trimeshs_bit_for_bit(degenerate: bool) -> N
     assert not np.any(normals[[3, 40]]) if degenerate else np.all(np.any(normals, axis=1))
 
 
+@pytest.mark.parametrize("degenerate", [False, True])
+def test_face_geometry_equals_the_separate_functions_bit_for_bit(degenerate: bool) -> None:
+    from meshseg.mesh.geometry import (
+        dual_graph,
+        face_centroids,
+        face_geometry,
+        face_normals_and_area,
+    )
+
+    rng = np.random.default_rng(6)
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    vertices = mesh.vertices * rng.uniform(0.5, 2.0, 3) + rng.normal(0, 0.01, mesh.vertices.shape)
+    faces = mesh.faces.copy()
+    if degenerate:
+        faces[[3, 40]] = faces[[3, 40]][:, [0, 0, 1]]
+    normals, area, centroids = face_geometry(vertices, faces)
+    want_normals, want_area = face_normals_and_area(vertices, faces)
+    reference = trimesh.Trimesh(vertices, faces, process=False)
+    assert np.array_equal(normals, want_normals) and area == want_area
+    assert np.array_equal(centroids, face_centroids(vertices, faces))
+    assert np.array_equal(centroids, reference.triangles_center)
+    graph = dual_graph(reference)  # the dual graph's cached geometry is the same
+    assert np.array_equal(graph.centroids, centroids) and np.array_equal(graph.normals, normals)
+
+
 def test_the_by_face_layout_from_slots_equals_the_sorted_one() -> None:
     from meshseg.mesh.geometry import DualGraph, dual_graph
 

@@ -50,7 +50,6 @@ from meshseg.mesh.geometry import (
     angular_distance,
     dual_graph,
     face_adjacency,
-    face_centroids,
     row_norms,
 )
 from meshseg.parallel import available_cpus, in_thread
@@ -234,8 +233,7 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
         # the normals and centroids here: numpy runs both without the GIL
         by_face = in_thread(_by_face_and_lengths, data, name="meshseg-prepare")
     try:
-        area = data.area
-        centroids = face_centroids(data.vertices, data.faces)
+        area, centroids = data.area, data.centroids
         weight = _centroid_distance(data, centroids)
     finally:
         if by_face is not None:

@@ -150,6 +150,8 @@ class DualGraph:
         Length of the shared edge.
     normals : (n, 3) float64
         Unit face normals (zero for a degenerate face); ``area`` the total area.
+    centroids : (n, 3) float64
+        Face centroids, computed with the normals from the same corners.
     indptr, neighbour, edge_id
         The dual edges by face, CSR layout: the edges of face ``f`` are
         ``edge_id[indptr[f]:indptr[f + 1]]``, leading to faces ``neighbour[...]``;
@@ -169,18 +171,23 @@ class DualGraph:
     slots: np.ndarray | None = field(default=None, repr=False)
 
     @cached_property
-    def _normals_and_area(self) -> tuple[np.ndarray, float]:
-        return face_normals_and_area(self.vertices, self.faces)
+    def _geometry(self) -> tuple[np.ndarray, float, np.ndarray]:
+        return face_geometry(self.vertices, self.faces)
 
     @property
     def normals(self) -> np.ndarray:
         """Unit face normals, (n, 3) float64."""
-        return self._normals_and_area[0]
+        return self._geometry[0]
 
     @property
     def area(self) -> float:
         """Total area of the faces."""
-        return self._normals_and_area[1]
+        return self._geometry[1]
+
+    @property
+    def centroids(self) -> np.ndarray:
+        """Face centroids, (n, 3) float64 (:func:`face_centroids`; found with the normals)."""
+        return self._geometry[2]
 
     @cached_property
     def cos_angle(self) -> np.ndarray:
@@ -515,14 +522,23 @@ def _edge_crosses(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     as :func:`numpy.cross` computes it), from three row gathers instead of the
     (n, 3, 3) array of triangles.
     """
+    return _crosses_and_centroids(vertices, faces, centroids=False)[0]
+
+
+def _crosses_and_centroids(
+    vertices: np.ndarray, faces: np.ndarray, centroids: bool = True
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`_edge_crosses` and, from the same three row gathers, :func:`face_centroids`."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
+    # np.take gathers rows about twice as fast as fancy indexing, with the same values
     p0 = np.take(vertices, faces[:, 0], axis=0)
     u = np.take(vertices, faces[:, 1], axis=0)
     w = np.take(vertices, faces[:, 2], axis=0)
+    centre = _corner_mean(p0, u, w) if centroids else None
     w -= u  # p2 - p1
     u -= p0  # p1 - p0
-    return cross_rows(u, w)
+    return cross_rows(u, w), centre
 
 
 def cross_rows(u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -556,7 +572,34 @@ def face_normals_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.n
     normals : (n, 3) float64
     area : float
     """
-    crosses = _edge_crosses(vertices, faces)
+    return _normals_and_area(_edge_crosses(vertices, faces))
+
+
+def face_geometry(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """:func:`face_normals_and_area` and :func:`face_centroids` from one gather of the corners.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+    faces : (n, 3) int
+
+    Returns
+    -------
+    normals : (n, 3) float64
+    area : float
+    centroids : (n, 3) float64
+        Each equal, bit for bit, to what the two functions return.
+    """
+    crosses, centroids = _crosses_and_centroids(vertices, faces)
+    normals, area = _normals_and_area(crosses)
+    return normals, area, centroids
+
+
+def _normals_and_area(crosses: np.ndarray) -> tuple[np.ndarray, float]:
+    """Unit normals (n, 3) and total area from the faces' edge cross products (n, 3).
+
+    ``crosses`` may be overwritten (it becomes the normals).
+    """
     area = float(trimesh.triangles.area(crosses=crosses).sum())
     # trimesh.util.unitize's arithmetic; when every face has a normal, without its masks
     norm = np.sqrt(np.dot(crosses * crosses, [1.0, 1.0, 1.0]))
@@ -602,11 +645,16 @@ def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
-    # the same additions in the same order as triangles.mean(axis=1), without the (n, 3, 3)
-    # copy; np.take gathers rows about twice as fast as fancy indexing, with the same values
-    total = np.take(vertices, faces[:, 0], axis=0)
-    total += np.take(vertices, faces[:, 1], axis=0)
-    total += np.take(vertices, faces[:, 2], axis=0)
+    # without the (n, 3, 3) copy; np.take gathers rows about twice as fast as fancy
+    # indexing, with the same values
+    corners = [np.take(vertices, faces[:, j], axis=0) for j in range(3)]
+    return _corner_mean(*corners)
+
+
+def _corner_mean(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """``((p0 + p1) + p2) / 3`` row by row, (n, 3): the additions of ``triangles.mean(axis=1)``."""
+    total = p0 + p1
+    total += p2
     total /= 3.0
     return total
 
