@@ -24,8 +24,8 @@ import time
 from pathlib import Path
 
 import meshseg
+from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.io.meshes import load_mesh
-from meshseg.stages.simplify import simplify_mesh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from shapes import body_with_limbs

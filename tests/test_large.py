@@ -16,13 +16,14 @@ import trimesh
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-import meshseg.stages.simplify as simplify_module
+import meshseg.algorithms.decimation as simplify_module
+from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.algorithms.refine import prepare_refinement, refine_boundaries
 from meshseg.errors import MeshsegError, StageError
 from meshseg.mesh.geometry import face_adjacency, face_centroids, face_components
 from meshseg.pipeline.state import State
 from meshseg.stages.project import REFINEMENT_DATA, ProjectStage, nearest_face_labels
-from meshseg.stages.simplify import SimplifyStage, simplify_mesh
+from meshseg.stages.simplify import SimplifyStage
 
 from shapes import body_with_limbs
 

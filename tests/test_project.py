@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.errors import StageError
 from meshseg.stages.project import nearest_face_labels
-from meshseg.stages.simplify import simplify_mesh
 
 from shapes import body_with_limbs, limbs_with_joints
 

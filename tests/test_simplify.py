@@ -9,10 +9,11 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-import meshseg.stages.simplify as simplify_module
+import meshseg.algorithms.decimation as simplify_module
+from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import face_components
-from meshseg.stages.simplify import clean_faces, component_problems, simplify_mesh
+from meshseg.mesh.repair import clean_faces, component_problems
 
 from shapes import body_with_limbs, dumbbell
 
@@ -350,7 +351,7 @@ def _icosphere_at(x: float, subdivisions: int) -> trimesh.Trimesh:
 
 
 def test_drop_debris_removes_loose_bits_and_keeps_real_parts() -> None:
-    from meshseg.stages.simplify import drop_debris
+    from meshseg.mesh.repair import drop_debris
 
     big, small = _icosphere_at(0.0, 4), _icosphere_at(5.0, 1)
     nb, ns = len(big.vertices), len(small.vertices)
@@ -442,7 +443,9 @@ def test_the_stage_passes_prestep_sloppy_on(monkeypatch: pytest.MonkeyPatch) -> 
         seen.append(kwargs.get("prestep_sloppy"))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(simplify_module, "simplify_mesh", spy)
+    import meshseg.stages.simplify as stage_module
+
+    monkeypatch.setattr(stage_module, "simplify_mesh", spy)
     mesh = trimesh.creation.icosphere(subdivisions=4)
     state = State(mesh=mesh, full_mesh=mesh, rng=np.random.default_rng(0))
     SimplifyStage(target_faces=500, prestep=3.0, prestep_faces=1000, prestep_sloppy=2.0).run(state)

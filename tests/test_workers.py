@@ -33,7 +33,7 @@ import importlib, json, os, sys, time
 
 spec = json.loads(sys.argv[1])
 import meshseg.algorithms.shortest_paths as distance
-import meshseg.stages.simplify as simplify
+import meshseg.algorithms.decimation as simplify
 
 distance.PARALLEL_MIN_FACES = spec.get("distance_min", distance.PARALLEL_MIN_FACES)
 simplify.OVERLAP_MIN_FACES = spec.get("simplify_min", simplify.OVERLAP_MIN_FACES)
@@ -52,7 +52,7 @@ sys.exit(main(spec["argv"]))
 # where the workers are: the forking module, thresholds, extra command-line arguments, workers
 PLACES = {
     "simplify": (
-        "meshseg.stages.simplify",
+        "meshseg.algorithms.decimation",
         {"simplify_min": 1000, "distance_min": 10**9},
         ["--set", "simplify.target_faces=1000"],
         1,
