@@ -40,6 +40,7 @@ import trimesh
 
 from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.algorithms.parts import merge_tree
+from meshseg.algorithms.projection import nearest_face_labels
 from meshseg.algorithms.thickness import shape_diameter
 from meshseg.evaluation.dataset import category_of, fold_of, scan_dataset
 from meshseg.evaluation.metrics import rand_index_error
@@ -48,7 +49,6 @@ from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.mesh.geometry import dual_graph
 from meshseg.pipeline.runner import Pipeline, RunHooks
-from meshseg.stages.project import nearest_face_labels
 
 #: Over-segmentation sizes, merge parameters and thresholds searched.
 GRID_K = (30,)

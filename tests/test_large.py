@@ -18,11 +18,12 @@ from scipy.spatial import cKDTree
 
 import meshseg.algorithms.decimation as simplify_module
 from meshseg.algorithms.decimation import simplify_mesh
+from meshseg.algorithms.projection import nearest_face_labels
 from meshseg.algorithms.refine import prepare_refinement, refine_boundaries
 from meshseg.errors import MeshsegError, StageError
 from meshseg.mesh.geometry import face_adjacency, face_centroids, face_components
 from meshseg.pipeline.state import State
-from meshseg.stages.project import REFINEMENT_DATA, ProjectStage, nearest_face_labels
+from meshseg.stages.project import REFINEMENT_DATA, ProjectStage
 from meshseg.stages.simplify import SimplifyStage
 
 from shapes import body_with_limbs

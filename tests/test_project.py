@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 from meshseg.algorithms.decimation import simplify_mesh
+from meshseg.algorithms.projection import nearest_face_labels
 from meshseg.errors import StageError
-from meshseg.stages.project import nearest_face_labels
 
 from shapes import body_with_limbs, limbs_with_joints
 
