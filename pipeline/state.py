@@ -328,9 +328,7 @@ class State:
 
         A memo made for another mesh object is replaced by a fresh one first.
         """
-        if self.full_mesh_memo is None or self.full_mesh_memo.mesh is not self.full_mesh:
-            self.full_mesh_memo = FullMeshMemo(self.full_mesh)
-        return self.full_mesh_memo.get(name, compute)
+        return self._memo().get(name, compute)
 
     def working_mesh_data(self, name: str, compute: WorkingCompute) -> Any:
         """``compute(mesh, memo)`` for this working mesh: started early by the runner, or now.
@@ -338,9 +336,13 @@ class State:
         See :meth:`FullMeshMemo.get_with_working`; a memo made for another mesh
         object is replaced by a fresh one first.
         """
+        return self._memo().get_with_working(name, compute, self.mesh)
+
+    def _memo(self) -> FullMeshMemo:
+        """:attr:`full_mesh_memo`, replaced by a fresh one if it was made for another mesh."""
         if self.full_mesh_memo is None or self.full_mesh_memo.mesh is not self.full_mesh:
             self.full_mesh_memo = FullMeshMemo(self.full_mesh)
-        return self.full_mesh_memo.get_with_working(name, compute, self.mesh)
+        return self.full_mesh_memo
 
     def present(self) -> frozenset[str]:
         """Names of the state fields that currently hold a value."""

@@ -199,7 +199,9 @@ class DualGraph:
 
     @cached_property
     def geodesic(self) -> np.ndarray:
-        return unfolded_centroid_distance(self.vertices, self.faces, self.pairs, self.edges)
+        return unfolded_centroid_distance(
+            self.vertices, self.faces, self.pairs, self.edges, centroids=self.centroids
+        )
 
     @cached_property
     def edge_length(self) -> np.ndarray:
@@ -325,6 +327,7 @@ def unfolded_centroid_distance(
     faces: np.ndarray,
     pairs: np.ndarray,
     edges: np.ndarray,
+    centroids: np.ndarray | None = None,
 ) -> np.ndarray:
     """Shortest distance between adjacent face centroids over the two faces.
 
@@ -341,6 +344,8 @@ def unfolded_centroid_distance(
         Adjacent face indices.
     edges : (m, 2) int
         Shared edge vertex indices for each pair.
+    centroids : (n, 3) float, optional
+        :func:`face_centroids` of the faces, if the caller has them.
 
     Returns
     -------
@@ -352,7 +357,8 @@ def unfolded_centroid_distance(
     length = np.linalg.norm(ab, axis=1)
     safe = np.where(length > 0, length, 1.0)
     unit = ab / safe[:, None]
-    centroids = face_centroids(vertices, faces)
+    if centroids is None:
+        centroids = face_centroids(vertices, faces)
     c1 = centroids[pairs[:, 0]] - a
     c2 = centroids[pairs[:, 1]] - a
     x1 = np.einsum("ij,ij->i", c1, unit)
@@ -647,13 +653,19 @@ def face_centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     faces = np.asarray(faces)
     # without the (n, 3, 3) copy; np.take gathers rows about twice as fast as fancy
     # indexing, with the same values
-    corners = [np.take(vertices, faces[:, j], axis=0) for j in range(3)]
-    return _corner_mean(*corners)
+    first = np.take(vertices, faces[:, 0], axis=0)
+    second = np.take(vertices, faces[:, 1], axis=0)
+    return _corner_mean(first, second, np.take(vertices, faces[:, 2], axis=0), out=first)
 
 
-def _corner_mean(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
-    """``((p0 + p1) + p2) / 3`` row by row, (n, 3): the additions of ``triangles.mean(axis=1)``."""
-    total = p0 + p1
+def _corner_mean(
+    p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """``((p0 + p1) + p2) / 3`` row by row, (n, 3): the additions of ``triangles.mean(axis=1)``.
+
+    Written into ``out`` if given (which may be ``p0``).
+    """
+    total = np.add(p0, p1, out=out)
     total += p2
     total /= 3.0
     return total
