@@ -21,6 +21,7 @@ import trimesh
 
 from meshseg.io.atomic import write_output_set
 from meshseg.io.segfile import seg_text
+from meshseg.mesh.polygons import file_face_labels
 from meshseg.pipeline.state import OutputFile
 
 
@@ -38,19 +39,23 @@ def package_versions() -> dict[str, str]:
 def colored_ply(mesh: trimesh.Trimesh, labels: np.ndarray) -> bytes:
     """Binary PLY of ``mesh`` with one distinct color per segment.
 
-    Float32 vertex positions and one RGBA color per face, the layout
-    trimesh's PLY exporter writes for a mesh with face colors, packed with
-    numpy directly.
+    Float32 vertex positions (float64 for coordinates float32 cannot hold)
+    and one RGBA color per face, the layout trimesh's PLY exporter writes for
+    a mesh with face colors, packed with numpy directly.
     """
     from meshseg.render import segment_colors
 
     vertices = np.asarray(mesh.vertices)
     faces = np.asarray(mesh.faces)
     rgb = segment_colors(labels)
+    # float32 unless that would overflow or flush the coordinates (a mesh in extreme units)
+    magnitude = np.abs(vertices[vertices != 0])
+    wide = len(magnitude) > 0 and (magnitude.max() > 1e38 or magnitude.min() < 1e-30)
+    kind, coordinate = ("double", "<f8") if wide else ("float", "<f4")
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment meshseg segmentation\n"
         f"element vertex {len(vertices)}\n"
-        "property float x\nproperty float y\nproperty float z\n"
+        f"property {kind} x\nproperty {kind} y\nproperty {kind} z\n"
         f"element face {len(faces)}\n"
         "property list uchar int vertex_indices\n"
         "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
@@ -64,7 +69,7 @@ def colored_ply(mesh: trimesh.Trimesh, labels: np.ndarray) -> bytes:
     packed["rgba"][:, :3] = rgb
     packed["rgba"][:, 3] = 255
     return b"".join(
-        [header.encode(), np.asarray(vertices, dtype="<f4").tobytes(), packed.tobytes()]
+        [header.encode(), np.asarray(vertices, dtype=coordinate).tobytes(), packed.tobytes()]
     )
 
 
@@ -142,8 +147,13 @@ def format_tree(nodes: list[dict[str, Any]]) -> str:
 def label_files(
     stem: str, mesh: trimesh.Trimesh | None, labels: np.ndarray, *, ply: bool, render: bool
 ) -> dict[str, bytes | str]:
-    """``<stem>.seg``, and ``<stem>.ply`` / ``<stem>.png`` when asked, of one labelling."""
-    files: dict[str, bytes | str] = {f"{stem}.seg": seg_text(labels)}
+    """``<stem>.seg``, and ``<stem>.ply`` / ``<stem>.png`` when asked, of one labelling.
+
+    ``labels`` has one label per triangle of ``mesh``; the ``.seg`` has one
+    per face of the file (:func:`meshseg.mesh.polygons.file_face_labels`).
+    """
+    seg = seg_text(file_face_labels(mesh, labels))
+    files: dict[str, bytes | str] = {f"{stem}.seg": seg}
     if ply:
         files[f"{stem}.ply"] = colored_ply(mesh, labels)
     if render:

@@ -23,6 +23,7 @@ from meshseg.errors import ConfigError, MeshsegError, StageBugError, StageError
 from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import face_components
+from meshseg.mesh.polygons import file_face_labels, file_faces, unify_mesh_polygons
 from meshseg.pipeline.config import (
     PipelineSpec,
     StageSpec,
@@ -163,8 +164,9 @@ class Result:
     Attributes
     ----------
     labels : (n_faces,) int64
-        Segment of every face of the input mesh, numbered 0..k-1 in order of
-        each segment's first face.
+        Segment of every triangle of the input mesh, numbered 0..k-1 in order
+        of each segment's first face. The triangles of a polygon of the file
+        share one label; :attr:`file_labels` gives one per face of the file.
     report : dict
         Seed, per-stage seconds, faces and notes (chosen k, affinity curve...).
     mesh : trimesh.Trimesh
@@ -187,6 +189,15 @@ class Result:
     def k(self) -> int:
         """Number of segments."""
         return int(self.labels.max()) + 1 if len(self.labels) else 0
+
+    @property
+    def file_labels(self) -> np.ndarray:
+        """One label per face of the file, shape (n_file_faces,) int64: the ``.seg``'s lines.
+
+        Equal to :attr:`labels` unless the file has polygons, whose triangles
+        share a label (:mod:`meshseg.mesh.polygons`).
+        """
+        return file_face_labels(self.mesh, self.labels)
 
 
 def _start_working_data(state: State, replaced: bool) -> None:
@@ -213,8 +224,9 @@ def _restore_outputs(
     restored = {}
     for name, output in outputs.items():
         if output.per_face:
-            labels = renumber(restore_labels(mesh, checked, np.asarray(output.data)))
-            output = OutputFile(output.kind, labels)
+            labels = restore_labels(mesh, checked, np.asarray(output.data))
+            labels = unify_mesh_polygons(mesh, labels, checked.shift)
+            output = OutputFile(output.kind, renumber(labels))
         restored[name] = output
     return restored
 
@@ -379,12 +391,14 @@ class Pipeline:
         labels = state.labels
         if target is not None:
             labels = exact_count(work, labels, target)
-        labels = renumber(restore_labels(mesh, checked, labels))
+        labels = restore_labels(mesh, checked, labels)
+        labels = renumber(unify_mesh_polygons(mesh, labels, checked.shift))
         outputs = _restore_outputs(mesh, checked, state.outputs)
         state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
         report = {
             "seed": self.seed,
             "n_faces": len(mesh.faces),
+            **({"file_faces": int(face[-1]) + 1} if (face := file_faces(mesh)) is not None else {}),
             "k": int(labels.max()) + 1 if len(labels) else 0,
             "input": checked.report,
             "stages": records,

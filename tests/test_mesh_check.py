@@ -69,8 +69,8 @@ def fragment(x: float, radius: float = 0.04) -> trimesh.Trimesh:
     ("name", "content", "message"),
     [
         ("noise.ply", b"\x00\x13garbage\xff" * 40, "cannot read"),
-        ("empty.off", b"", "cannot read"),
-        ("short.off", b"OFF\n8 12 0\n0 0 0\n1 0 0\n", "cannot read"),
+        ("empty.off", b"", "the file is empty"),
+        ("short.off", b"OFF\n8 12 0\n0 0 0\n1 0 0\n", "the file is truncated"),
         ("nothing.obj", b"# no vertices, no faces\n", "no faces"),
         ("points.off", b"OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", "no faces"),
         ("mesh.xyz", b"0 0 0\n", "unsupported mesh format"),
@@ -228,7 +228,16 @@ def test_inside_out_concave_creases_are_seen_as_concave_again(limbs) -> None:
 def test_a_clean_mesh_passes_through_untouched(limbs) -> None:
     mesh, _ = limbs
     checked = check_mesh(mesh)
-    assert checked.mesh is mesh and checked.core is None
+    assert checked.core is None
+    # the stages see the same faces, the vertices scaled by a power of two (exactly)
+    assert np.array_equal(checked.mesh.faces, mesh.faces)
+    assert np.array_equal(checked.mesh.vertices, np.ldexp(mesh.vertices, checked.shift))
+    diagonal = np.linalg.norm(np.ptp(checked.mesh.vertices, axis=0))
+    assert 1.0 <= diagonal < 2.0
+    # a mesh already of that size is the stages' mesh itself, not a copy
+    unit = trimesh.Trimesh(checked.mesh.vertices, mesh.faces, process=False)
+    again = check_mesh(unit)
+    assert again.mesh is unit and again.shift == 0
     assert checked.report["repairs"] == []
     assert checked.report["boundary_edges"] == 0 and checked.report["non_manifold_edges"] == 0
 

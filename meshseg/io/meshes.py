@@ -1,10 +1,9 @@
 """Reading mesh files.
 
-Meshes are read with trimesh (OFF, OBJ, PLY, STL, GLB/GLTF) without
-reordering faces, so labels line up with the file's faces, then checked and
-their duplicate vertices merged so the dual graph sees every shared edge.
-Polygon OFF files and multi-object OBJ files, which trimesh reads out of
-order or not at all, have readers of their own here.
+Meshes are read by readers that keep the file's face order
+(:mod:`meshseg.io.readers`, :mod:`meshseg.io.stl`), so labels line up with the
+file's faces, then checked and their duplicate vertices merged so the dual
+graph sees every shared edge.
 """
 
 from __future__ import annotations
@@ -17,6 +16,8 @@ import numpy as np
 import trimesh
 
 from meshseg.errors import MeshError
+from meshseg.io import readers
+from meshseg.mesh.check import unit_shift
 from meshseg.mesh.geometry import group_rows
 
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
@@ -68,27 +69,33 @@ def validate_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> trimesh.Trim
                 "those vertices in a mesh editor"
             )
         mesh.update_vertices(mask=~bad_vertex, inverse=np.cumsum(~bad_vertex) - 1)
-    merge_vertices(mesh)
+    merge_vertices(mesh, source)
     return mesh
 
 
-def merge_vertices(mesh: trimesh.Trimesh) -> None:
-    """Merge vertices at the same position, in place, exactly as trimesh does.
+def merge_vertices(mesh: trimesh.Trimesh, source: str = "<mesh>") -> None:
+    """Merge vertices at the same position, in place, relative to the mesh's size.
 
-    Equivalent to ``mesh.merge_vertices(merge_tex=True, merge_norm=True)``:
-    positions are compared after rounding to ``trimesh.tol.merge``;
-    unreferenced vertices are dropped and the survivors keep the order of
-    their first appearance. Faster on large meshes (a hash sort instead of a
-    sort of structured rows), and a mesh with nothing to merge is left as it is.
+    Like ``mesh.merge_vertices(merge_tex=True, merge_norm=True)`` on the mesh
+    moved to its bounding box's centre and scaled by a power of two to a
+    diagonal in [1, 2) (:func:`meshseg.mesh.check.unit_shift`): positions are
+    compared after rounding to ``trimesh.tol.merge`` of that size, so the weld
+    does not depend on the mesh's unit. Unreferenced vertices are dropped and
+    the survivors keep the order of their first appearance. Faster on large
+    meshes (a hash sort instead of a sort of structured rows), and a mesh with
+    nothing to merge is left as it is.
     """
-    vertices = np.asarray(mesh.vertices)
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces)
     if len(vertices) == 0:
         return
     digits = trimesh.util.decimal_to_digits(trimesh.tol.merge)
     referenced = np.zeros(len(vertices), dtype=bool)
     referenced[faces] = True
-    rows = (vertices[referenced] * 10**digits).round().astype(np.int64)
+    used = vertices[referenced]
+    low, high = used.min(axis=0), used.max(axis=0)
+    shift = unit_shift(used, source)
+    rows = (np.ldexp(used - (low / 2 + high / 2), shift) * 10**digits).round().astype(np.int64)
     first, group = group_rows(rows)
     if len(first) == len(vertices):
         return  # every vertex used and distinct: merging changes nothing
@@ -114,7 +121,11 @@ def as_mesh(mesh_or_path: Any, source: str | None = None) -> trimesh.Trimesh:
 
 
 def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
-    """Read a triangle mesh file, keeping the file's face order.
+    """Read a mesh file, keeping the file's face order.
+
+    Face *i* of the file is face *i* of the mesh; a polygon becomes a fan of
+    triangles in its place, and the mesh records which file face each
+    triangle came from (:func:`meshseg.io.readers.file_faces`).
 
     Raises
     ------
@@ -122,111 +133,46 @@ def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
         Missing or unreadable file, unsupported format, or a bad mesh.
     """
     path = Path(path)
-    if not path.is_file():
+    if path.is_dir():
+        raise MeshError(f"{str(path)!r} is a directory, not a mesh file; give a mesh file in it")
+    if not path.exists():
         raise MeshError(f"mesh file {str(path)!r} not found")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(
             f"{path}: unsupported mesh format {path.suffix!r}; "
             f"meshseg reads {', '.join(MESH_SUFFIXES)}"
         )
+    if path.is_file() and path.stat().st_size == 0:
+        raise MeshError(f"{path}: the file is empty; give a mesh file")
     try:
         mesh = _read_mesh(path)
-    except Exception as exc:  # any reader failure means a bad file
-        mesh = _read_off_polygons(path) if path.suffix.lower() == ".off" else None
-        if mesh is None:
-            raise MeshError(f"cannot read {path} as a mesh: {type(exc).__name__}: {exc}") from None
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise MeshError(f"{path}: the file holds no triangle mesh")
+    except MeshError:
+        raise
+    except Exception as exc:  # any other reader failure means a bad file
+        raise MeshError(f"cannot read {path} as a mesh: {type(exc).__name__}: {exc}") from None
     return validate_mesh(mesh, str(path))
 
 
-def _read_off_polygons(path: Path) -> trimesh.Trimesh | None:
-    """Read an OFF file whose faces may be polygons, fan-triangulating each, or None.
+#: The reader of each suffix; every one keeps the file's face order.
+_READERS = {
+    ".off": readers.read_off,
+    ".obj": readers.read_obj,
+    ".ply": readers.read_ply,
+    ".glb": readers.read_gltf,
+    ".gltf": readers.read_gltf,
+    ".stl": lambda path: _stl().read_stl(path),
+}
 
-    trimesh's OFF reader fails on faces of mixed sizes; here a face of ``m``
-    vertices becomes ``m - 2`` triangles ``(v0, v_i, v_i+1)`` in file order,
-    so the labels refer to those triangles. Returns None when the file is not
-    plain ASCII OFF as described, so the caller reports the first error.
-    """
+
+def _stl():
+    from meshseg.io import stl
+
+    return stl
+
+
+def _read_mesh(path: Path) -> trimesh.Trimesh:
+    """The file's mesh by the reader of its suffix."""
     try:
-        lines = [
-            line.split("#", 1)[0].split()
-            for line in path.read_text(encoding="ascii", errors="strict").splitlines()
-        ]
-    except (OSError, UnicodeDecodeError):
-        return None
-    rows = [row for row in lines if row]
-    if not rows or rows[0][0] != "OFF":
-        return None
-    head = rows[0][1:] or (rows[1] if len(rows) > 1 else [])
-    body = rows[1:] if rows[0][1:] else rows[2:]
-    try:
-        n_vertices, n_faces = int(head[0]), int(head[1])
-        vertices = np.array([[float(x) for x in row[:3]] for row in body[:n_vertices]])
-        triangles = []
-        for row in body[n_vertices : n_vertices + n_faces]:
-            size = int(row[0])
-            ids = [int(x) for x in row[1 : 1 + size]]
-            if size < 3 or len(ids) != size:
-                return None
-            triangles.extend((ids[0], ids[i], ids[i + 1]) for i in range(1, size - 1))
-    except (ValueError, IndexError):
-        return None
-    if len(vertices) != n_vertices or not triangles:
-        return None
-    if min(min(t) for t in triangles) < 0 or max(max(t) for t in triangles) >= n_vertices:
-        return None
-    return trimesh.Trimesh(vertices, np.asarray(triangles, dtype=np.int64), process=False)
-
-
-def _read_obj_in_order(path: Path) -> trimesh.Trimesh | None:
-    """The vertices and faces of an OBJ file in file order, or None if it is not plain OBJ.
-
-    Every ``f`` line is one face (a polygon is fan-triangulated into
-    ``m - 2`` triangles); objects, groups and materials are ignored, so the
-    faces, and the labels, keep the order of the file's ``f`` lines.
-    Negative (relative) indices and ``v/vt/vn`` corners are understood.
-    """
-    vertices: list[list[float]] = []
-    triangles: list[tuple[int, int, int]] = []
-    try:
-        with open(path, encoding="utf-8", errors="replace") as handle:
-            for line in handle:
-                if line.startswith("v "):
-                    vertices.append([float(x) for x in line.split()[1:4]])
-                elif line.startswith("f "):
-                    ids = []
-                    for token in line.split()[1:]:
-                        index = int(token.split("/", 1)[0])
-                        ids.append(index - 1 if index > 0 else len(vertices) + index)
-                    triangles.extend((ids[0], ids[i], ids[i + 1]) for i in range(1, len(ids) - 1))
-    except (OSError, ValueError, IndexError):
-        return None
-    if not triangles or any(len(v) != 3 for v in vertices):
-        return None
-    if min(min(t) for t in triangles) < 0 or max(max(t) for t in triangles) >= len(vertices):
-        return None
-    return trimesh.Trimesh(
-        np.asarray(vertices), np.asarray(triangles, dtype=np.int64), process=False
-    )
-
-
-def _read_mesh(path: Path) -> trimesh.Geometry:
-    """``trimesh.load(path, force="mesh", process=False)`` without its copies.
-
-    A file holding one mesh placed with the identity transform gives that
-    mesh directly; anything else is concatenated by trimesh as before
-    (``Scene.to_mesh`` copies the arrays twice, a second on 0.8 M faces).
-    """
-    scene = trimesh.load_scene(path, process=False)
-    if len(scene.geometry) > 1 and path.suffix.lower() == ".obj":
-        # trimesh groups an OBJ's faces by object and material, out of file order
-        mesh = _read_obj_in_order(path)
-        if mesh is not None:
-            return mesh
-    if len(scene.geometry) == 1 and len(scene.graph.nodes_geometry) == 1:
-        transform, name = scene.graph[scene.graph.nodes_geometry[0]]
-        geometry = scene.geometry[name]
-        if isinstance(geometry, trimesh.Trimesh) and np.array_equal(transform, np.eye(4)):
-            return geometry
-    return scene.to_mesh()
+        return _READERS[path.suffix.lower()](path)
+    except OSError as exc:
+        raise MeshError(f"cannot read {path}: {exc.strerror or exc}") from None

@@ -24,6 +24,7 @@ oriented (a Möbius strip) are left as they are and reported.
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -71,6 +72,10 @@ class CheckedMesh:
         itself when nothing was set aside or flipped.
     core : (m,) int64 or None
         Indices of those faces in the input mesh; None when all are kept.
+    shift : int
+        The stages' mesh is the input scaled by ``2 ** shift`` (exactly), so
+        that its bounding-box diagonal lies in [1, 2): every tolerance is then
+        relative to the mesh's size, and the labels do not depend on its unit.
     n_faces : int
         Number of faces of the input mesh.
     report : dict
@@ -85,6 +90,47 @@ class CheckedMesh:
     core: np.ndarray | None
     n_faces: int
     report: dict[str, Any] = field(default_factory=dict)
+    shift: int = 0
+
+
+def unit_shift(vertices: np.ndarray, source: str = "<mesh>") -> int:
+    """The power of two that scales a mesh's bounding-box diagonal into [1, 2).
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+        Finite coordinates.
+    source : str
+        Name used in error messages.
+
+    Raises
+    ------
+    MeshError
+        When the mesh spans more than float64 can hold, has no extent, or
+        sits so far from the origin that its scaled coordinates overflow.
+    """
+    if len(vertices) == 0:
+        return 0
+    with np.errstate(over="ignore", invalid="ignore"):
+        low, high = vertices.min(axis=0), vertices.max(axis=0)
+        extent = high - low
+    if not np.isfinite(extent).all():
+        raise MeshError(
+            f"{source}: the coordinates are out of range (the mesh spans more than float64 "
+            "can hold); scale the mesh down in a mesh editor"
+        )
+    diagonal = math.hypot(*(float(x) for x in extent))
+    if diagonal == 0.0:
+        return 0
+    shift = 1 - math.frexp(diagonal)[1]
+    far = float(np.abs(vertices).max())
+    if not math.isfinite(math.ldexp(far, shift)) or diagonal < math.ldexp(1.0, -1000):
+        raise MeshError(
+            f"{source}: the coordinates are out of range (the mesh is {diagonal:.3g} across "
+            f"and lies {far:.3g} from the origin); move it to the origin and scale it up in a "
+            "mesh editor"
+        )
+    return shift
 
 
 def _cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -237,6 +283,9 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
         When every face is degenerate.
     """
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    shift = unit_shift(vertices, source)
+    if shift:  # exact: a power of two changes exponents only
+        vertices = np.ldexp(vertices, shift)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     n = len(faces)
     # on a large mesh the edges of all faces are sorted in a thread meanwhile:
@@ -292,9 +341,12 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     report["inverted_components"] = inverted
     report["non_orientable_components"] = non_orientable
     report["repairs"] = _repairs(report, n - len(usable))
+    report["scale"] = math.ldexp(1.0, shift)
     if len(usable) == n and not flip.any():
+        if shift:
+            mesh = trimesh.Trimesh(vertices, faces, process=False, validate=False)
         remember_adjacency(mesh, structure.pairs, structure.edges, component, structure.slots)
-        return CheckedMesh(mesh, None, n, report)
+        return CheckedMesh(mesh, None, n, report, shift)
     oriented = np.where(flip[:, None], kept[:, [0, 2, 1]], kept)
     used, compact = np.unique(oriented, return_inverse=True)
     working = trimesh.Trimesh(vertices[used], compact.reshape(-1, 3), process=False, validate=False)
@@ -306,7 +358,7 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     remember_adjacency(
         working, structure.pairs, renumber[structure.edges], component, structure.slots
     )
-    return CheckedMesh(working, None if len(usable) == n else usable, n, report)
+    return CheckedMesh(working, None if len(usable) == n else usable, n, report, shift)
 
 
 def _repairs(report: dict[str, Any], aside: int) -> list[str]:
@@ -355,7 +407,7 @@ def restore_labels(mesh: trimesh.Trimesh, checked: CheckedMesh, labels: np.ndarr
     labels = np.asarray(labels, dtype=np.int64)
     if checked.core is None:
         return labels
-    vertices = np.asarray(mesh.vertices)
+    vertices = np.ldexp(np.asarray(mesh.vertices, dtype=np.float64), checked.shift)
     faces = np.asarray(mesh.faces)
     out = np.empty(checked.n_faces, dtype=np.int64)
     out[checked.core] = labels

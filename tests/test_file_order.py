@@ -1,0 +1,332 @@
+"""Line i of the ``.seg`` is face i of the file, for every format and at every scale.
+
+Each reader test builds a file whose face i sits at x = i (a row of small,
+separate polygons), so the position of every triangle tells which file face
+it came from; the run tests segment a shape with parts written in the ways
+that used to reorder faces (relative OBJ indices, PLY mixing triangles and
+quads, a GLB of several nodes) and compare the ``.seg`` with the labels of
+the same faces read from a plain triangle file.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+import meshseg
+from meshseg.cli import main
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
+from meshseg.labels import renumber
+from meshseg.mesh.polygons import file_faces, unify_polygons
+
+from shapes import body_with_limbs
+
+# ------------------------------------------------------- files whose faces tell their index
+
+#: Corners of each face of the row: triangles, quads and a pentagon, mixed.
+SIZES = [3, 4, 3, 5, 4, 4, 3, 3, 4, 6, 3, 4]
+
+
+def polygon_row(sizes: list[int] = SIZES) -> tuple[np.ndarray, list[list[int]]]:
+    """Vertices and polygons: polygon i is a convex m-gon centred at x = i."""
+    vertices, polygons = [], []
+    for i, m in enumerate(sizes):
+        angle = np.linspace(0, 2 * np.pi, m, endpoint=False)
+        start = len(vertices)
+        vertices.extend([i + 0.3 * np.cos(a), 0.3 * np.sin(a), 0.0] for a in angle)
+        polygons.append(list(range(start, start + m)))
+    return np.asarray(vertices), polygons
+
+
+def face_index_of_triangles(mesh: trimesh.Trimesh) -> np.ndarray:
+    """The file face each triangle sits in, read off its position (x = index)."""
+    return np.rint(mesh.triangles_center[:, 0]).astype(np.int64)
+
+
+def write_off(path: Path, vertices: np.ndarray, polygons: list[list[int]]) -> None:
+    lines = ["OFF", f"{len(vertices)} {len(polygons)} 0"]
+    lines += [" ".join(repr(float(x)) for x in v) for v in vertices]
+    lines += [" ".join(map(str, [len(p), *p])) for p in polygons]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def write_obj_relative(path: Path, vertices: np.ndarray, polygons: list[list[int]]) -> None:
+    """Each face right after its own vertices, with negative (relative) indices."""
+    lines = []
+    for k, p in enumerate(polygons):
+        lines.append(f"o part{k % 3}")
+        lines += [f"v {float(v[0])!r} {float(v[1])!r} {float(v[2])!r}" for v in vertices[p]]
+        lines.append("f " + " ".join(f"{j - len(p)}/{j + 1}" for j in range(len(p))))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def write_ply(path: Path, vertices: np.ndarray, polygons: list[list[int]], binary: bool) -> None:
+    header = [
+        "ply",
+        f"format {'binary_little_endian' if binary else 'ascii'} 1.0",
+        f"element vertex {len(vertices)}",
+        "property float x",
+        "property float y",
+        "property float z",
+        f"element face {len(polygons)}",
+        "property list uchar int vertex_indices",
+        "end_header",
+    ]
+    head = ("\n".join(header) + "\n").encode()
+    if binary:
+        body = np.asarray(vertices, dtype="<f4").tobytes()
+        body += b"".join(struct.pack(f"<B{len(p)}i", len(p), *p) for p in polygons)
+    else:
+        rows = [" ".join(repr(float(x)) for x in v) for v in vertices]
+        rows += [" ".join(map(str, [len(p), *p])) for p in polygons]
+        body = ("\n".join(rows) + "\n").encode()
+    path.write_bytes(head + body)
+
+
+def write_glb_nodes(path: Path, meshes: list[trimesh.Trimesh], scene_order: list[int]) -> None:
+    """A GLB of one node per mesh, node i holding mesh i; the scene lists them in scene_order.
+
+    Node i is translated by (i, 0, 0) through its transform, not its vertices.
+    """
+    blob = b""
+    doc: dict = {
+        "asset": {"version": "2.0"},
+        "buffers": [],
+        "bufferViews": [],
+        "accessors": [],
+        "meshes": [],
+        "nodes": [],
+        "scenes": [{"nodes": scene_order}],
+        "scene": 0,
+    }
+    for i, mesh in enumerate(meshes):
+        position = np.asarray(mesh.vertices, dtype="<f4")
+        index = np.asarray(mesh.faces, dtype="<u4")
+        for data, kind, count, component in (
+            (position, "VEC3", len(position), 5126),
+            (index, "SCALAR", index.size, 5125),
+        ):
+            doc["bufferViews"].append(
+                {"buffer": 0, "byteOffset": len(blob), "byteLength": data.nbytes}
+            )
+            accessor = {
+                "bufferView": len(doc["bufferViews"]) - 1,
+                "componentType": component,
+                "count": int(count),
+                "type": kind,
+            }
+            if kind == "VEC3":
+                accessor["min"] = position.min(axis=0).tolist()
+                accessor["max"] = position.max(axis=0).tolist()
+            doc["accessors"].append(accessor)
+            blob += data.tobytes()
+        n = len(doc["accessors"])
+        primitive = {"attributes": {"POSITION": n - 2}, "indices": n - 1}
+        doc["meshes"].append({"primitives": [primitive]})
+        doc["nodes"].append({"mesh": i, "translation": [float(i), 0.0, 0.0], "name": f"n{i}"})
+    doc["buffers"].append({"byteLength": len(blob)})
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    blob += b"\0" * (-len(blob) % 4)
+    chunks = struct.pack("<II", len(text), 0x4E4F534A) + text
+    chunks += struct.pack("<II", len(blob), 0x004E4942) + blob
+    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks)
+
+
+@pytest.mark.parametrize(
+    "kind", ["off", "obj-relative", "ply-ascii", "ply-binary"], ids=lambda k: k
+)
+def test_each_reader_keeps_the_files_faces_in_order(tmp_path: Path, kind: str) -> None:
+    vertices, polygons = polygon_row()
+    path = tmp_path / f"row.{kind.split('-')[0]}"
+    if kind == "off":
+        write_off(path, vertices, polygons)
+    elif kind == "obj-relative":
+        write_obj_relative(path, vertices, polygons)
+    else:
+        write_ply(path, vertices, polygons, binary=kind == "ply-binary")
+    mesh = load_mesh(path)
+    expected = np.repeat(np.arange(len(SIZES)), np.asarray(SIZES) - 2)
+    assert np.array_equal(face_index_of_triangles(mesh), expected)
+    assert np.array_equal(file_faces(mesh), expected)
+    # a fan from the first corner: every triangle of polygon i uses its first vertex
+    assert np.allclose(mesh.area, sum(0.5 * m * 0.09 * np.sin(2 * np.pi / m) for m in SIZES))
+
+
+def test_a_glb_of_several_nodes_is_read_in_the_order_of_its_nodes_array(tmp_path: Path) -> None:
+    pieces = [trimesh.creation.icosphere(0, radius=0.2) for _ in range(5)]
+    path = tmp_path / "nodes.glb"
+    write_glb_nodes(path, pieces, scene_order=[3, 0, 4, 1, 2])
+    mesh = load_mesh(path)
+    per = len(pieces[0].faces)
+    assert len(mesh.faces) == 5 * per
+    # node i was placed at x = i by its transform; faces come node 0 first
+    assert np.array_equal(face_index_of_triangles(mesh), np.repeat(np.arange(5), per))
+    assert file_faces(mesh) is None  # all triangles: no map needed
+
+
+def test_a_mirroring_node_keeps_its_faces_outward(tmp_path: Path) -> None:
+    path = tmp_path / "mirror.glb"
+    write_glb_nodes(path, [trimesh.creation.icosphere(1)], scene_order=[0])
+    doc_mesh = load_mesh(path)
+    # rewrite the node's transform as a mirror in x
+    data = bytearray(path.read_bytes())
+    length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(bytes(data[20 : 20 + length]))
+    doc["nodes"][0] = {"mesh": 0, "scale": [-1.0, 1.0, 1.0]}
+    text = json.dumps(doc).encode()
+    text += b" " * (length - len(text))
+    data[20 : 20 + length] = text[:length]
+    path.write_bytes(bytes(data))
+    mirrored = load_mesh(path)
+    assert mirrored.volume > 0 and doc_mesh.volume > 0
+
+
+# ---------------------------------------------------------------- whole runs, file to .seg
+
+
+@pytest.fixture(scope="module")
+def limbs_mesh() -> trimesh.Trimesh:
+    mesh, _ = body_with_limbs(4, target_faces=1200)
+    return mesh
+
+
+def segment_file(tmp_path: Path, path: Path) -> np.ndarray:
+    out = tmp_path / f"out-{path.name}"
+    assert main(["segment", str(path), "-o", str(out), "-q"]) == 0
+    return read_seg(out / f"{path.stem}.seg")
+
+
+def test_an_obj_with_relative_indices_gives_the_labels_of_its_faces(
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh
+) -> None:
+    reference = meshseg.segment(limbs_mesh).labels
+    path = tmp_path / "relative.obj"
+    write_obj_relative(path, limbs_mesh.vertices, limbs_mesh.faces.tolist())
+    mesh = load_mesh(path)
+    assert np.isclose(mesh.area, limbs_mesh.area)  # the geometry is the file's
+    assert np.array_equal(segment_file(tmp_path, path), reference)
+
+
+def quads_of(mesh: trimesh.Trimesh) -> list[list[int]]:
+    """The mesh's faces as polygons: pairs of neighbouring triangles joined into quads.
+
+    A quad (a, b, c, d) made of triangles (a, b, c) and (a, c, d) fans back
+    into the same two triangles. Every other face stays a triangle.
+    """
+    faces = mesh.faces.tolist()
+    used = np.zeros(len(faces), dtype=bool)
+    polygons = []
+    partner = {}
+    for f, g in mesh.face_adjacency:
+        if f not in partner and g not in partner and (f + g) % 3 == 0:
+            partner[f], partner[g] = g, f
+    for f, tri in enumerate(faces):
+        if used[f]:
+            continue
+        used[f] = True
+        g = partner.get(f)
+        if g is None or used[g]:
+            polygons.append(tri)
+            continue
+        used[g] = True
+        other = faces[g]
+        d = next(v for v in other if v not in tri)
+        # rotate tri so that its edge shared with g is (tri[2], tri[0]): quad a b c d
+        for r in range(3):
+            a, b, c = tri[r:] + tri[:r]
+            if {a, c} <= set(other):
+                polygons.append([a, b, c, d] if (c, a) in _edges(other) else [c, b, a, d])
+                break
+    return polygons
+
+
+def _edges(face: list[int]) -> set[tuple[int, int]]:
+    return {(face[i], face[(i + 1) % 3]) for i in range(3)}
+
+
+def test_a_ply_mixing_triangles_and_quads_gives_one_label_per_file_face(
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh
+) -> None:
+    polygons = quads_of(limbs_mesh)
+    assert 100 < sum(len(p) == 4 for p in polygons) < len(polygons) - 100
+    path = tmp_path / "mixed.ply"
+    write_ply(path, limbs_mesh.vertices, polygons, binary=True)
+    # the same triangles, in the reader's order, as a plain triangle file
+    mesh = load_mesh(path)
+    plain = tmp_path / "plain.off"
+    write_off(plain, mesh.vertices, mesh.faces.tolist())
+    triangles = segment_file(tmp_path, plain)
+    face = file_faces(mesh)
+    assert face is not None and len(face) == len(mesh.faces)
+    # each polygon takes the label covering most of its area
+    expected = unify_polygons(triangles, face, mesh.area_faces)
+    first = np.r_[True, face[1:] != face[:-1]]
+    labels = segment_file(tmp_path, path)
+    assert len(labels) == len(polygons)
+    assert np.array_equal(labels, renumber(expected[first]))
+    assert len(np.unique(labels)) == len(np.unique(triangles))
+
+
+def test_unify_polygons_takes_the_label_of_most_area() -> None:
+    labels = np.array([0, 1, 1, 2, 0, 2])
+    face = np.array([0, 0, 0, 1, 1, 2])
+    area = np.array([3.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    # face 0: label 0 covers 3, label 1 covers 2; face 1: a tie goes to label 0
+    assert unify_polygons(labels, face, area).tolist() == [0, 0, 0, 0, 0, 2]
+
+
+def test_a_glb_of_several_nodes_gives_the_labels_in_node_order(
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh
+) -> None:
+    pieces = [limbs_mesh.copy().apply_scale(0.25) for _ in range(3)]
+    path = tmp_path / "three.glb"
+    write_glb_nodes(path, pieces, scene_order=[2, 0, 1])
+    labels = segment_file(tmp_path, path)
+    # node order: the first third of the labels are node 0's (at x = 0)
+    placed = [p.copy().apply_translation([float(i), 0, 0]) for i, p in enumerate(pieces)]
+    reference = meshseg.segment(trimesh.util.concatenate(placed)).labels
+    assert np.array_equal(labels, reference)
+
+
+# ---------------------------------------------------------------- unit-free geometry
+
+
+@pytest.mark.parametrize("power", [*range(-9, 13), -300, 300])
+def test_the_labels_do_not_depend_on_the_meshs_unit(
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh, power: int
+) -> None:
+    reference = meshseg.segment(limbs_mesh).labels
+    scaled = trimesh.Trimesh(limbs_mesh.vertices * 10.0**power, limbs_mesh.faces, process=False)
+    path = tmp_path / f"scaled{power}.off"
+    write_off(path, scaled.vertices, scaled.faces.tolist())
+    with np.errstate(all="raise"):
+        labels = segment_file(tmp_path, path)
+    assert np.array_equal(labels, reference)
+    report = json.loads((tmp_path / f"out-{path.name}" / f"{path.stem}.json").read_text())
+    assert report["input"]["repairs"] == []
+
+
+def test_coordinates_float64_cannot_hold_get_one_line(capsys, tmp_path: Path) -> None:
+    path = tmp_path / "huge.off"
+    path.write_text("OFF\n3 1 0\n-1.7e308 0 0\n1.7e308 0 0\n0 1e308 0\n3 0 1 2\n")
+    with np.errstate(all="raise"):
+        code = main(["segment", str(path), "-o", str(tmp_path / "out"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and "huge.off" in err and "out of range" in err
+
+
+def test_a_ply_of_extreme_coordinates_keeps_them(tmp_path: Path, limbs_mesh) -> None:
+    path = tmp_path / "far.off"
+    write_off(path, limbs_mesh.vertices * 1e300, limbs_mesh.faces.tolist())
+    out = tmp_path / "out"
+    assert main(["segment", str(path), "-o", str(out), "-q"]) == 0
+    back = trimesh.load(out / "far.ply", process=False)
+    assert np.allclose(back.vertices, limbs_mesh.vertices * 1e300, rtol=1e-12)
