@@ -33,6 +33,15 @@ class PluginError(MeshsegError):
     """A stage plugin cannot be found or imported, or a config names code it may not import."""
 
 
+class InternalError(MeshsegError):
+    """A check inside meshseg's own computation failed: a bug in meshseg, not in the input.
+
+    Raised where the check fails with what went wrong (a NaN edge weight of
+    the dual graph, say); :meth:`meshseg.Pipeline.run` puts the mesh's name
+    in front and says the bug is meshseg's, never pointing at the config.
+    """
+
+
 class StageBugError(StageError):
     """A stage broke its contract: a bug in the stage's code, not in the user's input.
 

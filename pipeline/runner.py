@@ -19,7 +19,13 @@ import numpy as np
 import trimesh
 
 from meshseg.algorithms.segment_count import exact_count
-from meshseg.errors import ConfigError, MeshsegError, StageBugError, StageError
+from meshseg.errors import (
+    ConfigError,
+    InternalError,
+    MeshsegError,
+    StageBugError,
+    StageError,
+)
 from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import face_components
@@ -371,17 +377,17 @@ class Pipeline:
             for name, compute in stage.working_mesh_needs().items():
                 state.full_mesh_memo.want_with_working(name, compute)
         records: list[dict[str, Any]] = []
-        i = 0
-        while i < len(self.stages):
-            if self.stages[i].scope == COMPONENT_SCOPE:
-                j = i
-                while j < len(self.stages) and self.stages[j].scope == COMPONENT_SCOPE:
-                    j += 1
-                state = self._run_components(state, i, j, hooks, records, seed_key)
-                i = j
-            else:
-                state = self._run_one(state, i, hooks, records, seed_key)
-                i += 1
+        try:
+            state = self._run_stages(state, hooks, records, seed_key)
+        except InternalError as exc:
+            if getattr(exc, "named", False):  # a nested run named its mesh already
+                raise
+            error = InternalError(
+                f"{source}: meshseg failed a check of its own: {exc}; this is a bug in meshseg, "
+                "not in the mesh or the config: please report it with this mesh"
+            )
+            error.named = True
+            raise error from exc
         if state.labels is None or len(state.labels) != len(work.faces):
             got = "no labels" if state.labels is None else f"{len(state.labels)} labels"
             raise StageError(
@@ -408,6 +414,27 @@ class Pipeline:
             report["config"] = self.spec.data
             report["config_source"] = self.spec.source
         return Result(labels=labels, report=report, mesh=mesh, state=state, outputs=outputs)
+
+    def _run_stages(
+        self,
+        state: State,
+        hooks: RunHooks,
+        records: list[dict[str, Any]],
+        seed_key: Sequence[int],
+    ) -> State:
+        """Every stage in order; consecutive per-component stages run per component."""
+        i = 0
+        while i < len(self.stages):
+            if self.stages[i].scope == COMPONENT_SCOPE:
+                j = i
+                while j < len(self.stages) and self.stages[j].scope == COMPONENT_SCOPE:
+                    j += 1
+                state = self._run_components(state, i, j, hooks, records, seed_key)
+                i = j
+            else:
+                state = self._run_one(state, i, hooks, records, seed_key)
+                i += 1
+        return state
 
     def segment_count(self) -> int | None:
         """The fixed number of segments the pipeline promises, or None when chosen automatically.
@@ -443,6 +470,8 @@ class Pipeline:
         before = dict(state.outputs)
         try:
             result = stage.run(state)
+        except InternalError as exc:
+            raise InternalError(f"{exc} (in {_described(entry)})") from exc
         except MeshsegError as exc:
             error = _with_context(exc, where)
             if error is exc:

@@ -14,7 +14,7 @@ from scipy.sparse import csgraph
 
 from meshseg import parallel
 from meshseg.algorithms import shortest_paths
-from meshseg.errors import StageError
+from meshseg.errors import InternalError, StageError
 from meshseg.mesh.geometry import dual_graph
 
 
@@ -255,11 +255,12 @@ def test_rejects_bad_input() -> None:
     n = good.shape[0]
     negative = good.copy()
     negative.data[0] = -1.0
-    with pytest.raises(StageError, match="nonnegative"):
+    # the weights come from meshseg's geometry: a bad one is meshseg's bug, not the user's
+    with pytest.raises(InternalError, match="nonnegative"):
         shortest_paths.all_pairs_shortest_paths(negative)
     not_finite = good.copy()
     not_finite.data[3] = np.nan
-    with pytest.raises(StageError, match="finite"):
+    with pytest.raises(InternalError, match="finite"):
         shortest_paths.all_pairs_shortest_paths(not_finite)
     with pytest.raises(StageError, match="square"):
         shortest_paths.all_pairs_shortest_paths(sp.csr_matrix((3, 4)))

@@ -330,3 +330,29 @@ def test_a_ply_of_extreme_coordinates_keeps_them(tmp_path: Path, limbs_mesh) -> 
     assert main(["segment", str(path), "-o", str(out), "-q"]) == 0
     back = trimesh.load(out / "far.ply", process=False)
     assert np.allclose(back.vertices, limbs_mesh.vertices * 1e300, rtol=1e-12)
+
+
+# ---------------------------------------------------------------- a bug of ours is named as ours
+
+
+def test_a_nan_edge_weight_names_the_mesh_and_blames_meshseg(
+    capsys, monkeypatch, tmp_path: Path, limbs_mesh: trimesh.Trimesh
+) -> None:
+    from meshseg.mesh.geometry import DualGraph
+
+    real = DualGraph.katz_tal_weights
+
+    def broken(self, delta: float, eta: float) -> np.ndarray:
+        weights = np.array(real(self, delta, eta), dtype=np.float64)
+        weights[0] = np.nan
+        return weights
+
+    monkeypatch.setattr(DualGraph, "katz_tal_weights", broken)
+    path = tmp_path / "limbs.off"
+    write_off(path, limbs_mesh.vertices, limbs_mesh.faces.tolist())
+    code = main(["segment", str(path), "-o", str(tmp_path / "out"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1, err
+    assert str(path) in err and "bug in meshseg" in err and "weight nan" in err
+    assert "yaml" not in err and "stages[" not in err

@@ -58,7 +58,7 @@ from scipy.sparse import csgraph
 from meshseg import parallel
 from meshseg.algorithms.katz_tal import DELTA, ETA
 from meshseg.algorithms.thickness import shape_diameter, smoothed_log_thickness
-from meshseg.errors import StageError
+from meshseg.errors import InternalError, StageError
 from meshseg.mesh.geometry import dual_graph
 
 logger = logging.getLogger(__name__)
@@ -261,7 +261,10 @@ def undirected_graph(graph: sp.spmatrix | sp.sparray | np.ndarray) -> sp.csr_mat
     Raises
     ------
     StageError
-        If the graph is not square or a weight is negative or not finite.
+        If the graph is not square.
+    InternalError
+        If a weight is negative or not finite: the weights come from
+        meshseg's own geometry, so that is a bug in meshseg.
     """
     if sp.issparse(graph):
         coo = sp.coo_matrix(graph)
@@ -277,9 +280,9 @@ def undirected_graph(graph: sp.spmatrix | sp.sparray | np.ndarray) -> sp.csr_mat
     bad = ~np.isfinite(weights) | (weights < 0)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise StageError(
-            f"edge ({int(coo.row[k])}, {int(coo.col[k])}) has weight {weights[k]!r}; "
-            "edge weights must be finite and nonnegative"
+        raise InternalError(
+            f"the dual graph's edge between faces {int(coo.row[k])} and {int(coo.col[k])} "
+            f"has weight {float(weights[k])!r} (edge weights must be finite and nonnegative)"
         )
     rows = np.concatenate([coo.row, coo.col]).astype(np.int64)
     cols = np.concatenate([coo.col, coo.row]).astype(np.int64)
