@@ -25,7 +25,9 @@ import inspect
 import os
 import re
 import resource
+import shutil
 import signal
+import tempfile
 import time
 from pathlib import Path
 
@@ -38,12 +40,16 @@ from hypothesis import strategies as st
 from meshseg.errors import ConfigError, MeshError, MeshsegError, PluginError, SegFileError
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
+from meshseg.mesh.check import check_mesh as check_faces
+from meshseg.mesh.polygons import file_faces
 from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config, load_yaml
 from meshseg.pipeline.registry import Registry
 
+from mesh_files import write_glb_nodes, write_obj_relative, write_off, write_ply
+
 #: Total fuzz time in seconds, shared by the parsers in the proportions of SHARES.
 BUDGET = float(os.environ.get("MESHSEG_FUZZ_SECONDS", "20"))
-SHARES = {"seg": 0.2, "config": 0.2, "config-data": 0.1, "mesh": 0.5}
+SHARES = {"seg": 0.2, "config": 0.2, "config-data": 0.1, "mesh": 0.4, "mesh-scale": 0.1}
 ROUND_EXAMPLES = 60
 #: Longest one parse of a fuzz input (a few kilobytes) may take.
 PARSE_SECONDS = 10.0
@@ -449,6 +455,23 @@ def _mesh_seeds() -> dict[str, list[bytes]]:
         b"OFF\n6 5 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0.5 0.5 1\n0.5 -0.5 0.5\n"
         b"4 0 1 2 3\n3 0 1 4\n3 1 2 4\n5 2 3 4 0 5\n3 3 0 4\n"
     )
+    # the forms that used to reorder faces: relative OBJ indices, PLY of mixed polygon
+    # sizes (ASCII and binary), a GLB of several nodes listed out of order
+    vertices = np.array(
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 1], [0.5, -0.5, 0.5]]
+    )
+    polygons = [[0, 1, 2, 3], [0, 1, 4], [1, 2, 4], [2, 3, 4, 0, 5], [3, 0, 4]]
+    folder = Path(tempfile.mkdtemp())
+    try:
+        write_obj_relative(folder / "a.obj", vertices, polygons)
+        seeds[".obj"].append((folder / "a.obj").read_bytes())
+        for binary in (False, True):
+            write_ply(folder / "a.ply", vertices, polygons, binary=binary)
+            seeds[".ply"].append((folder / "a.ply").read_bytes())
+        write_glb_nodes(folder / "a.glb", [sphere, box, sphere], scene_order=[2, 0, 1])
+        seeds[".glb"] = [(folder / "a.glb").read_bytes()]
+    finally:
+        shutil.rmtree(folder)
     return seeds
 
 
@@ -471,6 +494,9 @@ def check_mesh(path: Path, data: bytes) -> None:
     assert faces.ndim == 2 and faces.shape[1] == 3 and len(faces) > 0
     assert faces.min() >= 0 and faces.max() < len(vertices)
     assert np.isfinite(vertices).all()
+    face = file_faces(mesh)
+    if face is not None:  # polygons: every file face has its triangles, in order
+        assert face[0] == 0 and (np.diff(face) >= 0).all() and (np.diff(face) <= 1).all()
 
 
 @fuzz("mesh", base=_mesh_seed, steps=mutations)
@@ -478,6 +504,43 @@ def test_fuzz_mesh_readers(tmp_path, base, steps):
     """load_mesh on mutated OFF, OBJ, PLY and STL files: a valid mesh, or a MeshError."""
     suffix, data = base
     check_mesh(tmp_path / f"fuzz{suffix}", mutate(data, steps))
+
+
+_SCALE_SHAPES = {
+    "sphere": trimesh.creation.icosphere(subdivisions=1),
+    "box": trimesh.creation.box(),
+    "torus": trimesh.creation.torus(1.0, 0.3, major_sections=12, minor_sections=6),
+}
+
+
+@fuzz(
+    "mesh-scale",
+    shape=st.sampled_from(sorted(_SCALE_SHAPES)),
+    power=st.floats(-300.0, 300.0),
+    suffix=st.sampled_from([".off", ".obj", ".ply"]),
+)
+def test_fuzz_mesh_scale(tmp_path, shape, power, suffix):
+    """A mesh at a random scale 1e-300 .. 1e300 reads and checks as it does at scale 1."""
+    mesh = _SCALE_SHAPES[shape]
+    scaled = trimesh.Trimesh(mesh.vertices * 10.0**power, mesh.faces, process=False)
+    path = tmp_path / f"scaled{suffix}"
+    if suffix == ".ply":
+        write_ply(path, scaled.vertices, scaled.faces.tolist(), binary=False)
+    elif suffix == ".obj":
+        write_obj_relative(path, scaled.vertices, scaled.faces.tolist())
+    else:
+        write_off(path, scaled.vertices, scaled.faces.tolist())
+    with np.errstate(all="raise"), bounded():
+        try:
+            read = load_mesh(path)
+        except MeshError as exc:  # only for coordinates float64 cannot span
+            check_message(exc)
+            assert "out of range" in str(exc)
+            return
+        checked = check_faces(read, str(path))
+    assert len(read.faces) == len(mesh.faces) and len(read.vertices) == len(mesh.vertices)
+    assert checked.report["repairs"] == [], checked.report["repairs"]
+    assert 1.0 <= np.linalg.norm(np.ptp(checked.mesh.vertices, axis=0)) < 2.0
 
 
 def _ply_header(fmt: str, vertices: int, faces: int, face_type: str = "uchar int") -> bytes:

@@ -383,7 +383,11 @@ def _ply_ascii_element(
                     size = int(table[0, column]) if count else 0
                     if count and not (table[:, column] == size).all():
                         raise ValueError
-                    out[prop] = table[:, column + 1 : column + 1 + size].astype(np.int64)
+                    block = table[:, column + 1 : column + 1 + size]
+                    whole = np.isfinite(block) & (block == np.round(block)) & (abs(block) < 2**53)
+                    if not whole.all():
+                        raise ValueError  # the record-by-record parse names the line
+                    out[prop] = block.astype(np.int64)
                     column += 1 + size
             return out
     except ValueError:
