@@ -10,7 +10,9 @@ import argparse
 import json
 import logging
 import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,9 +24,12 @@ from meshseg.cli_options import add_override_options
 from meshseg.errors import MeshsegError, PluginError
 from meshseg.evaluation.command import add_benchmark_parser
 from meshseg.io.atomic import (
+    DEFERRED_SIGNALS,
+    SignalHold,
     check_output_dir,
     committed_files,
     deferred_signals,
+    hold_after_commit,
     reset_committed,
     write_files_atomic,
 )
@@ -122,23 +127,41 @@ def cmd_segment(args: argparse.Namespace) -> int:
         from meshseg.viewer.sources import result_files
 
         extra = result_files(mesh_path.stem, mesh, result, report, mesh_path.name)
-    written = write_outputs(
-        outdir,
-        mesh_path.stem,
-        mesh,
-        result,
-        render=args.render,
-        report=report,
-        started=start,
-        extra=extra,
-    )
-    if not args.quiet:
+    with hold_after_commit() as held:  # from the commit on: "wrote ..." or one interrupt message
+        written = write_outputs(
+            outdir,
+            mesh_path.stem,
+            mesh,
+            result,
+            render=args.render,
+            report=report,
+            started=start,
+            extra=extra,
+        )
         names = ", ".join(p.name for p in written)
         total = time.perf_counter() - start
-        sys.stderr.write(
-            f"meshseg: {result.k} segments in {total:.2f} s; wrote {names} to {outdir}\n"
-        )
+        line = f"meshseg: {result.k} segments in {total:.2f} s; wrote {names} to {outdir}\n"
+        _finish(held, [] if args.quiet else [line])
     return 0
+
+
+def _finish(held: SignalHold, lines: Sequence[str], stream=None) -> None:
+    """Say that a command's outputs are written, unless a signal came during or after the commit.
+
+    Called inside :func:`~meshseg.io.atomic.hold_after_commit`, where Ctrl-C
+    and SIGTERM are still held back. If one arrived, nothing is said: the
+    block's end delivers it and :func:`main` prints the one message of what was
+    written (exit 130 or 143). Otherwise ``lines`` are written and the command
+    is finished: from then on the signals are ignored, so the process exits 0
+    with nothing more (:meth:`~meshseg.io.atomic.SignalHold.finish`).
+    """
+    if held.arrived():
+        return
+    stream = stream or sys.stderr
+    for line in lines:
+        stream.write(line)
+    stream.flush()
+    held.finish()
 
 
 def cmd_tree(args: argparse.Namespace) -> int:
@@ -260,8 +283,10 @@ def cmd_view(args: argparse.Namespace) -> int:
     """Write a self-contained HTML viewer of a run's JSON report, or of a mesh and .seg files."""
     from meshseg.viewer.sources import page_for, write_page
 
-    path = write_page(args.output, page_for(args.inputs, budget=args.face_budget))
-    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+    page = page_for(args.inputs, budget=args.face_budget)
+    with hold_after_commit() as held:
+        path = write_page(args.output, page)
+        _finish(held, [f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)\n"], sys.stdout)
     return 0
 
 
@@ -274,8 +299,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     labels = read_seg(args.labels, len(mesh.faces))
     views = tuple(args.view) if args.view else ("front", "iso", "back")
     image = render_mesh_labels(mesh, labels, views=views, size=args.size)
-    write_files_atomic({Path(args.output): encode_png(image)})
-    print(f"wrote {args.output}")
+    with hold_after_commit() as held:
+        write_files_atomic({Path(args.output): encode_png(image)})
+        _finish(held, [f"wrote {args.output}\n"], sys.stdout)
     return 0
 
 
@@ -371,6 +397,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     reset_committed()
+    in_main = threading.current_thread() is threading.main_thread()
+    handlers = {signum: signal.getsignal(signum) for signum in DEFERRED_SIGNALS} if in_main else {}
     try:
         with sigterm_raises():  # a `kill` unwinds the run like Ctrl-C: temp files go, workers stop
             return int(args.func(args) or 0)
@@ -381,11 +409,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except KeyboardInterrupt as exc:
-        with deferred_signals():  # a second Ctrl-C does not interrupt the report
+        with deferred_signals() as held:  # a second Ctrl-C neither interrupts the report
             stop_children()
             terminated = isinstance(exc, Terminated)
             sys.stderr.write(_interrupted_message(terminated))
+            sys.stderr.flush()
+            held.finish()  # nor adds to it: the command has ended
         return 143 if terminated else 130
+    finally:
+        # A command that finished ignores Ctrl-C and SIGTERM (see _finish) until the process
+        # exits, through the interpreter's shutdown. Called from Python, the caller lives on:
+        # it gets its handlers back.
+        if argv is not None:
+            for signum, handler in handlers.items():
+                if handler is not None:
+                    signal.signal(signum, handler)
 
 
 def _interrupted_message(terminated: bool) -> str:

@@ -82,7 +82,9 @@ def sigterm_raises() -> Iterator[None]:
     """Within the block, SIGTERM raises :class:`Terminated` in the main thread.
 
     Outside the main thread (where Python cannot set handlers) or when SIGTERM
-    is ignored, nothing changes. The previous handler is restored afterwards.
+    is ignored, nothing changes. The previous handler is restored afterwards,
+    unless the block replaced this one (a command that finished ignores
+    SIGTERM from then on: :meth:`meshseg.io.atomic.SignalHold.finish`).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -95,7 +97,8 @@ def sigterm_raises() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if signal.getsignal(signal.SIGTERM) is _raise_terminated:
+            signal.signal(signal.SIGTERM, previous)
 
 
 @functools.cache

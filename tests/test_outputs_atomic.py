@@ -329,3 +329,156 @@ def test_write_files_atomic_reports_a_failed_write_in_one_line(tmp_path: Path) -
         write_files_atomic({tmp_path / "kept.txt": "new", tmp_path / "file" / "new.txt": "x"})
     assert (tmp_path / "kept.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "kept.txt"]
+
+
+# ---------------------------------------------------------------------------
+# Signals once the outputs are committed: "wrote ..." and exit 0, or one true
+# message and exit 130 / 143; never both.
+
+# Runs meshseg as the program does (main() reads sys.argv), with hooks that send
+# the signal at a chosen moment: as the success line is written ("on_stderr"), or
+# right after write_outputs returned ("after_commit"). With "linger", the process
+# lives on after main() returned (as during a long interpreter shutdown) until the
+# test creates the release file.
+PROGRAM = r"""
+import json, os, sys, time
+
+spec = json.loads(sys.argv[1])
+sys.argv = ["meshseg", *spec["argv"]]
+import meshseg.cli as cli
+
+if spec.get("after_commit"):
+    real_write_outputs = cli.write_outputs
+
+    def write_outputs(*args, **kwargs):
+        written = real_write_outputs(*args, **kwargs)
+        os.kill(os.getpid(), spec["signal"])
+        return written
+
+    cli.write_outputs = write_outputs
+
+if spec.get("on_stderr"):
+    real_write = sys.stderr.write
+
+    def write(text):
+        count = real_write(text)
+        if spec["on_stderr"] in text:
+            sys.stderr.flush()
+            os.kill(os.getpid(), spec["signal"])
+        return count
+
+    sys.stderr.write = write
+
+code = cli.main()
+if spec.get("linger"):
+    open(spec["linger"] + ".ready", "w").close()
+    while not os.path.exists(spec["linger"]):
+        time.sleep(0.01)
+sys.exit(code)
+"""
+
+SIGNALS = [signal.SIGINT, signal.SIGTERM]
+
+
+def loud_argv(mesh_file: Path, out: Path) -> list[str]:
+    """segment with progress on stderr (no -q), so the success line is written."""
+    return ["segment", str(mesh_file), "-o", str(out), "--k", "4", "--set", FAST[1]]
+
+
+def wrote_line(out: Path) -> str:
+    return f"; wrote limbs.seg, limbs.ply, limbs.json to {out}"
+
+
+def interrupted_line(signum: int, out: Path) -> str:
+    word = "interrupted" if signum == signal.SIGINT else "terminated (SIGTERM)"
+    return (
+        f"meshseg: {word} after writing limbs.seg, limbs.ply, limbs.json to {out} (each file "
+        "complete); nothing else was written"
+    )
+
+
+def run_program(spec: dict) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", PROGRAM, json.dumps(spec)],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
+
+
+@pytest.mark.parametrize("signum", SIGNALS)
+def test_a_signal_as_the_success_line_is_written_changes_nothing(signum, mesh_file, out) -> None:
+    spec = {"argv": loud_argv(mesh_file, out), "on_stderr": "; wrote ", "signal": int(signum)}
+    done = run_program(spec)
+    assert done.returncode == 0, done.stderr
+    last = done.stderr.splitlines()[-1]
+    assert last.startswith("meshseg: 4 segments in ") and last.endswith(wrote_line(out))
+    assert "interrupted" not in done.stderr and "terminated" not in done.stderr
+    assert "Traceback" not in done.stderr
+    assert_one_complete_set(out)
+
+
+@pytest.mark.parametrize("signum", SIGNALS)
+def test_a_signal_after_the_run_returned_exits_0_silently(signum, mesh_file, out, tmp_path):
+    release = tmp_path / "release"
+    spec = {"argv": loud_argv(mesh_file, out), "linger": str(release)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", PROGRAM, json.dumps(spec)], stderr=subprocess.PIPE, text=True
+    )
+    try:
+        deadline = time.monotonic() + TIMEOUT
+        while not Path(f"{release}.ready").exists():
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.01)
+        proc.send_signal(signum)
+        time.sleep(0.5)  # time to act on it, were it not ignored
+        assert proc.poll() is None  # still there: the signal did not end it
+        release.touch()
+        _, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert err.splitlines()[-1].endswith(wrote_line(out)), err
+    assert "interrupted" not in err and "terminated" not in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("signum", SIGNALS)
+def test_a_signal_after_the_commit_before_the_success_line(signum, mesh_file, out) -> None:
+    spec = {"argv": loud_argv(mesh_file, out), "after_commit": True, "signal": int(signum)}
+    done = run_program(spec)
+    assert done.returncode == (130 if signum == signal.SIGINT else 143), done.stderr
+    assert done.stderr.splitlines()[-1] == interrupted_line(signum, out)
+    assert "; wrote " not in done.stderr  # one message: the success line is not printed
+    assert "Traceback" not in done.stderr
+    assert_one_complete_set(out)
+
+
+@pytest.mark.parametrize("signum", SIGNALS)
+def test_a_signal_in_the_commit_phase_gives_one_message(signum, mesh_file, out) -> None:
+    spec = {"argv": loud_argv(mesh_file, out), "signal_after_rename": 1, "signal": int(signum)}
+    done = run_driver(spec)
+    assert done.returncode == (130 if signum == signal.SIGINT else 143), done.stderr
+    assert done.stderr.splitlines()[-1] == interrupted_line(signum, out)
+    assert "; wrote " not in done.stderr
+    assert_one_complete_set(out)
+
+
+@pytest.mark.parametrize("signum", SIGNALS)
+def test_a_second_signal_during_the_interrupt_message_adds_nothing(signum, mesh_file, out):
+    spec = {
+        "argv": loud_argv(mesh_file, out),
+        "after_commit": True,  # the first signal
+        "on_stderr": "after writing",  # the second, as the message is written
+        "signal": int(signum),
+    }
+    done = run_program(spec)
+    assert done.returncode == (130 if signum == signal.SIGINT else 143), done.stderr
+    assert done.stderr.splitlines()[-1] == interrupted_line(signum, out)
+    assert "Traceback" not in done.stderr and "; wrote " not in done.stderr
+
+
+def test_main_called_from_python_gives_the_signal_handlers_back(mesh_file, tmp_path) -> None:
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    assert main(segment_argv(mesh_file, tmp_path / "o")) == 0
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    assert before[0] is signal.default_int_handler

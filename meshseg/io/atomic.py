@@ -13,6 +13,11 @@ every file of its set with its size and SHA-256, so a folder holds either the
 complete set its manifest describes, or (only after the process was killed
 with SIGKILL or the machine stopped during the rename phase) no manifest.
 
+Within :func:`hold_after_commit` the signals stay held after the renames, to
+the end of the block, so that a command says one true thing: "wrote ..."
+(and then ignores the signals, exit 0), or, if a signal came, only what it
+wrote when interrupted.
+
 A full disk (``ENOSPC``, ``EDQUOT``) or a file-size limit (``EFBIG``) while
 staging is a :class:`~meshseg.errors.MeshsegError` naming the file; the
 temporary files are removed and the previous outputs are left as they were.
@@ -98,43 +103,139 @@ def _write_error(target: Path, exc: OSError, option: str) -> MeshsegError:
     )
 
 
-@contextlib.contextmanager
-def deferred_signals(signals: tuple[int, ...] = DEFERRED_SIGNALS) -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back for the duration of the block; deliver them after it.
+class SignalHold:
+    """SIGINT and SIGTERM held back in this thread: noted, and delivered when the hold ends.
 
     In the main thread the handlers are replaced by ones that only take note,
-    and the signals are blocked for this thread (``pthread_sigmask``); a
-    signal that arrived is then handed to the previous handler when the block
-    ends (so Ctrl-C raises :class:`KeyboardInterrupt` right after it, and a
-    default action such as termination happens then). In other threads, where
-    Python runs no signal handlers anyway, the signals are only blocked.
+    and the signals are blocked for this thread (``pthread_sigmask``); when the
+    hold ends, a signal that arrived is handed to the previous handler (so
+    Ctrl-C raises :class:`KeyboardInterrupt` right after it, and a default
+    action such as termination happens then). In other threads, where Python
+    runs no signal handlers anyway, the signals are only blocked.
+    See :func:`deferred_signals` and :func:`hold_after_commit`.
     """
-    in_main = threading.current_thread() is threading.main_thread()
-    arrived: list[int] = []
-    previous: dict[int, Any] = {}
-    if in_main:
-        for signum in signals:
-            handler = signal.getsignal(signum)
-            if handler is None:  # set outside Python: cannot be restored, leave it
-                continue
-            previous[signum] = signal.signal(signum, lambda s, f: arrived.append(s))
-    blocked = hasattr(signal, "pthread_sigmask")
-    if blocked:
-        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-    try:
-        yield
-    finally:
-        if blocked:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)  # pending ones are noted now
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if arrived:
+
+    def __init__(self, signals: tuple[int, ...] = DEFERRED_SIGNALS) -> None:
+        self.signals = tuple(signals)
+        self.active = False
+        self._arrived: list[int] = []
+        self._previous: dict[int, Any] = {}
+        self._old_mask: set[int] | None = None
+        self._finished = False
+
+    def start(self) -> None:
+        """Begin holding the signals back (nothing happens when the hold is active already)."""
+        if self.active:
+            return
+        self.active = True
+        if threading.current_thread() is threading.main_thread():
+            for signum in self.signals:
+                handler = signal.getsignal(signum)
+                if handler is None:  # set outside Python: cannot be restored, leave it
+                    continue
+                self._previous[signum] = signal.signal(signum, self._note)
+        if hasattr(signal, "pthread_sigmask"):
+            self._old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, self.signals)
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self._arrived.append(signum)
+
+    def arrived(self) -> bool:
+        """Whether one of the signals arrived since the hold began (noted or still pending)."""
+        if self._arrived:
+            return True
+        pending = signal.sigpending() if hasattr(signal, "sigpending") else set()
+        return self.active and any(signum in pending for signum in self.signals)
+
+    def finish(self) -> None:
+        """The command is done: drop what arrived, and ignore the signals from the hold's end on.
+
+        For the moment a command has committed its outputs and said so (exit
+        0, "wrote ..."): a Ctrl-C or SIGTERM after that is too late to stop
+        anything, and must neither kill the process with no word nor add a
+        second message. The handlers become ``SIG_IGN``, which Python keeps
+        until the process exits (even through the interpreter's shutdown); the
+        caller restores them if the process lives on (:func:`meshseg.cli.main`
+        called from Python does).
+        """
+        self._finished = True
+
+    def stop(self) -> None:
+        """End the hold: unblock, restore the handlers, deliver what arrived (unless finished)."""
+        if not self.active:
+            return
+        self.active = False
+        if self._old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old_mask)  # pending ones noted now
+        for signum, handler in self._previous.items():
+            signal.signal(signum, signal.SIG_IGN if self._finished else handler)
+        arrived, previous = self._arrived, self._previous
+        self._arrived, self._previous = [], {}
+        if arrived and not self._finished:
             signum = signal.SIGTERM if signal.SIGTERM in arrived else arrived[0]
             handler = previous.get(signum)
             if callable(handler):
                 handler(signum, None)
             elif handler == signal.SIG_DFL:
                 signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def deferred_signals(signals: tuple[int, ...] = DEFERRED_SIGNALS) -> Iterator[SignalHold]:
+    """Hold SIGINT and SIGTERM back for the duration of the block; deliver them after it.
+
+    Yields the :class:`SignalHold` (see it for how signals are held in the
+    main thread and in others). Holds nest: an inner one delivers to the
+    outer one, which notes it.
+    """
+    hold = SignalHold(signals)
+    hold.start()
+    try:
+        yield hold
+    finally:
+        hold.stop()
+
+
+# The holds of hold_after_commit() blocks, innermost last (main thread only).
+_KEEP_HELD: list[SignalHold] = []
+
+
+@contextlib.contextmanager
+def hold_after_commit() -> Iterator[SignalHold]:
+    """Within the block, signals held back by a commit stay held until the block ends.
+
+    A commit (:func:`write_output_set`, :func:`write_files_atomic`,
+    :func:`atomic_open`) holds SIGINT and SIGTERM back while it renames files
+    into place. Inside this block the hold begins there and lasts to the end
+    of the block, so the command can decide, uninterrupted, what to say: if
+    :meth:`SignalHold.arrived`, say nothing and let the block end, which
+    delivers the signal (the command then reports what it wrote, exit 130 or
+    143); otherwise print "wrote ..." and call :meth:`SignalHold.finish`, after
+    which the signals are ignored and the process exits 0. A signal before the
+    commit interrupts as usual, and nothing was written. Outside the main
+    thread the block changes nothing.
+    """
+    hold = SignalHold(DEFERRED_SIGNALS)
+    in_main = threading.current_thread() is threading.main_thread()
+    if in_main:
+        _KEEP_HELD.append(hold)
+    try:
+        yield hold
+    finally:
+        if in_main:
+            _KEEP_HELD.remove(hold)
+        hold.stop()
+
+
+@contextlib.contextmanager
+def _commit_signals() -> Iterator[None]:
+    """Hold signals back for a commit's renames, to their end or that of hold_after_commit."""
+    if _KEEP_HELD and threading.current_thread() is threading.main_thread():
+        _KEEP_HELD[-1].start()
+        yield
+        return
+    with deferred_signals():
+        yield
 
 
 @contextlib.contextmanager
@@ -226,7 +327,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", option: str = "-o
                 os.fsync(handle.fileno())
         except OSError as exc:
             raise _write_error(target, exc, option) from None
-        with deferred_signals():
+        with _commit_signals():
             os.replace(tmp, target)
             _COMMITTED.append(target)
     except BaseException:
@@ -323,7 +424,7 @@ def write_files_atomic(files: Mapping[Path, bytes | str], option: str = "-o") ->
             target = Path(target)
             _make_dirs(target.parent, option)
             _stage(target, _as_bytes(content), staged, option)
-        with deferred_signals():
+        with _commit_signals():
             for tmp, target in staged:
                 os.replace(tmp, target)
                 _COMMITTED.append(target)
@@ -523,7 +624,7 @@ def write_output_set(
         for name, data in names.items():
             _stage(folder / name, data, staged, option)
         _stage(folder / manifest_name, manifest_data, staged, option)
-        with _folder_lock(folder) as dir_fd, deferred_signals():
+        with _folder_lock(folder) as dir_fd, _commit_signals():
             _commit(folder, staged, manifest_name, set(names))
             _fsync_dir(dir_fd)
     except BaseException:
