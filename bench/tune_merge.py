@@ -58,6 +58,14 @@ GRID = {
     "size_area": (0.05,),
     "min_area": (0.005, 0.01),
 }
+#: The wider grid around the shipped choice: every value the neighbourhood's best sat on
+#: the edge of (thickness 6, cut 3, floor 0.5%) has neighbours on both sides.
+WIDE = {
+    "thickness_weight": (4.0, 6.0, 8.0, 10.0, 13.0),
+    "cut_weight": (2.0, 3.0, 4.0, 5.0),
+    "size_area": (0.05,),
+    "min_area": (0.0025, 0.005),
+}
 QUICK_K = (30,)
 QUICK = {
     "thickness_weight": (4.0,),
@@ -101,17 +109,31 @@ def prepare(args: tuple[Path, list[Path], tuple[int, ...]]) -> Prepared:
     return Prepared(int(off.stem), working, face_map, humans, over, shape_diameter(working))
 
 
-def level_scores(args: tuple[Prepared, int, dict]) -> tuple[int, np.ndarray, np.ndarray, int]:
-    """(id, 1-RI of every count 1..n_pieces, merge saliences, n_pieces) of one combination."""
+def level_scores(
+    args: tuple[Prepared, int, dict],
+) -> tuple[int, np.ndarray, np.ndarray, int, float]:
+    """One combination on one mesh.
+
+    Returns (id, 1-RI of every count 1..n_pieces, merge saliences, n_pieces,
+    each person's count: the mean over the humans of the tree's cut at that
+    person's number of parts scored against that person).
+    """
     mesh, k, params = args
     graph = dual_graph(mesh.working)
     tree = merge_tree(graph, mesh.working.area_faces, mesh.over[k], mesh.thickness, **params)
     scores = np.full(tree.n_pieces + 1, np.nan)
+    per_human = np.full((tree.n_pieces + 1, len(mesh.humans)), np.nan)
     for count in range(tree.min_count, tree.n_pieces + 1):
         full = tree.labels(count)[mesh.face_map]
-        scores[count] = np.mean([rand_index_error(full, h) for h in mesh.humans])
+        per_human[count] = [rand_index_error(full, h) for h in mesh.humans]
+        scores[count] = np.mean(per_human[count])
     scores[: tree.min_count] = scores[tree.min_count]
-    return mesh.id, scores, tree.scores, tree.n_pieces
+    per_human[: tree.min_count] = per_human[tree.min_count]
+    own = [
+        per_human[min(max(int(h.max()) + 1, 1), tree.n_pieces), j]
+        for j, h in enumerate(mesh.humans)
+    ]
+    return mesh.id, scores, tree.scores, tree.n_pieces, float(np.mean(own))
 
 
 def auto_count(saliences: np.ndarray, n_pieces: int, threshold: float) -> int:
@@ -123,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="a 2-combination grid")
+    parser.add_argument(
+        "--wide", action="store_true", help="the wider grid around the choice (40 combinations, about 30 minutes)"
+    )
     parser.add_argument("--ids", default=None, help="only these ids (comma separated)")
     args = parser.parse_args(argv)
     data = os.environ.get("MESHSEG_DATA")
@@ -133,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.ids:
         wanted = {int(i) for i in args.ids.split(",")}
         entries = [e for e in entries if e.id in wanted]
-    ks, grid = (QUICK_K, QUICK) if args.quick else (GRID_K, GRID)
+    ks, grid = (QUICK_K, QUICK) if args.quick else (GRID_K, WIDE if args.wide else GRID)
     combos = [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with ProcessPoolExecutor(args.jobs) as pool:
@@ -142,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         table = {}
         for k, params in itertools.product(ks, combos):
             rows = pool.map(level_scores, [(m, k, params) for m in meshes])
-            table[(k, tuple(params.items()))] = {i: (s, sal, n) for i, s, sal, n in rows}
+            table[(k, tuple(params.items()))] = {i: (s, sal, n, own) for i, s, sal, n, own in rows}
     by_category: dict[str, list[int]] = {}
     for m in meshes:
         by_category.setdefault(category_of(m.id), []).append(m.id)
@@ -158,6 +183,21 @@ def main(argv: list[str] | None = None) -> int:
     def model_stats(res, ids):
         return float(np.mean([res[i][0][min(humans_k[i], res[i][2])] for i in ids]))
 
+    def own_stats(res, ids):
+        return float(np.mean([res[i][3] for i in ids]))
+
+    def on_edge(key, t) -> list[str]:
+        """The parameters (and threshold) whose chosen value is the grid's first or last."""
+        edges = [
+            f"{name}={value}"
+            for name, value in key[1]
+            if len(grid[name]) > 1 and value in (grid[name][0], grid[name][-1])
+        ]
+        if t is not None and t in (THRESHOLDS[0], THRESHOLDS[-1]):
+            edges.append(f"threshold={t}")
+        return edges
+
+    held_out: dict[str, list[float]] = {"auto": [], "model": [], "own": []}
     print("| direction | chosen | threshold | held-in 1-RI | held-out 1-RI | held-out segments |")
     print("|---|---|---:|---:|---:|---:|")
     for train, test in (("A", "B"), ("B", "A")):
@@ -172,26 +212,49 @@ def main(argv: list[str] | None = None) -> int:
             continue
         ri_in, key, t = best
         ri_out, count, human = auto_stats(table[key], t, folds[test])
+        held_out["auto"].append(ri_out)
+        edge = on_edge(key, t)
         print(
             f"| auto, {train}->{test} | K={key[0]} {dict(key[1])} | {t} | {ri_in:.4f} | "
             f"{ri_out:.4f} | {count:.1f} (humans {human:.1f}) |"
+            + (f" on the grid's edge: {', '.join(edge)}" if edge else "")
         )
     for train, test in (("A", "B"), ("B", "A")):
         key = min(table, key=lambda c: model_stats(table[c], folds[train]))
+        held_out["model"].append(model_stats(table[key], folds[test]))
+        edge = on_edge(key, None)
         print(
             f"| model k, {train}->{test} | K={key[0]} {dict(key[1])} | | "
             f"{model_stats(table[key], folds[train]):.4f} | "
             f"{model_stats(table[key], folds[test]):.4f} | |"
+            + (f" on the grid's edge: {', '.join(edge)}" if edge else "")
+        )
+    for train, test in (("A", "B"), ("B", "A")):
+        key = min(table, key=lambda c: own_stats(table[c], folds[train]))
+        held_out["own"].append(own_stats(table[key], folds[test]))
+        print(
+            f"| each person's count, {train}->{test} | K={key[0]} {dict(key[1])} | | "
+            f"{own_stats(table[key], folds[train]):.4f} | "
+            f"{own_stats(table[key], folds[test]):.4f} | |"
         )
     print()
-    print("| K | parameters | best threshold (all) | 1-RI auto (all) | 1-RI model k (all) |")
-    print("|---:|---|---:|---:|---:|")
+    print("Nested-CV estimates (mean of the two held-out folds: what choosing on data gives):")
+    for mode, values in held_out.items():
+        if values:
+            folds_text = ", ".join(f"{v:.4f}" for v in values)
+            print(f"- {mode}: {np.mean(values):.4f} (folds {folds_text})")
+    print()
+    print(
+        "| K | parameters | best threshold (all) | 1-RI auto (all) | 1-RI model k (all) "
+        "| each person's count (all) |"
+    )
+    print("|---:|---|---:|---:|---:|---:|")
     every = folds["A"] + folds["B"]
     for key, res in table.items():
         t = min(THRESHOLDS, key=lambda x: auto_stats(res, x, every)[0])
         print(
             f"| {key[0]} | {dict(key[1])} | {t} | {auto_stats(res, t, every)[0]:.4f} | "
-            f"{model_stats(res, every):.4f} |"
+            f"{model_stats(res, every):.4f} | {own_stats(res, every):.4f} |"
         )
     return 0
 
