@@ -30,6 +30,8 @@ from meshseg.io.atomic import (
     committed_files,
     deferred_signals,
     hold_after_commit,
+    read_manifest,
+    replace_check,
     reset_committed,
     write_files_atomic,
 )
@@ -103,6 +105,8 @@ def cmd_segment(args: argparse.Namespace) -> int:
     mesh_path = EXAMPLE_MESH if args.example else Path(args.mesh)
     spec = resolve_config(args.config, _overrides(args), allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir) if args.outdir else mesh_path.parent)
+    manifest = outdir / f"{mesh_path.stem}.json"
+    check_set_input(manifest, mesh_path, replace=args.replace)  # before any work
     keep_freed_memory()  # see meshseg.parallel: one mesh per process, faster at 3.2M faces
     start = time.perf_counter()
     mesh = load_mesh(mesh_path)
@@ -118,6 +122,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
             sys.stderr.write(f"meshseg: {mesh_path.name}: {repair}\n")
     report = dict(result.report)
     report["mesh"] = str(mesh_path)
+    report["mesh_absolute"] = str(mesh_path.resolve())  # which input the set is of
     report["read_seconds"] = round(read_seconds, 4)
     report["versions"] = package_versions()
     # <stem>.json is the set's manifest: renamed into place last, it names every
@@ -127,7 +132,13 @@ def cmd_segment(args: argparse.Namespace) -> int:
         from meshseg.viewer.sources import result_files
 
         extra = result_files(mesh_path.stem, mesh, result, report, mesh_path.name)
-    with hold_after_commit() as held:  # from the commit on: "wrote ..." or one interrupt message
+    replaced: list[str] = []
+
+    def same_input_or_replace(path: Path) -> None:  # under the folder's lock, before the commit
+        replaced[:] = [old] if (old := check_set_input(path, mesh_path, args.replace)) else []
+
+    # from the commit on: "wrote ..." or one interrupt message (see _finish)
+    with replace_check(same_input_or_replace), hold_after_commit() as held:
         written = write_outputs(
             outdir,
             mesh_path.stem,
@@ -140,9 +151,76 @@ def cmd_segment(args: argparse.Namespace) -> int:
         )
         names = ", ".join(p.name for p in written)
         total = time.perf_counter() - start
-        line = f"meshseg: {result.k} segments in {total:.2f} s; wrote {names} to {outdir}\n"
-        _finish(held, [] if args.quiet else [line])
+        lines = [f"meshseg: replaced the outputs of {old} in {outdir}\n" for old in replaced]
+        lines.append(f"meshseg: {result.k} segments in {total:.2f} s; wrote {names} to {outdir}\n")
+        _finish(held, [] if args.quiet else lines)
     return 0
+
+
+def recorded_input(manifest: Path) -> str | None:
+    """The input a set of outputs was made from, as its manifest records it; None if unknown.
+
+    ``<stem>.json`` names it: ``mesh_absolute`` (the file's absolute path) in
+    reports written since it exists, ``mesh`` (the path as given) before, and
+    in those of ``meshseg batch`` (absolute there). None when ``manifest`` is
+    no set's manifest (:func:`~meshseg.io.atomic.read_manifest`) or names no
+    input.
+    """
+    if read_manifest(manifest) is None:
+        return None
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    value = data.get("mesh_absolute") or data.get("mesh")
+    return value if isinstance(value, str) and value else None
+
+
+def _same_input(recorded: str, mesh_path: Path) -> bool:
+    old = Path(recorded)
+    if old.is_absolute():
+        return old.resolve() == mesh_path.resolve()
+    return old.name == mesh_path.name  # a path as given, from an unknown folder: its name only
+
+
+def check_set_input(manifest: Path, mesh_path: Path, replace: bool = False) -> str | None:
+    """Refuse to replace a set of outputs made from another input, unless ``replace``.
+
+    Two meshes of one stem (``a.off``, ``a.obj``) write the same files into
+    one folder. Running one again on its own set is the usual case and passes
+    silently; replacing the set of the other is refused, naming both.
+
+    Parameters
+    ----------
+    manifest : Path
+        The set's manifest, ``<folder>/<stem>.json`` (it may not exist).
+    mesh_path : Path
+        The input of this run.
+    replace : bool
+        Allow replacing the set of another input (``--replace``).
+
+    Returns
+    -------
+    str or None
+        The other input whose set this run replaces (with ``replace``), or None.
+
+    Raises
+    ------
+    MeshsegError
+        The set is another input's and ``replace`` is false.
+    """
+    old = recorded_input(manifest)
+    if old is None or _same_input(old, mesh_path):
+        return None
+    if replace:
+        return old
+    new = str(mesh_path.resolve())
+    stem = manifest.name.removesuffix(".json")
+    folder = manifest.parent
+    raise MeshsegError(
+        f"{old} and {new} would write the same outputs ({folder / stem}.seg, ...): {folder} "
+        f"holds those of {old}; give --replace to replace them, or another folder with -o"
+    )
 
 
 def _finish(held: SignalHold, lines: Sequence[str], stream=None) -> None:
@@ -330,6 +408,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--html", action="store_true", help="also write <stem>.html, a browser viewer of the run"
     )
     seg.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    seg.add_argument(
+        "--replace",
+        action="store_true",
+        help="replace the outputs in the folder even if they were made from another input "
+        "of the same stem (a.obj replacing those of a.off)",
+    )
     _add_config_args(seg)
     seg.set_defaults(func=cmd_segment)
 

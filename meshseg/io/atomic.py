@@ -26,6 +26,7 @@ temporary files are removed and the previous outputs are left as they were.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import errno
 import glob
 import hashlib
@@ -437,6 +438,30 @@ def write_files_atomic(files: Mapping[Path, bytes | str], option: str = "-o") ->
 # ---------------------------------------------------------------------------
 # Sets of outputs with a manifest
 
+# The check of replace_check(): called under the folder's lock before a set is replaced.
+_REPLACE_CHECK: contextvars.ContextVar[Callable[[Path], None] | None] = contextvars.ContextVar(
+    "meshseg_replace_check", default=None
+)
+
+
+@contextlib.contextmanager
+def replace_check(check: Callable[[Path], None]) -> Iterator[None]:
+    """Within the block, :func:`write_output_set` calls ``check(manifest_path)`` before a commit.
+
+    It is called holding the folder's lock, with the path of the manifest the
+    set will replace (which may not exist), before anything is renamed: what
+    it reads there cannot change before the commit. Raising (a
+    :class:`~meshseg.errors.MeshsegError`) refuses the commit; the staged
+    files are removed and the folder is left as it was. ``meshseg segment``
+    refuses so to replace a set made from another input
+    (:func:`meshseg.cli.check_set_input`).
+    """
+    token = _REPLACE_CHECK.set(check)
+    try:
+        yield
+    finally:
+        _REPLACE_CHECK.reset(token)
+
 
 def _plain_name(name: str) -> bool:
     return bool(name) and name not in (".", "..") and "/" not in name and os.sep not in name
@@ -589,7 +614,8 @@ def write_output_set(
     Notes
     -----
     The commit, under an exclusive lock on the folder so that concurrent runs
-    commit one after the other (the later one's set wins whole), with SIGINT
+    commit one after the other (the later one's set wins whole; the check of
+    :func:`replace_check`, if any, is called first), with SIGINT
     and SIGTERM held back (:func:`deferred_signals`): remove the old manifest,
     rename every staged file into place, remove the files the old manifest
     lists that the new set lacks (only those still as the old run wrote them),
@@ -624,9 +650,13 @@ def write_output_set(
         for name, data in names.items():
             _stage(folder / name, data, staged, option)
         _stage(folder / manifest_name, manifest_data, staged, option)
-        with _folder_lock(folder) as dir_fd, _commit_signals():
-            _commit(folder, staged, manifest_name, set(names))
-            _fsync_dir(dir_fd)
+        with _folder_lock(folder) as dir_fd:
+            check = _REPLACE_CHECK.get()
+            if check is not None:
+                check(folder / manifest_name)
+            with _commit_signals():
+                _commit(folder, staged, manifest_name, set(names))
+                _fsync_dir(dir_fd)
     except BaseException:
         _discard(staged)
         raise
