@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg.algorithms.parts import MergeTree
 from meshseg.algorithms.segment_count import exact_count
 from meshseg.errors import (
     ConfigError,
@@ -190,6 +191,57 @@ class Result:
     mesh: trimesh.Trimesh
     state: State = field(repr=False)
     outputs: dict[str, OutputFile] = field(default_factory=dict, repr=False)
+    tree: MergeTree | None = field(default=None, repr=False)
+
+    def at(self, count: int, *, quiet: bool = False) -> np.ndarray:
+        """The segmentation with ``count`` parts, cut from the run's merge tree at once.
+
+        The tree (:attr:`tree`) holds the merge order of the ``merge`` stage,
+        from its over-segmentation down to one part per connected component;
+        no stage runs again. Above the run's own count every cut is made of
+        its whole (refined) parts; below it, parts split along their pieces.
+
+        Parameters
+        ----------
+        count : int
+            Number of parts. Beyond what the tree holds the nearest cut it has
+            is given (its finest or coarsest), and a warning says so (unless
+            ``quiet``).
+
+        Returns
+        -------
+        (n_faces,) int64
+            One label per triangle of :attr:`mesh`, numbered 0..count-1 in
+            order of each part's first face (:attr:`file_labels` style per file
+            face: :func:`meshseg.mesh.polygons.file_face_labels`).
+
+        Raises
+        ------
+        StageError
+            When the run has no merge tree (its pipeline has no ``merge``
+            stage, or no stage carried the tree to the full mesh).
+        """
+        if self.tree is None:
+            raise StageError(
+                "this run has no merge tree to cut: its pipeline has no 'merge' stage (or a "
+                "stage after it did not carry the tree to the full mesh); run a config with "
+                "'merge', such as the default, or give the count with --k"
+            )
+        count = int(count)
+        low, high = self.tree.min_count, self.tree.n_pieces
+        if not low <= count <= high:
+            near = high if count > high else low
+            which = "finest" if count > high else "coarsest"
+            (log.debug if quiet else log.warning)(
+                "the tree holds %d to %d parts; %d asked for, giving its %s cut (%d parts)",
+                low,
+                high,
+                count,
+                which,
+                near,
+            )
+            count = near
+        return renumber(self.tree.labels(count))
 
     @property
     def k(self) -> int:
@@ -399,6 +451,11 @@ class Pipeline:
             labels = exact_count(work, labels, target)
         labels = restore_labels(mesh, checked, labels)
         labels = renumber(unify_mesh_polygons(mesh, labels, checked.shift))
+        tree = None
+        if state.tree is not None and len(state.tree.pieces) == len(work.faces):
+            pieces = restore_labels(mesh, checked, state.tree.pieces)
+            pieces = unify_mesh_polygons(mesh, pieces, checked.shift)
+            tree = MergeTree(pieces, state.tree.merges, state.tree.scores)
         outputs = _restore_outputs(mesh, checked, state.outputs)
         state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
         report = {
@@ -413,7 +470,9 @@ class Pipeline:
         if self.spec is not None:
             report["config"] = self.spec.data
             report["config_source"] = self.spec.source
-        return Result(labels=labels, report=report, mesh=mesh, state=state, outputs=outputs)
+        return Result(
+            labels=labels, report=report, mesh=mesh, state=state, outputs=outputs, tree=tree
+        )
 
     def _run_stages(
         self,

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg.algorithms.parts import MergeTree
+
 #: State fields a stage may name in ``requires`` / ``provides``.
 STATE_FIELDS = (
     "mesh",
@@ -33,6 +35,7 @@ STATE_FIELDS = (
     "k",
     "seeds",
     "labels",
+    "tree",
 )
 
 #: Fields every state has before the first stage runs.
@@ -287,6 +290,12 @@ class State:
         Working-mesh face indices that seed K-means.
     labels : (n,) int64, optional
         Segment label of every face of :attr:`mesh`.
+    tree : MergeTree, optional
+        The merge order behind the labels (:class:`meshseg.algorithms.parts.MergeTree`):
+        starting pieces of every face of :attr:`mesh` and the merges from them
+        down to one part, so a cut at any number of parts is at hand
+        (:meth:`meshseg.pipeline.runner.Result.at`). ``merge`` provides it and
+        ``project`` carries it to the full mesh.
     component : ComponentInfo, optional
         Set inside per-component stages.
     notes : dict
@@ -313,6 +322,7 @@ class State:
     k: int | None = None
     seeds: np.ndarray | None = None
     labels: np.ndarray | None = None
+    tree: MergeTree | None = None
     component: ComponentInfo | None = None
     notes: dict[str, Any] = field(default_factory=dict)
     extras: Extras = field(default_factory=Extras)

@@ -6,7 +6,9 @@ adjacent pair with the least salient boundary (:mod:`meshseg.algorithms.parts`) 
 ``k`` parts remain, or, with ``k: auto``, until the next merge would remove
 a boundary more salient than ``threshold``: a real crease, or a change of
 thickness. The salience of every merge is reported, so the run shows how
-clear-cut each part was.
+clear-cut each part was, and the whole merge order is kept as ``state.tree``:
+the run's result then gives the parts at any count at once
+(:meth:`meshseg.pipeline.runner.Result.at`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ class MergeStage(Stage):
     """Merge an over-segmentation into parts, least salient boundary first (minima rule)."""
 
     requires = ("labels",)
-    provides = ("labels", "k")
+    provides = ("labels", "k", "tree")
     segment_count_param = "k"
     params = {
         "k": Param(
@@ -116,6 +118,7 @@ class MergeStage(Stage):
         else:
             count = int(self.k)
         state.labels = tree.labels(count)
+        state.tree = tree
         state.k = int(state.labels.max()) + 1 if len(state.labels) else 0
         state.notes["pieces"] = tree.n_pieces
         state.notes["k"] = state.k

@@ -2,7 +2,9 @@
 
 The projection itself is :mod:`meshseg.algorithms.projection` (nearest
 working face by centroid), the boundary refinement on the full mesh
-:mod:`meshseg.algorithms.refine`.
+:mod:`meshseg.algorithms.refine`. A merge tree (``state.tree``) is carried
+too, its pieces nested in the refined parts, so every cut of it is made of
+whole parts above the chosen count.
 """
 
 from __future__ import annotations
@@ -14,7 +16,13 @@ import numpy as np
 import trimesh
 
 from meshseg.algorithms.katz_tal import ETA
-from meshseg.algorithms.projection import nearest_face_labels, nearest_working_faces, same_mesh
+from meshseg.algorithms.parts import MergeTree
+from meshseg.algorithms.projection import (
+    nearest_face_labels,
+    nearest_working_faces,
+    pieces_within_parts,
+    same_mesh,
+)
 from meshseg.algorithms.refine import PreparedMesh, prepare_refinement, refine_boundaries
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
@@ -100,6 +108,13 @@ class ProjectStage(Stage):
             )
             state.notes["refine_seconds"] = round(time.perf_counter() - tick, 4)
             state.notes["refined_faces_changed"] = int((labels != projected).sum())
+        tree = state.tree
+        if simplified and tree is not None and len(tree.pieces) == len(working.faces):
+            # the merge order, carried so that every piece nests in its refined part
+            pieces = pieces_within_parts(
+                working, tree.pieces, state.labels, full, labels, nearest=nearest
+            )
+            state.tree = MergeTree(pieces, tree.merges, tree.scores)
         state.notes["faces_out"] = len(full.faces)
         state.notes["projected"] = simplified
         state.mesh = full

@@ -173,3 +173,62 @@ def _closest_candidate(
     closest = trimesh.triangles.closest_point(triangles[flat], repeated)
     dist = np.einsum("ij,ij->i", closest - repeated, closest - repeated).reshape(-1, k)
     return cand[np.arange(len(points)), np.argmin(dist, axis=1)]
+
+
+def pieces_within_parts(
+    working_mesh: trimesh.Trimesh,
+    working_pieces: np.ndarray,
+    working_parts: np.ndarray,
+    full_mesh: trimesh.Trimesh,
+    full_parts: np.ndarray,
+    nearest: np.ndarray | None = None,
+) -> np.ndarray:
+    """Carry pieces to the full mesh so that every piece stays inside its part.
+
+    Each full face takes the piece of its nearest working face among the
+    working faces of its own part, so the full mesh's pieces nest exactly in
+    its parts (which boundary refinement may have moved away from the
+    working mesh's).
+
+    Parameters
+    ----------
+    working_mesh : trimesh.Trimesh
+        With ``m`` faces.
+    working_pieces : (m,) int
+        Piece of every working face; each piece lies in one part.
+    working_parts : (m,) int
+        Part of every working face.
+    full_mesh : trimesh.Trimesh
+        With ``n`` faces.
+    full_parts : (n,) int
+        Part of every full face, with the parts' numbers of ``working_parts``.
+    nearest : (n,) int, optional
+        :func:`nearest_working_faces` of these meshes, if the caller has it.
+
+    Returns
+    -------
+    (n,) int64
+        Piece of every full face.
+    """
+    working_pieces = np.asarray(working_pieces, dtype=np.int64)
+    working_parts = np.asarray(working_parts, dtype=np.int64)
+    full_parts = np.asarray(full_parts, dtype=np.int64)
+    if nearest is None:
+        if same_mesh(working_mesh, full_mesh):
+            nearest = np.arange(len(full_mesh.faces))
+        else:
+            nearest = nearest_working_faces(working_mesh, full_mesh)
+    pieces = working_pieces[nearest]
+    moved = np.flatnonzero(working_parts[nearest] != full_parts)
+    if len(moved) == 0:
+        return pieces
+    centers = face_centroids(np.asarray(working_mesh.vertices), np.asarray(working_mesh.faces))
+    full_centers = face_centroids(np.asarray(full_mesh.vertices), np.asarray(full_mesh.faces))
+    for part in np.unique(full_parts[moved]):
+        inside = np.flatnonzero(working_parts == part)
+        asking = moved[full_parts[moved] == part]
+        if len(inside) == 0:  # a part with no working face: keep the plain nearest piece
+            continue
+        _, found = cKDTree(centers[inside]).query(full_centers[asking])
+        pieces[asking] = working_pieces[inside[found]]
+    return pieces

@@ -4,7 +4,7 @@ From the per-mesh rows (:mod:`meshseg.evaluation.row`) and their summary
 (:func:`meshseg.evaluation.summary.summarize`):
 
 - :func:`summary_markdown` is ``summary.md``, made of :func:`markdown_table`
-  (overall), :func:`fold_table`, :func:`levels_table`, :func:`category_table`
+  (overall), :func:`fold_table`, :func:`levels_table`, :func:`tree_table`, :func:`category_table`
   and :func:`timing_table`;
 - :func:`per_mesh_csv` and :func:`summary_csv` are the CSV files, undefined
   values (NaN) as empty cells and floats in full precision;
@@ -111,6 +111,15 @@ def fold_table(summary: Mapping[str, Any], keys: Sequence[str] = TABLE_KEYS) -> 
     return _md(rows)
 
 
+def tree_table(summary: Mapping[str, Any], keys: Sequence[str] = TABLE_KEYS) -> str:
+    """Markdown table of each person's count (the merge tree's cuts), by fold and overall."""
+    rows = [["", "meshes", *(KEY_TITLES.get(k, k) for k in keys)]]
+    for g in [*summary["folds"].values(), summary["overall"]]:
+        if g.get("tree"):
+            rows.append([g["group"], str(g["scored"]), *(fmt(g["tree"][k]) for k in keys)])
+    return _md(rows)
+
+
 def timing_table(summary: Mapping[str, Any]) -> str:
     """Mean seconds per mesh of every stage (overall), as a Markdown table."""
     stages = summary["overall"]["stage_seconds_per_mesh"]
@@ -168,6 +177,16 @@ def summary_markdown(summary: Mapping[str, Any], info: Mapping[str, Any]) -> str
         ]
     if overall.get("levels"):
         lines += ["## Hierarchy levels", "", levels_table(summary).rstrip("\n"), ""]
+    if overall.get("tree"):
+        lines += [
+            "## Each person's count",
+            "",
+            "The run's merge tree cut at each human segmentation's number of parts "
+            "(`Result.at(n)`), scored against that segmentation.",
+            "",
+            tree_table(summary).rstrip("\n"),
+            "",
+        ]
     for source, title in SOURCES:
         table = category_table(summary, source).rstrip("\n")
         lines += [f"## Per category: {title}", "", table, ""]

@@ -78,6 +78,9 @@ class MeshOutcome:
         The run written to ``seg/<id>.seg`` and shown on the contact sheet.
     levels : list of (n,) int64
         Labels of each tree level of the first run, for hierarchical configs.
+    cuts : dict of int to (n,) int64
+        The first run's merge tree cut at each human segment count
+        (:meth:`meshseg.pipeline.runner.Result.at`); empty without a tree.
     images : list of (H, W, 3) uint8, optional
         Ours and the matched human segmentation, for the contact sheet.
     caption : str
@@ -92,6 +95,7 @@ class MeshOutcome:
     main_k: int | None = None
     images: list[np.ndarray] | None = None
     levels: list[np.ndarray] = field(default_factory=list)
+    cuts: dict[int, np.ndarray] = field(default_factory=dict)
     caption: str = ""
     outputs: dict[int | None, dict[str, Any]] = field(default_factory=dict)
     reports: dict[int | None, dict[str, Any]] = field(default_factory=dict)
@@ -160,6 +164,8 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
         outcome.reports[k] = {**result.report, "mesh": str(entry.off)}
         if k == runs[0]:
             outcome.levels = hierarchy_levels(result.outputs)
+            if result.tree is not None:  # each person's count, cut from one run's tree
+                outcome.cuts = {n: result.at(n, quiet=True) for n in sorted(set(counts))}
         seconds += float(result.report["seconds"])
         for record in result.report["stages"]:
             name = str(record["stage"])
@@ -177,7 +183,15 @@ def _benchmark_mesh(task: MeshTask, outcome: MeshOutcome) -> None:
 
     tick = time.perf_counter()
     row.update(
-        score_mesh(mesh, gts, [str(p) for p in entry.segs], outcome.labels, ks, outcome.levels)
+        score_mesh(
+            mesh,
+            gts,
+            [str(p) for p in entry.segs],
+            outcome.labels,
+            ks,
+            outcome.levels,
+            {n: outcome.cuts[n] for n in counts if n in outcome.cuts},
+        )
     )
     row["score_seconds"] = time.perf_counter() - tick
 

@@ -30,6 +30,7 @@ def score_mesh(
     labels: Mapping[int | None, np.ndarray],
     ks: Sequence[int | None],
     levels: Sequence[np.ndarray] = (),
+    cuts: Mapping[int, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """The score columns of one mesh's row.
 
@@ -48,14 +49,19 @@ def score_mesh(
         a human segmentation whose run failed is left out.
     levels : sequence of (n,) int64
         Labels of each tree level of a hierarchical run.
+    cuts : mapping of int to (n,) int64, optional
+        A merge tree's cut at each human segment count: every human
+        segmentation is compared with the cut at its own count ("each
+        person's count").
 
     Returns
     -------
     dict
         The metric keys (ours, the mean over the compared pairs),
         ``human_<key>`` (only with two human segmentations or more),
-        ``one_segment_<key>``, and ``levels``: per level a dict of
-        ``segments`` and the metric keys.
+        ``one_segment_<key>``, ``levels``: per level a dict of
+        ``segments`` and the metric keys, and ``tree``: the metric keys of
+        each person's count (empty without ``cuts``).
     """
     scorer = MeshScorer(mesh)
     prepared = [scorer.prepare(g, name) for g, name in zip(humans, names, strict=True)]
@@ -74,4 +80,14 @@ def score_mesh(
         }
         for depth, level in enumerate(levels, start=1)
     ]
+    scores["tree"] = {}
+    if cuts:
+        cut = {n: scorer.prepare(labels, f"tree cut at {n}") for n, labels in cuts.items()}
+        own = [
+            scorer.score(cut[segment_count(g)], p)
+            for g, p in zip(humans, prepared, strict=True)
+            if segment_count(g) in cut
+        ]
+        if own:
+            scores["tree"] = dict(mean_scores(own))
     return scores

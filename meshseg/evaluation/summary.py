@@ -59,6 +59,12 @@ def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         }
         for d in range(depth)
     ]
+    with_tree = [r for r in scored if r.get("tree")]
+    group["tree"] = (
+        {key: _nanmean(r["tree"][key] for r in with_tree) for key in METRIC_KEYS}
+        if with_tree
+        else {}
+    )
     group["seconds_per_mesh"] = _nanmean(r["seconds"] for r in scored)
     group["load_seconds_per_mesh"] = _nanmean(r["load_seconds"] for r in scored)
     group["score_seconds_per_mesh"] = _nanmean(r["score_seconds"] for r in scored)
@@ -103,7 +109,9 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         ``failed``, ``scored``, ``faces`` (mean), ``meshseg``, ``human`` and
         ``one_segment`` (metric key to mean), ``seconds_per_mesh``,
         ``seconds_total``, ``stage_seconds_per_mesh`` (stage to mean seconds)
-        and ``levels`` (per tree level: mean ``segments`` and scores).
+        ``levels`` (per tree level: mean ``segments`` and scores) and
+        ``tree`` (each person's count: the merge tree's cut at each human
+        segmentation's count, scored against it; empty without a tree).
     """
     order = {name: i for i, name in enumerate((*CATEGORIES, UNKNOWN_CATEGORY))}
     by_category: dict[str, list[Mapping[str, Any]]] = {}
