@@ -27,6 +27,7 @@ from meshseg.errors import (
     StageBugError,
     StageError,
 )
+from meshseg.io.stl import READ_REPAIRS_KEY
 from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import face_components
@@ -411,6 +412,9 @@ class Pipeline:
         start = time.perf_counter()
         checked = check_mesh(mesh, source)
         checked.report["seconds"] = round(time.perf_counter() - start, 4)
+        read = list(getattr(mesh, "metadata", {}).get(READ_REPAIRS_KEY, []))
+        if read:  # what the reader repaired comes first (an STL's missing endsolid, say)
+            checked.report["repairs"] = [*read, *checked.report["repairs"]]
         work = checked.mesh
         target = self.segment_count()
         if target is not None and target > len(work.faces):

@@ -151,9 +151,8 @@ def test_a_failing_mesh_is_recorded_exit_1_and_retry_failed_reruns_only_it(
     assert code == 1
     found = rows(out)
     assert found["broken.off"]["status"] == "failed"
-    assert (
-        "cannot read" in found["broken.off"]["error"] and "\n" not in found["broken.off"]["error"]
-    )
+    error = found["broken.off"]["error"]
+    assert "broken.off" in error and "truncated" in error and "\n" not in error
     assert sum(r["status"] == "done" for r in found.values()) == 4
     assert "broken.off: failed" in err and "--retry-failed" in err
 

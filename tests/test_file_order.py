@@ -267,3 +267,29 @@ def test_a_nan_edge_weight_names_the_mesh_and_blames_meshseg(
     assert err.count("\n") == 1, err
     assert str(path) in err and "bug in meshseg" in err and "weight nan" in err
     assert "yaml" not in err and "stages[" not in err
+
+
+@pytest.mark.parametrize("encoding", ["ascii", "binary"])
+def test_an_stl_gives_the_labels_of_its_facets_in_order(
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh, encoding: str
+) -> None:
+    reference = meshseg.segment(limbs_mesh).labels
+    path = tmp_path / f"limbs-{encoding}.stl"
+    data = limbs_mesh.export(file_type="stl_ascii" if encoding == "ascii" else "stl")
+    path.write_bytes(data.encode() if isinstance(data, str) else data)
+    read = load_mesh(path)
+    # facet i is face i: same corners, in order
+    assert np.allclose(read.triangles, limbs_mesh.triangles, atol=1e-6)
+    assert np.array_equal(segment_file(tmp_path, path), reference)
+
+
+def test_an_stl_without_endsolid_is_read_and_the_report_says_so(
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh
+) -> None:
+    text = limbs_mesh.export(file_type="stl_ascii")
+    path = tmp_path / "open.stl"
+    path.write_text(text[: text.rindex("endsolid")])
+    labels = segment_file(tmp_path, path)
+    assert len(labels) == len(limbs_mesh.faces)
+    report = json.loads((tmp_path / "out-open.stl" / "open.json").read_text())
+    assert report["input"]["repairs"][0].startswith("no endsolid line; read the")

@@ -73,8 +73,11 @@ class MergeTree:
 
     @property
     def n_pieces(self) -> int:
-        """Number of starting pieces."""
-        return int(self.pieces.max()) + 1 if len(self.pieces) else 0
+        """Number of starting pieces (a piece a merge names counts, even with no face left)."""
+        top = int(self.pieces.max()) if len(self.pieces) else -1
+        if len(self.merges):
+            top = max(top, int(np.max(self.merges)))
+        return top + 1
 
     @property
     def min_count(self) -> int:
