@@ -36,7 +36,9 @@ from meshseg.io.atomic import (
     write_files_atomic,
 )
 from meshseg.io.meshes import load_mesh
-from meshseg.outputs import format_tree, package_versions, write_outputs
+from meshseg.io.segfile import read_seg, seg_text
+from meshseg.labels import renumber
+from meshseg.outputs import format_tree, package_versions, tree_from_record, write_outputs
 from meshseg.parallel import (
     Terminated,
     keep_freed_memory,
@@ -243,7 +245,7 @@ def _finish(held: SignalHold, lines: Sequence[str], stream=None) -> None:
 
 
 def cmd_tree(args: argparse.Namespace) -> int:
-    """Print a segment tree written by a hierarchical run."""
+    """Print a segment tree written by a hierarchical run, or cut it at --k parts."""
     path = Path(args.tree)
     try:
         data = json.loads(path.read_text())
@@ -255,7 +257,46 @@ def cmd_tree(args: argparse.Namespace) -> int:
             f"{path}: not a meshseg tree file ({type(exc).__name__}: {exc}); give the "
             "<stem>.tree.json written by a config with a recurse stage"
         ) from None
-    print(format_tree(nodes))
+    if args.k is None:
+        if args.output:
+            raise MeshsegError("-o writes a cut of the tree: give the number of parts with --k")
+        print(format_tree(nodes))
+        return 0
+    if not args.output:
+        raise MeshsegError("--k cuts the tree: give the .seg file to write with -o")
+    record = data.get("merge_tree")
+    if not isinstance(record, dict):
+        raise MeshsegError(
+            f"{path}: the tree file holds no merge order (written by an older meshseg, or by a "
+            "config without a merge stage); run the mesh again with -c hierarchical"
+        )
+    pieces_path = path.parent / str(record.get("pieces", ""))
+    try:
+        pieces = read_seg(pieces_path)
+        tree = tree_from_record(record, pieces)
+    except MeshsegError as exc:
+        raise MeshsegError(f"{path}: its pieces file cannot be used: {exc}") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MeshsegError(
+            f"{path}: its merge order does not fit its pieces file {pieces_path.name} "
+            f"({type(exc).__name__}: {exc}); run the mesh again"
+        ) from None
+    count = args.k
+    low, high = tree.min_count, tree.n_pieces
+    if not low <= count <= high:
+        near = high if count > high else low
+        sys.stderr.write(
+            f"meshseg: {path.name}: the tree holds {low} to {high} parts; {count} asked for, "
+            f"writing its {'finest' if count > high else 'coarsest'} cut ({near} parts)\n"
+        )
+        count = near
+    labels = renumber(tree.labels(count))
+    output = Path(args.output)
+    write_files_atomic({output: seg_text(labels)})
+    if not args.quiet:
+        sys.stderr.write(
+            f"meshseg: wrote {output} ({len(labels)} faces, {int(labels.max()) + 1} parts)\n"
+        )
     return 0
 
 
@@ -438,8 +479,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.set_defaults(func=cmd_eval)
 
-    tre = sub.add_parser("tree", help="print a segment tree", description=cmd_tree.__doc__)
+    tre = sub.add_parser(
+        "tree", help="print a segment tree, or cut it at N parts", description=cmd_tree.__doc__
+    )
     tre.add_argument("tree", help="<stem>.tree.json from a hierarchical run")
+    tre.add_argument(
+        "--k",
+        type=int,
+        default=None,
+        metavar="N",
+        help="cut the run's merge tree at N parts (with -o); no segmentation runs again",
+    )
+    tre.add_argument("-o", "--output", default=None, help="the .seg file to write (with --k)")
+    tre.add_argument("-q", "--quiet", action="store_true", help="no message on success")
     tre.set_defaults(func=cmd_tree)
 
     ren = sub.add_parser("render", help="draw a segmentation", description=cmd_render.__doc__)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg.algorithms.parts import MergeTree
 from meshseg.io.atomic import write_output_set
 from meshseg.io.segfile import seg_text
 from meshseg.mesh.polygons import file_face_labels
@@ -109,6 +110,61 @@ def hierarchy_levels(outputs: Mapping[str, Any]) -> list[np.ndarray]:
     return levels
 
 
+#: The output a hierarchical run's tree is written from (``<stem>.tree.json``).
+TREE_OUTPUT = "tree"
+#: ``<stem>.pieces.seg``: the merge tree's starting piece of every face of the file.
+PIECES_SUFFIX = "pieces.seg"
+
+
+def merge_tree_record(tree: MergeTree, pieces_file: str) -> dict[str, Any]:
+    """The merge order as ``<stem>.tree.json`` keeps it, under ``merge_tree``.
+
+    Parameters
+    ----------
+    tree : MergeTree
+        A run's tree (:attr:`meshseg.pipeline.runner.Result.tree`).
+    pieces_file : str
+        Name of the ``.seg`` file beside it holding every face's starting piece.
+
+    Returns
+    -------
+    dict
+        ``pieces`` (that file's name), ``n_pieces``, ``min_count``, ``merges``
+        (``[kept, absorbed]`` piece ids, in order) and ``salience`` (each
+        merge's boundary salience; None for the forced merge of a piece under
+        the area floor).
+    """
+    return {
+        "pieces": pieces_file,
+        "n_pieces": tree.n_pieces,
+        "min_count": tree.min_count,
+        "merges": np.asarray(tree.merges, dtype=np.int64).tolist(),
+        "salience": [None if not np.isfinite(v) else round(float(v), 4) for v in tree.scores],
+    }
+
+
+def tree_from_record(record: Mapping[str, Any], pieces: np.ndarray) -> MergeTree:
+    """The :class:`MergeTree` of a ``merge_tree`` record and its pieces (one per face).
+
+    Raises
+    ------
+    ValueError
+        When the record and the pieces do not fit each other.
+    """
+    merges = np.asarray(record["merges"], dtype=np.int64).reshape(-1, 2)
+    scores = np.array(
+        [-np.inf if v is None else float(v) for v in record["salience"]], dtype=np.float64
+    )
+    n = int(record["n_pieces"])
+    if len(scores) != len(merges):
+        raise ValueError(f"{len(merges)} merges but {len(scores)} saliences")
+    if len(pieces) and (pieces.min() < 0 or pieces.max() >= n):
+        raise ValueError(f"the pieces file has a piece outside 0..{n - 1}")
+    if len(merges) and (merges.min() < 0 or merges.max() >= n):
+        raise ValueError(f"a merge names a piece outside 0..{n - 1}")
+    return MergeTree(np.asarray(pieces, dtype=np.int64), merges, scores)
+
+
 def format_tree(nodes: list[dict[str, Any]]) -> str:
     """The segment tree as indented text, one node per line.
 
@@ -191,11 +247,18 @@ def output_files(
     if (ply or render) and mesh is None:
         raise ValueError("output_files needs the mesh for PLY files and pictures")
     files = label_files(stem, mesh, result.labels, ply=ply, render=render)
+    tree = getattr(result, "tree", None)
     for name, output in result.outputs.items():
         if not isinstance(output, OutputFile):
             raise TypeError(f"output {name!r} is a {type(output).__name__}, not an OutputFile")
         if output.kind == "labels":
             files.update(label_files(f"{stem}.{name}", mesh, output.data, ply=ply, render=render))
+        elif output.kind == "json" and name == TREE_OUTPUT and tree is not None:
+            # a hierarchical run's tree file also holds the merge order (meshseg tree --k)
+            pieces_name = f"{stem}.{PIECES_SUFFIX}"
+            files[pieces_name] = seg_text(file_face_labels(mesh, tree.pieces))
+            data = {**output.data, "merge_tree": merge_tree_record(tree, pieces_name)}
+            files[f"{stem}.{name}.json"] = json_text(data)
         elif output.kind == "json":
             files[f"{stem}.{name}.json"] = json_text(output.data)
         else:

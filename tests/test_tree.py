@@ -8,7 +8,9 @@ them, and every cut is nested in the next finer one.
 
 from __future__ import annotations
 
+import json
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +18,10 @@ import trimesh
 
 import meshseg
 from meshseg.algorithms.projection import pieces_within_parts
+from meshseg.cli import main
 from meshseg.errors import StageError
+from meshseg.io.meshes import load_mesh
+from meshseg.io.segfile import read_seg
 
 from shapes import body_with_limbs
 
@@ -105,3 +110,65 @@ def test_pieces_within_parts_keeps_every_piece_inside_its_part() -> None:
     # faces between 0 and 0.1 belong to part 0 now, so they take part 0's piece 1
     moved = (full.triangles_center[:, 0] > 0.02) & (full.triangles_center[:, 0] < 0.08)
     assert moved.any() and (carried[moved] == 1).all()
+
+
+# ---------------------------------------------------------- the tree file of a hierarchical run
+
+
+@pytest.fixture(scope="module")
+def hierarchical_run(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("hier")
+    mesh, _ = body_with_limbs(4, 2500)
+    path = folder / "limbs.off"
+    mesh.export(path)
+    assert main(["segment", str(path), "-c", "hierarchical", "-o", str(folder / "out"), "-q"]) == 0
+    return path, folder / "out"
+
+
+def test_a_hierarchical_run_writes_its_merge_order_and_pieces(hierarchical_run) -> None:
+    path, out = hierarchical_run
+    data = json.loads((out / "limbs.tree.json").read_text())
+    record = data["merge_tree"]
+    assert record["pieces"] == "limbs.pieces.seg" and record["n_pieces"] == 30
+    assert len(record["merges"]) == len(record["salience"]) == 29
+    pieces = read_seg(out / "limbs.pieces.seg")
+    assert len(pieces) == len(load_mesh(path).faces) and pieces.max() == 29
+    manifest = json.loads((out / "limbs.json").read_text())["outputs"]
+    assert "limbs.pieces.seg" in {entry["name"] for entry in manifest["files"]}
+
+
+def test_meshseg_tree_cuts_the_file_at_k_as_result_at_does(capsys, hierarchical_run) -> None:
+    path, out = hierarchical_run
+    result = meshseg.segment(path, "hierarchical")
+    for k in (1, 3, 5, 12):
+        target = out / f"cut{k}.seg"
+        assert main(["tree", str(out / "limbs.tree.json"), "--k", str(k), "-o", str(target)]) == 0
+        assert np.array_equal(read_seg(target), result.at(k)), k
+    err = capsys.readouterr().err
+    assert f"wrote {out / 'cut12.seg'}" in err and "12 parts" in err
+
+
+def test_meshseg_tree_beyond_the_tree_writes_its_finest_cut_and_says_so(
+    capsys, hierarchical_run
+) -> None:
+    _, out = hierarchical_run
+    target = out / "cut99.seg"
+    assert main(["tree", str(out / "limbs.tree.json"), "--k", "99", "-o", str(target)]) == 0
+    err = capsys.readouterr().err
+    assert "the tree holds 1 to 30 parts; 99 asked for, writing its finest cut (30 parts)" in err
+    assert read_seg(target).max() == 29
+
+
+def test_meshseg_tree_without_a_merge_order_or_output_says_what_to_do(
+    capsys, tmp_path: Path, hierarchical_run
+) -> None:
+    _, out = hierarchical_run
+    assert main(["tree", str(out / "limbs.tree.json"), "--k", "3"]) == 2
+    assert "give the .seg file to write with -o" in capsys.readouterr().err
+    old = tmp_path / "old.tree.json"
+    data = json.loads((out / "limbs.tree.json").read_text())
+    del data["merge_tree"]
+    old.write_text(json.dumps(data))
+    assert main(["tree", str(old), "--k", "3", "-o", str(tmp_path / "x.seg")]) == 2
+    err = capsys.readouterr().err
+    assert "holds no merge order" in err and not (tmp_path / "x.seg").exists()
