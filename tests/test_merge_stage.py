@@ -151,3 +151,14 @@ def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
     # already, and the deeper levels keep what level 1 found
     assert rand_index_error(levels[0], fine) < 0.01
     assert all(rand_index_error(level, fine) < 0.01 for level in levels)
+
+
+def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
+    """A body with three limbs of rising thickness, whose merge saliences straddle the
+    default's threshold: 3.0, 4.0 and 5.0 give 6, 5 and 4 parts. So moving the shipped
+    threshold (4.0, chosen by cross-validation) by 25 % either way fails here."""
+    mesh, _ = body_with_limbs(3, 1500, limb_radius=[0.25, 0.4, 0.55])
+    shipped = meshseg.segment(mesh)
+    assert shipped.k == 5
+    assert meshseg.segment(mesh, overrides=["merge.threshold=3.0"]).k == 6
+    assert meshseg.segment(mesh, overrides=["merge.threshold=5.0"]).k == 4
