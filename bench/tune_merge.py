@@ -29,7 +29,9 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import os
+import pickle
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -65,6 +67,21 @@ WIDE = {
     "cut_weight": (2.0, 3.0, 4.0, 5.0),
     "size_area": (0.05,),
     "min_area": (0.0025, 0.005),
+}
+#: The shipped choice (configs/default.yaml), the values a --grid leaves out.
+SHIPPED = {
+    "thickness_weight": (6.0,),
+    "cut_weight": (3.0,),
+    "size_area": (0.05,),
+    "min_area": (0.005,),
+}
+#: The count-aware size term around the shipped choice (merge.size_count).
+COUNT = {
+    "thickness_weight": (6.0,),
+    "cut_weight": (3.0,),
+    "size_area": (0.05,),
+    "min_area": (0.005,),
+    "size_count": (0.0, 0.2, 0.4, 0.8, 1.6),
 }
 QUICK_K = (30,)
 QUICK = {
@@ -146,7 +163,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="a 2-combination grid")
     parser.add_argument(
-        "--wide", action="store_true", help="the wider grid around the choice (40 combinations, about 30 minutes)"
+        "--wide",
+        action="store_true",
+        help="the wider grid around the choice (40 combinations, about 30 minutes)",
+    )
+    parser.add_argument(
+        "--size-count", action="store_true", help="the count-aware size term (5 values)"
+    )
+    parser.add_argument(
+        "--grid",
+        default=None,
+        help="a grid of its own as JSON, e.g. '{\"cut_weight\": [5, 6]}' (merge_tree's keyword "
+        "arguments; values missing take the shipped choice)",
+    )
+    parser.add_argument(
+        "--cache",
+        default=None,
+        help="keep the prepared meshes (working meshes, over-segmentations) in this file",
     )
     parser.add_argument("--ids", default=None, help="only these ids (comma separated)")
     args = parser.parse_args(argv)
@@ -158,11 +191,25 @@ def main(argv: list[str] | None = None) -> int:
     if args.ids:
         wanted = {int(i) for i in args.ids.split(",")}
         entries = [e for e in entries if e.id in wanted]
-    ks, grid = (QUICK_K, QUICK) if args.quick else (GRID_K, WIDE if args.wide else GRID)
+    if args.quick:
+        ks, grid = QUICK_K, QUICK
+    else:
+        ks, grid = GRID_K, WIDE if args.wide else COUNT if args.size_count else GRID
+    if args.grid:
+        given = json.loads(args.grid)
+        grid = {**SHIPPED, **{name: tuple(values) for name, values in given.items()}}
     combos = [dict(zip(grid, values, strict=True)) for values in itertools.product(*grid.values())]
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with ProcessPoolExecutor(args.jobs) as pool:
-        meshes = list(pool.map(prepare, [(e.off, list(e.segs), ks) for e in entries]))
+        cache = Path(args.cache) if args.cache else None
+        if cache is not None and cache.is_file():
+            with open(cache, "rb") as handle:
+                meshes = [m for m in pickle.load(handle) if m.id in {e.id for e in entries}]
+        else:
+            meshes = list(pool.map(prepare, [(e.off, list(e.segs), ks) for e in entries]))
+            if cache is not None:
+                with open(cache, "wb") as handle:
+                    pickle.dump(meshes, handle)
         humans_k = {m.id: model_k([int(h.max()) + 1 for h in m.humans]) for m in meshes}
         table = {}
         for k, params in itertools.product(ks, combos):

@@ -70,6 +70,15 @@ class MergeStage(Stage):
             high=1.0,
         ),
         "size_power": Param(float, 0.5, "exponent of that scaling", low=0.0),
+        "size_count": Param(
+            float,
+            0.0,
+            "with c parts left, pieces under max(size_area, size_count / c) of the area count "
+            "as small: the coarse cuts of the merge tree keep the parts that are large for "
+            "their count (0 turns it off; merges down to size_count / size_area parts are "
+            "unchanged)",
+            low=0.0,
+        ),
         "min_area": Param(
             float,
             0.005,
@@ -112,6 +121,7 @@ class MergeStage(Stage):
             size_area=self.size_area,
             size_power=self.size_power,
             cut_weight=self.cut,
+            size_count=self.size_count,
         )
         if self.k == "auto":
             count = tree.count_at(self.threshold, self.k_min, self.k_max)

@@ -152,6 +152,7 @@ def merge_tree(
     size_area: float = 0.0,
     size_power: float = 1.0,
     cut_weight: float = 0.0,
+    size_count: float = 0.0,
 ) -> MergeTree:
     """Merge the pieces of ``labels`` greedily, least salient boundary first.
 
@@ -180,6 +181,12 @@ def merge_tree(
         Exponent of that scaling.
     cut_weight : float
         Weight of ``log(sqrt(smaller area) / boundary length)``.
+    size_count : float
+        With ``size_count > 0``, "small" grows as the parts get fewer: with
+        ``c`` parts left, the size scaling uses ``max(size_area, size_count / c)``,
+        so the last merges keep the parts that are large for that count (a
+        person who draws three parts does not draw a tail). The merges down to
+        ``size_count / size_area`` parts are unchanged.
 
     Returns
     -------
@@ -218,6 +225,8 @@ def merge_tree(
         neighbours[i][j] = entry
         neighbours[j][i] = entry
 
+    left = [m]  # parts left, for size_count
+
     def salience(i: int, j: int) -> float:
         blen, bkap = neighbours[i][j]
         score = (bkap / max(blen, 1e-300)) / mean_kappa
@@ -226,10 +235,11 @@ def merge_tree(
         if cut_weight:
             small = min(area[i], area[j])
             score += cut_weight * np.log(max(np.sqrt(small), 1e-300) / max(blen, 1e-300))
-        if size_area > 0:
+        small_share = max(size_area, size_count / left[0]) if size_count else size_area
+        if small_share > 0:
             share = min(area[i], area[j]) / total
-            if share < size_area:
-                score *= (share / size_area) ** size_power
+            if share < small_share:
+                score *= (share / small_share) ** size_power
         return score
 
     alive_set = {i for i in range(m) if neighbours[i]}
@@ -274,6 +284,7 @@ def merge_tree(
             alive_set.discard(kept)
         merges.append((kept, gone))
         scores.append(float(score))
+        left[0] -= 1
     return MergeTree(
         pieces=pieces,
         merges=np.asarray(merges, dtype=np.int64).reshape(-1, 2),
