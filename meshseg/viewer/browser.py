@@ -8,6 +8,7 @@ offline, so a page that tried to fetch anything would fail visibly.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -129,10 +130,21 @@ class Browser:
         builder.perform()
 
     def canvas_png(self) -> bytes:
-        """A screenshot of the viewer's canvas."""
-        from selenium.webdriver.common.by import By
+        """A screenshot of the viewer's canvas: the window's, cropped to the canvas.
 
-        return self.driver.find_element(By.CSS_SELECTOR, "#canvas-box canvas").screenshot_as_png
+        Not Chromium's screenshot of the element, which resamples the canvas at
+        some window sizes (blending its flat colors at the edges of faces).
+        """
+        from PIL import Image
+
+        rect = self.js(
+            "const r = document.querySelector('#canvas-box canvas').getBoundingClientRect();"
+            "return [r.left, r.top, r.right, r.bottom]"
+        )
+        window = Image.open(io.BytesIO(self.page_png()))
+        out = io.BytesIO()
+        window.crop(tuple(round(v) for v in rect)).save(out, format="PNG")
+        return out.getvalue()
 
     def page_png(self) -> bytes:
         """A screenshot of the whole window."""
