@@ -21,10 +21,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from meshseg.api import EXAMPLE_MESH
+from meshseg.api import EXAMPLE_MESH, segment
 from meshseg.cli import main
 from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg, write_seg
+from meshseg.labels import renumber
 from meshseg.render import segment_colors
 from meshseg.viewer import browser as chromium
 from meshseg.viewer.model import (
@@ -34,6 +35,9 @@ from meshseg.viewer.model import (
     tree_levels,
 )
 from meshseg.viewer.page import PAGE_BUDGET_BYTES, build_page
+from meshseg.viewer.sources import report_page, result_files
+
+from shapes import body_with_limbs
 
 # ------------------------------------------------------------------ helpers
 
@@ -432,3 +436,218 @@ def test_a_lighter_copy_is_drawn_while_the_view_turns(browser, tmp_path) -> None
     one = {tuple(int(x) for x in segment_colors([1])[0])}
     assert set(_colors(browser.canvas_png())) == one
     browser.js(f"{v}.setTurning(false); {v}.isolate(null)")
+
+
+# ------------------------------------------------------------------ the parts slider
+
+
+def _cut(parts: dict, pieces: np.ndarray, count: int) -> np.ndarray:
+    """The cut the page's data gives at ``count`` parts, computed as app.js does."""
+    n_pieces = parts["n_pieces"]
+    parent = list(range(n_pieces))
+    for kept, absorbed in parts["merges"][: n_pieces - count]:
+        parent[absorbed] = kept
+    part, roots = {}, {}
+    for p in range(parts["present"]):
+        r = p
+        while parent[r] != r:
+            r = parent[r]
+        part[p] = roots.setdefault(r, len(roots))
+    return np.array([part[p] for p in pieces.tolist()])
+
+
+@pytest.fixture(scope="module")
+def limbs(tmp_path_factory) -> dict:
+    """A body with four limbs, run with the default and the paper config, and their pages."""
+    root = tmp_path_factory.mktemp("limbs")
+    mesh, _ = body_with_limbs(4, 1500)
+    out = {"mesh": mesh}
+    for config in ("default", "paper"):
+        result = segment(mesh, config)
+        page = result_files("limbs", mesh, result, result.report, "limbs.off")["limbs.html"]
+        (root / f"{config}.html").write_text(page)
+        out[config] = result
+        out[f"{config}_page"] = root / f"{config}.html"
+    return out
+
+
+def test_page_holds_the_merge_tree_of_a_default_run_and_none_for_paper(limbs) -> None:
+    result = limbs["default"]
+    tree = result.tree
+    page = limbs["default_page"].read_text()
+    parts = _meta(page)["parts"]
+    assert parts["n_pieces"] == tree.n_pieces and parts["min_count"] == tree.min_count
+    assert parts["start"] == result.k and len(parts["merges"]) == len(tree.merges)
+    assert parts["salience"][0] == pytest.approx(tree.scores[0], abs=1e-3)
+    pieces = _payload(page, parts["pieces"])
+    assert len(pieces) == len(limbs["mesh"].faces)  # one piece per face, a typed array
+    for count in range(tree.min_count, tree.n_pieces + 1):
+        assert np.array_equal(_cut(parts, pieces, count), result.at(count)), count
+    assert np.array_equal(_cut(parts, pieces, result.k), result.labels)  # the run's own cut
+    assert parts["colors"]["4"] == _meta(page)["labellings"][0]["colors"]["4"]
+    assert limbs["paper"].tree is None
+    assert _meta(limbs["paper_page"].read_text())["parts"] is None
+
+
+def test_view_of_a_hierarchical_run_has_the_tree_and_a_flat_one_none(runs, tmp_path) -> None:
+    from meshseg.outputs import tree_from_record
+
+    hier = runs["hier"]
+    data = json.loads((hier / "example.tree.json").read_text())
+    tree = tree_from_record(data["merge_tree"], read_seg(hier / "example.pieces.seg"))
+    level1 = read_seg(hier / "example.level1.seg")
+    page = report_page(hier / "example.json")
+    parts = _meta(page)["parts"]
+    assert parts["start"] == int(level1.max()) + 1  # the slider starts at level 1's count
+    pieces = _payload(page, parts["pieces"])
+    assert np.array_equal(_cut(parts, pieces, parts["start"]), level1)
+    for count in (1, 3, 12, tree.n_pieces):
+        assert np.array_equal(_cut(parts, pieces, count), renumber(tree.labels(count)))
+    assert _meta(report_page(runs["flat"] / "example.json"))["parts"] is None  # no tree file
+    # a pieces file that does not fit: the page, without the slider, says why
+    for name in os.listdir(hier):
+        (tmp_path / name).write_bytes((hier / name).read_bytes())
+    (tmp_path / "example.pieces.seg").write_text("0\n1\n")
+    page = report_page(tmp_path / "example.json", mesh=load_mesh(EXAMPLE_MESH))
+    assert _meta(page)["parts"] is None
+    assert "No parts slider: the merge tree of example.tree.json cannot be used" in page
+
+
+def _color_key(label: int) -> str:
+    return ",".join(str(int(v)) for v in segment_colors([label])[0])
+
+
+def test_slider_recolors_the_mesh_with_the_cut_at_each_count(browser, limbs) -> None:
+    result = limbs["default"]
+    tree = result.tree
+    v = "window.meshsegViewer"
+    browser.open(limbs["default_page"], "unlit")
+    slider = browser.js(
+        "const s = document.getElementById('parts'); "
+        "return [s.min, s.max, s.value, document.getElementById('parts-box').hidden]"
+    )
+    assert slider == [str(tree.min_count), str(tree.n_pieces), str(result.k), False]
+
+    def text(id_: str) -> str:
+        return browser.js(f"return document.getElementById('{id_}').textContent")
+
+    assert text("parts-count") == f"{result.k} parts"
+    # a click on a segment: its panel follows the clicked face through the cuts
+    pixel = browser.js(f"return {v}.findPixel(0, 3)")
+    browser.click(pixel["x"], pixel["y"])
+    face = browser.js(f"return {v}.state().selected.face")
+    for count in (result.k, 2, 9, tree.n_pieces, tree.min_count, 12):
+        browser.js(f"{v}.setParts({count})")
+        expected = result.at(count)
+        assert np.array_equal(browser.js(f"return {v}.labels(0)"), expected), count
+        assert set(browser.js(f"return {v}.colorsOf(0)")) == {_color_key(i) for i in range(count)}
+        assert text("parts-count") == f"{count} part{'s' if count > 1 else ''}"
+        assert browser.js(f"return {v}.state().cut") == count
+        merge = tree.n_pieces - count  # the next merge: one part fewer
+        if merge < len(tree.merges):
+            assert text("parts-next").endswith(f"salience {round(tree.scores[merge], 4):.3f}")
+        else:
+            assert text("parts-next") == "no merge left"
+        legend = browser.js(
+            "return [...document.querySelectorAll('#legend [data-label]')]"
+            ".map(r => [Number(r.dataset.label), r.textContent])"
+        )
+        counts = np.bincount(expected)
+        assert [label for label, _ in legend] == list(range(count))
+        assert all(f" {counts[label]:,} faces" in row for label, row in legend)
+        assert text("info-segment") == f"segment {expected[face]}"
+    # a real key press on the slider: one part more
+    from selenium.webdriver.common.keys import Keys
+
+    browser.driver.find_element("css selector", "#parts").send_keys(Keys.ARROW_RIGHT)
+    assert text("parts-count") == "13 parts"
+    assert np.array_equal(browser.js(f"return {v}.labels(0)"), result.at(13))
+    # the canvas shows the cut's colors
+    browser.js(f"{v}.setParts(7)")
+    seen: set = set()
+    for view in ("front", "side", "top", "iso"):
+        browser.js(f"{v}.setView('{view}'); {v}.render()")
+        seen |= set(_colors(browser.canvas_png()))
+    assert seen == {tuple(int(x) for x in c) for c in segment_colors(range(7))}
+    assert not [e for e in browser.logs()["console"] if e["level"] == "SEVERE"]
+    # no merge tree, no slider
+    browser.open(limbs["paper_page"])
+    assert browser.js("return document.getElementById('parts-box').hidden") is True
+
+
+def test_slider_cuts_on_a_decimated_copy_number_parts_by_the_full_mesh(browser, limbs, tmp_path):
+    from meshseg.viewer.sources import run_page
+
+    result, mesh = limbs["default"], limbs["mesh"]
+    page = tmp_path / "small.html"
+    html = run_page(mesh, result.labels, [], None, result.report, name="limbs", budget=1000)
+    assert _meta(html)["parts"] is None  # no tree given, no slider
+    html = run_page(
+        mesh, result.labels, [], None, result.report, name="l", budget=1000, merge_tree=result.tree
+    )
+    page.write_text(html)
+    browser.open(page)
+    v = "window.meshsegViewer"
+    assert browser.js(f"return {v}.faces") <= 1000
+    for count in (3, 8):
+        browser.js(f"{v}.setParts({count})")
+        legend = browser.js(
+            "return [...document.querySelectorAll('#legend [data-label]')].map(r => r.textContent)"
+        )
+        # the full mesh's face counts, each part under its id in Result.at
+        counts = np.bincount(result.at(count))
+        assert len(legend) == count
+        assert all(f"segment {i} · {counts[i]:,} faces" in row for i, row in enumerate(legend))
+        assert set(browser.js(f"return {v}.labels(0)")) <= set(range(count))
+
+
+def test_slider_and_level_picker_take_turns(browser, runs) -> None:
+    from meshseg.outputs import tree_from_record
+
+    hier = runs["hier"]
+    data = json.loads((hier / "example.tree.json").read_text())
+    tree = tree_from_record(data["merge_tree"], read_seg(hier / "example.pieces.seg"))
+    level1 = read_seg(hier / "example.level1.seg")
+    level2 = read_seg(hier / "example.level2.seg")
+    start = int(level1.max()) + 1
+    browser.open(hier / "example.html")
+    v = "window.meshsegViewer"
+
+    def shown() -> dict:
+        return browser.js(
+            "return {level: document.getElementById('level').value, "
+            "idle: document.getElementById('parts-box').classList.contains('idle'), "
+            "slider: document.getElementById('parts').value, "
+            "title: document.getElementById('pane-titles').textContent, "
+            f"state: {v}.state()}}"
+        )
+
+    first = shown()
+    assert (first["level"], first["idle"], first["slider"]) == ("1", False, str(start))
+    assert np.array_equal(browser.js(f"return {v}.labels(0)"), level1)
+    browser.js(f"{v}.setParts(4)")
+    now = shown()
+    assert now["level"] == "" and now["state"]["level"] is None and now["state"]["cut"] == 4
+    assert now["title"] == "4 parts (merge tree)"
+    assert np.array_equal(browser.js(f"return {v}.labels(0)"), renumber(tree.labels(4)))
+    # a tree node clicked while a cut is shown: the cut stays, the node's faces highlighted
+    from selenium.webdriver.common.by import By
+
+    browser.driver.find_element(By.CSS_SELECTOR, '#tree .node[data-node="2"]').click()
+    assert browser.js(f"return {v}.state().cut") == 4
+    assert np.array_equal(browser.js(f"return {v}.labels(0)"), renumber(tree.labels(4)))
+    node = next(n for n in data["nodes"] if n["id"] == 2)
+    assert len(browser.js(f"return {v}.highlighted()")) == node["faces"]
+    # picking a level returns to it; the slider stays where it was, dimmed
+    pick = "const s = document.getElementById('level'); s.value = arguments[0]; "
+    pick += "s.dispatchEvent(new Event('change'))"
+    browser.js(pick, "2")
+    now = shown()
+    assert now["state"]["level"] == 2 and now["state"]["cut"] is None
+    assert now["idle"] and now["slider"] == "4" and now["title"] == "level 2"
+    assert np.array_equal(browser.js(f"return {v}.labels(0)"), level2)
+    # the slider back at the run's count and level 1: the same parts, not dimmed
+    browser.js(f"{v}.setParts({start})")
+    assert np.array_equal(browser.js(f"return {v}.labels(0)"), level1)
+    browser.js(pick, "1")
+    assert shown()["idle"] is False

@@ -94,6 +94,30 @@ export async function start() {
     });
   }
 
+  // the run's merge tree (meta.parts): the parts slider cuts it at any count, into one more
+  // labelling whose labels, boundaries and segment table are recomputed in place (setCut)
+  let parts = null;
+  if (meta.parts) {
+    const palette = {};
+    for (const [id, hex] of Object.entries(meta.parts.colors)) palette[id] = rgb(hex);
+    parts = {
+      ...meta.parts,
+      pieces: await typed(meta.parts.pieces),
+      edges: await typed(meta.parts.boundary),
+      sides: await typed(meta.parts.sides),
+      labelling: labellings.length,
+    };
+    labellings.push({
+      name: "the merge tree's cut",
+      k: 0,
+      labels: new Int32Array(F),
+      boundary: new Uint32Array(0),
+      segments: [],
+      segmentOf: {},
+      colorOf: (label) => palette[label] || UNLABELED,
+    });
+  }
+
   const { xyz, drawn, lastOf, faceOf, total } = flatDrawing(positions, index);
   // a lighter copy drawn while the view turns (meta.turning), its faces mapped to drawn ones
   let light = null;
@@ -176,7 +200,8 @@ export async function start() {
   controls.target.copy(center);
   controls.addEventListener("change", () => requestRender());
 
-  const state = { isolated: null, selected: null, highlight: null, level: null, turning: false };
+  // cut: the parts of the merge tree's cut shown (null: a labelling of the run, or a level)
+  const state = { isolated: null, selected: null, highlight: null, level: null, turning: false, cut: null };
   // while the view turns, the lighter copy (if any) stands in for the drawn mesh
   function setTurning(on) {
     if (!light || state.turning === on) return;
@@ -391,14 +416,16 @@ export async function start() {
   const tree = meta.tree;
   function setLevel(d) {
     state.level = d;
+    if (parts) leaveCut();
     $("level").value = String(d);
     for (const pane of panes) pane.labelling = tree.levels[d - 1];
     panes.forEach((pane, i) => (titles.children[i].textContent = "level " + d));
   }
   function highlightNode(node) {
-    // the node's faces, colored by the level shown (its descendants there) or its own level
+    // the node's faces, colored by the level shown (its descendants there) or its own level,
+    // or by the merge tree's cut when the parts slider shows one
     const depth = Math.max(node.depth, 1);
-    setLevel(Math.max(depth, state.level || 1));
+    if (state.cut === null) setLevel(Math.max(depth, state.level || 1));
     const L = labellings[tree.levels[depth - 1]];
     const keep = new Uint8Array(F); // 1: a face of the node
     if (node.depth === 0) keep.fill(1);
@@ -416,6 +443,7 @@ export async function start() {
     $("tree-box").hidden = false;
     $("level-box").hidden = false;
     tree.levels.forEach((_, i) => $("level").append(el("option", { value: String(i + 1) }, String(i + 1))));
+    if (meta.parts) $("level").append(el("option", { value: "", disabled: "", hidden: "" }, "–")); // a cut shown
     $("level").addEventListener("change", (e) => {
       state.isolated = null; // a highlighted node stays: its faces are the same at every level
       setLevel(Number(e.target.value));
@@ -453,6 +481,95 @@ export async function start() {
     ul.append(item(byId[0]));
     $("tree").append(ul);
     setLevel(1);
+  }
+
+  // ---------------------------------------------------------------- parts slider
+  // The cut with n parts: the first n_pieces - n merges applied (absorbed joins kept), the
+  // parts numbered in the order of their first face, as Result.at(n) numbers them. The
+  // pieces come numbered by their first face on the full mesh (those with no face left
+  // last), so walking the pieces in order numbers the parts, on a display copy too.
+  function cutParts(n) {
+    const N = parts.n_pieces;
+    const parent = new Int32Array(N);
+    for (let p = 0; p < N; p++) parent[p] = p;
+    for (let s = 0; s < N - n; s++) parent[parts.merges[s][1]] = parts.merges[s][0];
+    const part = new Int32Array(N).fill(-1); // the part of every piece
+    const ofRoot = new Int32Array(N).fill(-1);
+    let count = 0;
+    for (let p = 0; p < parts.present; p++) {
+      let r = p;
+      while (parent[r] !== r) r = parent[r];
+      if (ofRoot[r] < 0) ofRoot[r] = count++;
+      part[p] = ofRoot[r];
+    }
+    return { part, count };
+  }
+  // recompute the cut's labelling: labels, boundary lines, and the segment table from the
+  // pieces' (full-mesh faces, area shares and boundary lengths, summed over each part)
+  function setCut(n) {
+    n = Math.min(Math.max(Math.round(n), parts.min_count), parts.n_pieces);
+    const { part, count } = cutParts(n);
+    const L = labellings[parts.labelling];
+    for (let f = 0; f < F; f++) L.labels[f] = part[parts.pieces[f]];
+    const lines = [];
+    for (let e = 0; e < parts.sides.length / 2; e++)
+      if (part[parts.sides[2 * e]] !== part[parts.sides[2 * e + 1]]) lines.push(parts.edges[2 * e], parts.edges[2 * e + 1]);
+    L.boundary = new Uint32Array(lines);
+    const rows = [];
+    for (let i = 0; i < count; i++) rows.push({ id: i, faces: 0, area: 0, near: new Map() });
+    for (const s of parts.segments) {
+      const row = rows[part[s.id]];
+      row.faces += s.faces;
+      row.area += s.area;
+      for (const [q, length] of s.neighbours)
+        if (part[q] !== row.id) row.near.set(part[q], (row.near.get(part[q]) || 0) + length);
+    }
+    L.segments = rows.map((r) => ({ id: r.id, faces: r.faces, area: r.area, neighbours: [...r.near].sort((a, b) => b[1] - a[1]) }));
+    L.segmentOf = {};
+    for (const s of L.segments) L.segmentOf[s.id] = s;
+    L.k = count;
+    L.name = "the cut at " + n + " parts";
+    state.cut = n;
+    state.level = null;
+    if (tree) $("level").value = ""; // no level is shown
+    for (const pane of panes) pane.labelling = parts.labelling;
+    panes.forEach((pane, i) => (titles.children[i].textContent = n + " parts (merge tree)"));
+    state.isolated = null; // the cut's parts are numbered anew
+    $("parts-box").classList.remove("idle");
+    showCount(n);
+    paintAll();
+    if (state.selected) {
+      // the clicked face's part in the new cut
+      state.selected.label = L.labels[state.selected.face];
+      describe(state.selected.pane, state.selected.label);
+    }
+  }
+  // the count, and the salience of the boundary the next merge (one part fewer) removes
+  function showCount(n) {
+    $("parts-count").textContent = n + (n === 1 ? " part" : " parts");
+    const next = parts.n_pieces - n; // the merge that takes n parts to n - 1
+    let text = "no merge left";
+    if (next < parts.merges.length) {
+      const salience = parts.salience[next];
+      text = salience === null ? "next merge: forced (a piece under the area floor)" : "next merge removes a boundary of salience " + salience.toFixed(3);
+    }
+    $("parts-next").textContent = text;
+  }
+  // a level shown: the slider keeps its place, dimmed unless the level is its cut
+  function leaveCut() {
+    const same = state.level === 1 && Number($("parts").value) === parts.start;
+    state.cut = null;
+    $("parts-box").classList.toggle("idle", !same);
+  }
+  if (parts) {
+    const slider = $("parts");
+    slider.min = String(parts.min_count);
+    slider.max = String(parts.n_pieces);
+    slider.value = String(parts.start);
+    $("parts-box").hidden = false;
+    $("parts-box").classList.remove("idle"); // the page starts at the slider's cut
+    showCount(parts.start);
+    slider.addEventListener("input", () => setCut(Number(slider.value)));
   }
 
   // ---------------------------------------------------------------- toolbar
@@ -534,7 +651,18 @@ export async function start() {
       return [...seen];
     },
     state() {
-      return { level: state.level, isolated: state.isolated, selected: state.selected, node: state.node ?? null };
+      return { level: state.level, isolated: state.isolated, selected: state.selected, node: state.node ?? null, cut: state.cut };
+    },
+    // the label of every drawn face in pane `paneIndex`
+    labels(paneIndex) {
+      return Array.from(labellings[panes[paneIndex].labelling].labels);
+    },
+    // move the parts slider to n as a user would (an input event)
+    setParts(n) {
+      const slider = $("parts");
+      slider.value = String(n);
+      slider.dispatchEvent(new Event("input"));
+      render();
     },
   };
   document.body.dataset.ready = "1";

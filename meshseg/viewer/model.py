@@ -129,8 +129,8 @@ def segment_table(mesh: trimesh.Trimesh, labels: np.ndarray) -> list[dict[str, A
     return rows
 
 
-def boundary_edges(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Vertex pairs (e, 2) of the display-mesh edges between faces of different labels."""
+def _shared_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertex pairs (e, 2) of the edges two faces share, and those two faces (e,), (e,)."""
     faces = np.asarray(faces, dtype=np.int64)
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     owner = np.tile(np.arange(len(faces)), 3)
@@ -139,8 +139,101 @@ def boundary_edges(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
     order = np.argsort(key, kind="stable")
     key, owner, edges = key[order], owner[order], edges[order]
     same = np.flatnonzero(key[1:] == key[:-1])  # consecutive equal keys: a shared edge
-    differs = labels[owner[same]] != labels[owner[same + 1]]
-    return edges[same[differs]]
+    return edges[same], owner[same], owner[same + 1]
+
+
+def boundary_edges(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Vertex pairs (e, 2) of the display-mesh edges between faces of different labels."""
+    edges, a, b = _shared_edges(faces)
+    return edges[labels[a] != labels[b]]
+
+
+def piece_boundaries(faces: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The display-mesh edges between faces of different pieces, and the two pieces of each.
+
+    Every boundary of any cut of a merge tree is among them: a cut shows the
+    edges whose two pieces are in different parts.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+        Vertex pairs.
+    sides : (e, 2) int64
+        The piece on either side.
+    """
+    pieces = np.asarray(pieces, dtype=np.int64)
+    edges, a, b = _shared_edges(faces)
+    cut = pieces[a] != pieces[b]
+    return edges[cut], np.stack([pieces[a[cut]], pieces[b[cut]]], axis=1).reshape(-1, 2)
+
+
+@dataclass
+class PartsTree:
+    """A run's merge tree as the page's parts slider uses it.
+
+    The pieces are renumbered in order of their first face on the full mesh
+    (pieces no face is left in come last), and the merges with them, so a cut
+    numbers its parts by first face by walking the pieces in order: the
+    numbering of :meth:`meshseg.pipeline.runner.Result.at`, whose labels (and
+    colors) the run's own match.
+
+    Attributes
+    ----------
+    pieces : (n,) int64
+        Starting piece of every face of the full mesh.
+    merges : (s, 2) int64
+        ``(kept, absorbed)`` in merge order.
+    salience : list of float or None
+        Each merge's boundary salience to 4 decimals, as ``<stem>.tree.json``
+        keeps it (None: a forced merge, of a piece under the area floor).
+    n_pieces, min_count : int
+        The slider's ends.
+    present : int
+        Pieces ``0 .. present-1`` have faces.
+    start : int
+        The count the slider starts at (the run's own).
+    """
+
+    pieces: np.ndarray
+    merges: np.ndarray
+    salience: list[float | None]
+    n_pieces: int
+    min_count: int
+    present: int
+    start: int
+
+    @classmethod
+    def of(cls, tree: Any, start: int) -> PartsTree:
+        """From a :class:`meshseg.algorithms.parts.MergeTree`, starting at ``start`` parts."""
+        from meshseg.labels import renumber
+
+        n_pieces, min_count = int(tree.n_pieces), int(tree.min_count)
+        old = np.asarray(tree.pieces, dtype=np.int64)
+        new = renumber(old) if len(old) else old
+        order = np.full(n_pieces, -1, dtype=np.int64)  # old id -> new id
+        order[old] = new
+        present = int(new.max()) + 1 if len(new) else 0
+        empty = np.flatnonzero(order < 0)
+        order[empty] = present + np.arange(len(empty))
+        merges = order[np.asarray(tree.merges, dtype=np.int64).reshape(-1, 2)]
+        salience = [None if not np.isfinite(v) else round(float(v), 4) for v in tree.scores]
+        start = int(np.clip(start, min_count, n_pieces))
+        return cls(new, merges, salience, n_pieces, min_count, present, start)
+
+    def labels(self, count: int) -> np.ndarray:
+        """Labels with ``count`` parts, as the page computes them (equal to ``Result.at``)."""
+        count = int(np.clip(count, self.min_count, self.n_pieces))
+        parent = np.arange(self.n_pieces)
+        for kept, absorbed in self.merges[: self.n_pieces - count]:
+            parent[absorbed] = kept
+        label = np.full(self.n_pieces, -1, dtype=np.int64)
+        roots: dict[int, int] = {}
+        for p in range(self.present):
+            r = p
+            while parent[r] != r:
+                r = parent[r]
+            label[p] = roots.setdefault(int(r), len(roots))
+        return label[self.pieces]
 
 
 def tree_levels(nodes: Sequence[Mapping[str, Any]], levels: Sequence[np.ndarray]) -> list[dict]:

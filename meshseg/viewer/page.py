@@ -28,10 +28,12 @@ from meshseg.viewer.model import (
     FACE_BUDGET,
     TURNING_FACES,
     Labelling,
+    PartsTree,
     boundary_edges,
     decimated_copy,
     display_mesh,
     k_curves,
+    piece_boundaries,
     segment_table,
     stage_timings,
     tree_levels,
@@ -176,6 +178,7 @@ def build_page(
     report: Mapping[str, Any] | None = None,
     tree: Sequence[Mapping[str, Any]] | None = None,
     levels: Sequence[int] | None = None,
+    parts: PartsTree | None = None,
     notes: Sequence[str] = (),
     budget: int = FACE_BUDGET,
     turning: int = TURNING_FACES,
@@ -196,6 +199,9 @@ def build_page(
     tree : list of dict, optional
         The nodes of ``<stem>.tree.json``; ``levels`` then gives the index in
         ``labellings`` of level 1, 2, ...
+    parts : PartsTree, optional
+        The run's merge tree: the page then has a "parts" slider whose cuts it
+        colors live, from ``parts.min_count`` to ``parts.n_pieces`` parts.
     notes : sequence of str
         Lines shown under the title.
     budget : int
@@ -251,6 +257,7 @@ def build_page(
         "labellings": labelled,
         "panes": [{"title": p.title, "labelling": p.labelling} for p in panes],
         "tree": None,
+        "parts": None,
     }
     if len(faces) > turning:
         light_v, light_f, light_source = decimated_copy(vertices, faces, turning)
@@ -266,6 +273,24 @@ def build_page(
     if tree is not None and levels:
         level_arrays = [np.asarray(labellings[i].labels) for i in levels]
         meta["tree"] = {"nodes": tree_levels(tree, level_arrays), "levels": list(levels)}
+    if parts is not None:
+        if len(parts.pieces) != n_faces:
+            raise ValueError(f"the merge tree has {len(parts.pieces)} pieces for {n_faces} faces")
+        shown = parts.pieces if source is None else parts.pieces[source]
+        edges, sides = piece_boundaries(faces, shown)
+        meta["parts"] = {
+            "pieces": blobs.array(shown, "<i4"),
+            "n_pieces": parts.n_pieces,
+            "min_count": parts.min_count,
+            "present": parts.present,
+            "start": parts.start,
+            "merges": parts.merges.tolist(),
+            "salience": parts.salience,
+            "boundary": blobs.array(edges, "<u4"),
+            "sides": blobs.array(sides, "<i4"),
+            "segments": segment_table(mesh, parts.pieces),
+            "colors": _colors(np.arange(max(parts.present, 1))),
+        }
     side = []
     if report is not None:
         charts = "".join(_svg_chart(c) for c in k_curves(report))

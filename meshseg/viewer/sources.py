@@ -6,7 +6,7 @@ import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import trimesh
@@ -15,8 +15,12 @@ from meshseg.errors import MeshsegError
 from meshseg.io.atomic import write_text_atomic
 from meshseg.io.meshes import MESH_SUFFIXES, load_mesh
 from meshseg.io.segfile import read_seg
-from meshseg.viewer.model import FACE_BUDGET, Labelling
+from meshseg.labels import renumber
+from meshseg.viewer.model import FACE_BUDGET, Labelling, PartsTree
 from meshseg.viewer.page import Pane, build_page
+
+if TYPE_CHECKING:
+    from meshseg.algorithms.parts import MergeTree
 
 #: The smallest face budget ``meshseg view --face-budget`` takes.
 MIN_BUDGET = 1000
@@ -54,7 +58,8 @@ def report_page(
     """The page of a run from its ``<stem>.json``: the labels, the levels and tree if any.
 
     The files are found beside the report: ``<stem>.seg``, ``<stem>.level<d>.seg``
-    and ``<stem>.tree.json``.
+    and ``<stem>.tree.json`` (with its merge order and ``<stem>.pieces.seg``:
+    the parts slider).
     """
     report_path = Path(report_path)
     report = dict(report) if report is not None else _read_json(report_path)
@@ -72,9 +77,46 @@ def report_page(
     while (level := folder / f"{stem}.level{len(levels) + 1}.seg").is_file():
         levels.append(read_seg(level, n))
     tree_path = folder / f"{stem}.tree.json"
-    tree = _read_json(tree_path).get("nodes") if tree_path.is_file() and levels else None
+    tree_data = _read_json(tree_path) if tree_path.is_file() else {}
+    tree = tree_data.get("nodes") if levels else None
+    merge_tree, notes = _merge_tree_beside(tree_path, tree_data, n)
     name = Path(str(report.get("mesh", stem))).name
-    return run_page(mesh, read_seg(seg, n), levels, tree, report, name=name, budget=budget)
+    return run_page(
+        mesh,
+        read_seg(seg, n),
+        levels,
+        tree,
+        report,
+        name=name,
+        budget=budget,
+        merge_tree=merge_tree,
+        notes=notes,
+    )
+
+
+def _merge_tree_beside(
+    tree_path: Path, tree_data: Mapping[str, Any], n_faces: int
+) -> tuple[MergeTree | None, list[str]]:
+    """The merge tree a hierarchical run's ``<stem>.tree.json`` keeps, or None and why not.
+
+    A flat run writes no tree file (its page from ``segment --html`` has the
+    tree from the run itself), nor did an older meshseg put the record in one:
+    no parts slider then. A record whose pieces file is missing or does not
+    fit gives no slider either, and a note on the page saying why.
+    """
+    from meshseg.outputs import tree_from_record
+
+    record = tree_data.get("merge_tree")
+    if not isinstance(record, dict):
+        return None, []
+    pieces_path = tree_path.parent / str(record.get("pieces", ""))
+    try:
+        return tree_from_record(record, read_seg(pieces_path, n_faces)), []
+    except MeshsegError as exc:
+        why = str(exc)
+    except (KeyError, TypeError, ValueError) as exc:
+        why = f"{type(exc).__name__}: {exc}"
+    return None, [f"No parts slider: the merge tree of {tree_path.name} cannot be used ({why})."]
 
 
 def run_page(
@@ -86,17 +128,37 @@ def run_page(
     *,
     name: str,
     budget: int = FACE_BUDGET,
+    merge_tree: MergeTree | None = None,
+    notes: Sequence[str] = (),
 ) -> str:
-    """The page of one run: its labels, or its levels and tree when hierarchical."""
+    """The page of one run: its labels, or its levels and tree when hierarchical.
+
+    With the run's ``merge_tree`` (:attr:`meshseg.pipeline.runner.Result.tree`)
+    the page has a parts slider, starting at the count of the labels it shows
+    first (level 1 of a hierarchical run).
+    """
     n = len(mesh.faces)
     labellings = [Labelling("meshseg", np.asarray(labels))]
     labellings += [Labelling(f"level {d}", np.asarray(lv)) for d, lv in enumerate(levels, 1)]
     level_index = list(range(1, len(labellings)))
     k = report.get("k")
-    notes = [f"{n:,} faces, k={k}" if k is not None else f"{n:,} faces"]
+    page_notes = [f"{n:,} faces, k={k}" if k is not None else f"{n:,} faces"]
     if tree:
-        notes.append(f"{len(levels)} levels, {len(tree)} nodes")
+        page_notes.append(f"{len(levels)} levels, {len(tree)} nodes")
+    page_notes += notes
     pane = Pane("level 1", 1) if level_index else Pane("meshseg", 0)
+    parts = None
+    if merge_tree is not None and len(merge_tree.pieces) != n:
+        page_notes.append(f"No parts slider: the merge tree has {len(merge_tree.pieces)} faces.")
+    elif merge_tree is not None:
+        first = np.asarray(labellings[pane.labelling].labels)
+        count = int(np.unique(first[first >= 0]).size)
+        parts = PartsTree.of(merge_tree, count)
+        if parts.start != count or not np.array_equal(parts.labels(count), renumber(first)):
+            page_notes.append(
+                f"The merge tree's cut at {parts.start} parts is not the run's {count} parts "
+                "(a stage after merge changed them): the parts slider shows the tree's cuts."
+            )
     return build_page(
         mesh,
         labellings,
@@ -105,7 +167,8 @@ def run_page(
         report=report,
         tree=tree if level_index else None,
         levels=level_index or None,
-        notes=notes,
+        parts=parts,
+        notes=page_notes,
         budget=budget,
     )
 
@@ -118,7 +181,9 @@ def result_files(
 
     tree = result.outputs.get("tree")
     nodes = tree.data.get("nodes") if tree is not None and tree.kind == "json" else None
-    page = run_page(mesh, result.labels, hierarchy_levels(result.outputs), nodes, report, name=name)
+    levels = hierarchy_levels(result.outputs)
+    merge_tree = getattr(result, "tree", None)
+    page = run_page(mesh, result.labels, levels, nodes, report, name=name, merge_tree=merge_tree)
     return {f"{stem}.html": page}
 
 
