@@ -1,13 +1,15 @@
-"""Regenerate docs/viewer-example.png and docs/viewer-hierarchy.png from real viewer pages.
+"""Regenerate docs/viewer-example.png, viewer-hierarchy.png and viewer-parts.png.
 
     .venv/bin/python docs/viewer_screenshots.py
 
-Segments the shipped example (default config) and, for the tree, the cow of the
-shared data (``$MESHSEG_DATA/meshes/cow.obj``, ``-c hierarchical``; the shipped
-example when MESHSEG_DATA is unset) with ``--html``, opens each page in headless
-Chromium (meshseg.viewer.browser, offline) and saves a screenshot of the window
-after a click on a segment (the info panel) or on a tree node (its faces
-highlighted). Needs chromium, chromium-driver and selenium (the test extra).
+Segments the shipped example (default config) and, for the tree and the parts
+slider, the cow of the shared data (``$MESHSEG_DATA/meshes/cow.obj``, with
+``-c hierarchical`` and with the default config; the shipped example when
+MESHSEG_DATA is unset) with ``--html``, opens each page in headless Chromium
+(meshseg.viewer.browser, offline) and saves a screenshot of the window after a
+click on a segment (the info panel), on a tree node (its faces highlighted), or
+with the parts slider moved four parts below the run's count (the merge tree's
+cut). Needs chromium, chromium-driver and selenium (the test extra).
 """
 
 from __future__ import annotations
@@ -58,10 +60,11 @@ def main_() -> int:
     cow = Path(data) / "meshes" / "cow.obj" if data else None
     tree_mesh = cow if cow is not None and cow.is_file() else EXAMPLE_MESH
     with tempfile.TemporaryDirectory() as tmp:
-        flat, hier = Path(tmp) / "flat", Path(tmp) / "hier"
+        flat, hier, cut = Path(tmp) / "flat", Path(tmp) / "hier", Path(tmp) / "cut"
         assert main(["segment", "--example", "-o", str(flat), "-q", "--html"]) == 0
         hierarchical = ["-c", "hierarchical", "-o", str(hier), "-q", "--html"]
         assert main(["segment", str(tree_mesh), *hierarchical]) == 0
+        assert main(["segment", str(tree_mesh), "-o", str(cut), "-q", "--html"]) == 0
         browser = Browser(1200, 900)
         try:
             browser.open(flat / "example.html")
@@ -105,6 +108,15 @@ def main_() -> int:
             )
             browser.js(f"window.meshsegViewer.setView('{view}')")
             _save(browser.page_png(), DOCS / "viewer-hierarchy.png")
+
+            browser.open(cut / f"{tree_mesh.stem}.html")
+            browser.js("window.meshsegViewer.setView('iso')")
+            parts = browser.js("return window.meshsegViewer.meta.parts")
+            if parts is None:
+                raise RuntimeError("the page has no parts slider (no merge tree)")
+            count = max(parts["min_count"], parts["start"] - 4)
+            browser.js(f"window.meshsegViewer.setParts({count})")
+            _save(browser.page_png(), DOCS / "viewer-parts.png")
         finally:
             browser.close()
     return 0
