@@ -1,13 +1,13 @@
-"""The README's quality figures hold: the default config on the shared Princeton meshes.
+"""The quality figures hold: the default config on the shared Princeton meshes.
 
-These run only with ``MESHSEG_DATA`` (see ``conftest.py``). The floors are read from the
-README's own table (the ``default`` row under "38 meshes of `psb/`"), so the figures there and
-the test cannot drift apart: a run may score at most :data:`SLACK` above them.
+These run only with ``MESHSEG_DATA`` (see ``conftest.py``). The floors live in the committed
+data file ``tests/quality_floors.json``, which ``bench/quality_floors.py --write`` rewrites
+only when the figures change on purpose; a run may score at most its ``slack`` above them.
 """
 
 from __future__ import annotations
 
-import re
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,46 +17,55 @@ import meshseg
 import meshseg.evaluation.benchmark as bm
 from meshseg.io.meshes import load_mesh
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-
-#: How far above the README's figure a run may score before the test fails.
-SLACK = 0.01
+FLOORS = Path(__file__).resolve().parent / "quality_floors.json"
 
 
-def readme_figures() -> dict[str, float]:
-    """The README's ``default`` row on the 38 meshes: automatic-k and model-k 1-RI."""
-    text = README.read_text()
-    table = text.split("| 38 meshes of `psb/` |", 1)[1]
-    row = re.search(r"^\| `default` \| ([0-9.]+) \| ([0-9.]+) \| ([0-9.]+) \|$", table, re.M)
-    assert row, "README lost the default row of its 38-mesh table"
-    return {
-        "auto": float(row.group(1)),
-        "segments": float(row.group(2)),
-        "model": float(row.group(3)),
-    }
+def floors() -> dict:
+    """The committed figures and limits."""
+    return json.loads(FLOORS.read_text())
 
 
-def test_the_readme_table_is_read() -> None:
-    figures = readme_figures()
-    assert 0 < figures["auto"] < 0.5 and 0 < figures["model"] < 0.5 and figures["segments"] > 1
+def test_the_floors_file_is_read() -> None:
+    data = floors()
+    auto, limits = data["auto_152"], data["limits"]
+    assert 0 < auto["RI"] < 0.5 and 0 < data["model_38"]["RI"] < 0.5
+    assert auto["segments"] > 1 and 0 < auto["each_persons_count_RI"] < 0.5
+    assert 0 < limits["slack"] <= 0.02
+    # the README's promise: no category above 0.25
+    assert limits["worst_category_RI"] <= 0.25 and auto["worst_category_RI"] <= 0.25
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["auto", "model"])
-def test_the_default_config_scores_as_the_readme_says(
-    shared_data: Path, tmp_path: Path, mode: str
+def test_the_default_scores_as_its_floors_say_with_automatic_k(
+    shared_data: Path, tmp_path: Path
 ) -> None:
-    figures = readme_figures()
-    result = bm.run_benchmark(shared_data / "psb", "default", tmp_path, k_from=mode, n_jobs=2)
+    data = floors()
+    figures, slack = data["auto_152"], data["limits"]["slack"]
+    folders = [shared_data / "psb", shared_data / "psb-extra"]
+    result = bm.run_benchmark(folders, "default", tmp_path, k_from="auto", n_jobs=2)
     overall = result.summary["overall"]
-    assert result.succeeded == len(result.rows) == 38
-    assert overall["meshseg"]["RI"] <= figures[mode] + SLACK
+    assert result.succeeded == len(result.rows) == 152
+    assert overall["meshseg"]["RI"] <= figures["RI"] + slack
     worst = max(g["meshseg"]["RI"] for g in result.summary["categories"].values())
-    assert worst < 0.35
-    if mode == "auto":
-        # within 25 % of the humans' count, and near the README's
-        assert abs(overall["segments"] / overall["human_segments"] - 1) <= 0.25
-        assert abs(overall["segments"] - figures["segments"]) <= 1.0
+    assert worst <= data["limits"]["worst_category_RI"]
+    # within 15 % of the humans' count, and near the recorded one
+    assert abs(overall["segments"] / overall["human_segments"] - 1) <= 0.15
+    assert abs(overall["segments"] - figures["segments"]) <= 1.0
+    # the hierarchy: the merge tree's cut at each person's count, against that person
+    assert overall["tree"]["RI"] <= figures["each_persons_count_RI"] + slack
+
+
+@pytest.mark.slow
+def test_the_default_scores_as_its_floors_say_with_k_from_the_model(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    data = floors()
+    result = bm.run_benchmark(shared_data / "psb", "default", tmp_path, k_from="model", n_jobs=2)
+    assert result.succeeded == len(result.rows) == 38
+    assert (
+        result.summary["overall"]["meshseg"]["RI"]
+        <= data["model_38"]["RI"] + data["limits"]["slack"]
+    )
 
 
 def test_the_cow_comes_apart_into_its_parts(shared_data: Path) -> None:
