@@ -10,6 +10,7 @@ the same faces read from a plain triangle file.
 
 from __future__ import annotations
 
+import base64
 import json
 import struct
 from pathlib import Path
@@ -293,3 +294,30 @@ def test_an_stl_without_endsolid_is_read_and_the_report_says_so(
     assert len(labels) == len(limbs_mesh.faces)
     report = json.loads((tmp_path / "out-open.stl" / "open.json").read_text())
     assert report["input"]["repairs"][0].startswith("no endsolid line; read the")
+
+
+def test_a_gltf_with_its_buffer_in_a_data_uri_reads_like_the_glb(tmp_path: Path) -> None:
+    pieces = [trimesh.creation.icosphere(0, radius=0.2) for _ in range(3)]
+    glb = tmp_path / "nodes.glb"
+    write_glb_nodes(glb, pieces, scene_order=[1, 2, 0])
+    data = glb.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + length])
+    blob_length = struct.unpack_from("<I", data, 20 + length)[0]
+    blob = data[28 + length : 28 + length + blob_length]
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(
+        blob
+    ).decode("ascii")
+    gltf = tmp_path / "nodes.gltf"
+    gltf.write_text(json.dumps(doc))
+    a, b = load_mesh(glb), load_mesh(gltf)
+    assert np.array_equal(a.faces, b.faces) and np.array_equal(a.vertices, b.vertices)
+    assert np.array_equal(face_index_of_triangles(b), np.repeat(np.arange(3), 20))
+
+
+def test_a_directory_given_as_the_mesh_is_named_as_one(capsys, tmp_path: Path) -> None:
+    folder = tmp_path / "meshes.off"
+    folder.mkdir()
+    assert main(["segment", str(folder), "-o", str(tmp_path / "out"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is a directory" in err and "not found" not in err
