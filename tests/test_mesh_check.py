@@ -68,7 +68,7 @@ def fragment(x: float, radius: float = 0.04) -> trimesh.Trimesh:
 @pytest.mark.parametrize(
     ("name", "content", "message"),
     [
-        ("noise.ply", b"\x00\x13garbage\xff" * 40, "cannot read"),
+        ("noise.ply", b"\x00\x13garbage\xff" * 40, "not a PLY file"),
         ("empty.off", b"", "the file is empty"),
         ("short.off", b"OFF\n8 12 0\n0 0 0\n1 0 0\n", "the file is truncated"),
         ("nothing.obj", b"# no vertices, no faces\n", "no faces"),

@@ -34,7 +34,7 @@ FAST = ["--set", "simplify.target_faces=800", "-q"]
 TIMEOUT = 120  # seconds for any subprocess
 
 DRIVER = r"""
-import fcntl, json, os, sys, time
+import fcntl, json, os, signal, sys, time
 
 spec = json.loads(sys.argv[1])
 real_replace, real_fsync, real_flock = os.replace, os.fsync, fcntl.flock
@@ -46,14 +46,14 @@ def replace(src, dst, *args, **kwargs):
     if count["replace"] == 1 and spec.get("marker"):
         open(spec["marker"], "w").close()
     if count["replace"] == spec.get("signal_after_rename"):
-        os.kill(os.getpid(), spec["signal"])
+        signal.raise_signal(spec["signal"])
     time.sleep(spec.get("rename_sleep", 0.0))
 
 def fsync(fd):
     real_fsync(fd)
     count["fsync"] += 1
     if count["fsync"] == spec.get("signal_after_fsync"):
-        os.kill(os.getpid(), spec["signal"])
+        signal.raise_signal(spec["signal"])
 
 def flock(fd, op):
     if spec.get("wait_for"):
@@ -337,11 +337,13 @@ def test_write_files_atomic_reports_a_failed_write_in_one_line(tmp_path: Path) -
 
 # Runs meshseg as the program does (main() reads sys.argv), with hooks that send
 # the signal at a chosen moment: as the success line is written ("on_stderr"), or
-# right after write_outputs returned ("after_commit"). With "linger", the process
+# right after write_outputs returned ("after_commit"). raise_signal sends it to the main
+# thread itself (os.kill may hand it to another thread, which runs the handler later, so
+# the main thread could pass its check first). With "linger", the process
 # lives on after main() returned (as during a long interpreter shutdown) until the
 # test creates the release file.
 PROGRAM = r"""
-import json, os, sys, time
+import json, os, signal, sys, time
 
 spec = json.loads(sys.argv[1])
 sys.argv = ["meshseg", *spec["argv"]]
@@ -352,7 +354,7 @@ if spec.get("after_commit"):
 
     def write_outputs(*args, **kwargs):
         written = real_write_outputs(*args, **kwargs)
-        os.kill(os.getpid(), spec["signal"])
+        signal.raise_signal(spec["signal"])
         return written
 
     cli.write_outputs = write_outputs
@@ -364,7 +366,7 @@ if spec.get("on_stderr"):
         count = real_write(text)
         if spec["on_stderr"] in text:
             sys.stderr.flush()
-            os.kill(os.getpid(), spec["signal"])
+            signal.raise_signal(spec["signal"])
         return count
 
     sys.stderr.write = write
