@@ -58,6 +58,7 @@ GRID = {
     "thickness_weight": (2.0, 4.0, 6.0),
     "cut_weight": (1.0, 2.0, 3.0),
     "size_area": (0.05,),
+    "size_power": (0.5,),
     "min_area": (0.005, 0.01),
 }
 #: The wider grid around the shipped choice: every value the neighbourhood's best sat on
@@ -66,6 +67,7 @@ WIDE = {
     "thickness_weight": (4.0, 6.0, 8.0, 10.0, 13.0),
     "cut_weight": (2.0, 3.0, 4.0, 5.0),
     "size_area": (0.05,),
+    "size_power": (0.5,),
     "min_area": (0.0025, 0.005),
 }
 #: The shipped choice (configs/default.yaml), the values a --grid leaves out.
@@ -73,6 +75,7 @@ SHIPPED = {
     "thickness_weight": (6.0,),
     "cut_weight": (3.0,),
     "size_area": (0.05,),
+    "size_power": (0.5,),
     "min_area": (0.005,),
 }
 #: The count-aware size term around the shipped choice (merge.size_count).
@@ -80,6 +83,7 @@ COUNT = {
     "thickness_weight": (6.0,),
     "cut_weight": (3.0,),
     "size_area": (0.05,),
+    "size_power": (0.5,),
     "min_area": (0.005,),
     "size_count": (0.0, 0.2, 0.4, 0.8, 1.6),
 }
@@ -88,6 +92,7 @@ QUICK = {
     "thickness_weight": (4.0,),
     "cut_weight": (0.0, 2.0),
     "size_area": (0.05,),
+    "size_power": (0.5,),
     "min_area": (0.005,),
 }
 THRESHOLDS = np.round(np.arange(0.0, 9.01, 0.25), 2)
@@ -153,6 +158,56 @@ def level_scores(
     return mesh.id, scores, tree.scores, tree.n_pieces, float(np.mean(own))
 
 
+def order_scores(args: tuple[Prepared, float, float]) -> tuple[int, float, float]:
+    """(id, 1-RI at the model's k, each person's count) with the count-aware order below the
+    automatic count (the merge stage's ``size_count`` at ``threshold``), shipped parameters."""
+    mesh, size_count, threshold = args
+    graph = dual_graph(mesh.working)
+    params = {k: v[0] for k, v in SHIPPED.items()}
+    tree = merge_tree(
+        graph,
+        mesh.working.area_faces,
+        mesh.over[30],
+        mesh.thickness,
+        **params,
+        size_count=size_count,
+        size_count_after=threshold if size_count else None,
+    )
+    counts = [int(h.max()) + 1 for h in mesh.humans]
+
+    def cut(n: int) -> np.ndarray:
+        return tree.labels(min(max(n, tree.min_count), tree.n_pieces))[mesh.face_map]
+
+    model = model_k(counts)
+    model_ri = float(np.mean([rand_index_error(cut(model), h) for h in mesh.humans]))
+    own = float(
+        np.mean([rand_index_error(cut(c), h) for c, h in zip(counts, mesh.humans, strict=True)])
+    )
+    return mesh.id, model_ri, own
+
+
+def order_table(pool, meshes: list[Prepared], fold: dict[int, str]) -> None:
+    """The count-aware order (``size_count``) by fold: the model's k and each person's count."""
+    values = (0.0, 0.2, 0.4, 0.8, 1.6)
+    rows = {v: list(pool.map(order_scores, [(m, v, 4.0) for m in meshes])) for v in values}
+
+    def mean(v: float, f: str | None, col: int) -> float:
+        return float(np.mean([r[col] for r in rows[v] if f is None or fold[r[0]] == f]))
+
+    print("| size_count | model k A | model k B | model k all | own A | own B | own all |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for v in values:
+        cells = [mean(v, f, c) for c in (1, 2) for f in ("A", "B", None)]
+        print(f"| {v} | " + " | ".join(f"{x:.4f}" for x in cells) + " |")
+    for col, name in ((2, "each person's count"), (1, "model k")):
+        for train, test in (("A", "B"), ("B", "A")):
+            best = min(values, key=lambda v: mean(v, train, col))
+            print(
+                f"{name}, {train}->{test}: size_count {best}, held-in {mean(best, train, col):.4f}"
+                f", held-out {mean(best, test, col):.4f}"
+            )
+
+
 def auto_count(saliences: np.ndarray, n_pieces: int, threshold: float) -> int:
     above = np.flatnonzero(saliences > threshold)
     return n_pieces - (int(above[0]) if len(above) else len(saliences))
@@ -169,6 +224,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--size-count", action="store_true", help="the count-aware size term (5 values)"
+    )
+    parser.add_argument(
+        "--order",
+        action="store_true",
+        help="only the count-aware order below the automatic count (merge.size_count) at the "
+        "shipped parameters, scored at the model's k and each person's count, by fold",
     )
     parser.add_argument(
         "--grid",
@@ -211,6 +272,13 @@ def main(argv: list[str] | None = None) -> int:
                 with open(cache, "wb") as handle:
                     pickle.dump(meshes, handle)
         humans_k = {m.id: model_k([int(h.max()) + 1 for h in m.humans]) for m in meshes}
+        if args.order:
+            by_cat: dict[str, list[int]] = {}
+            for m in meshes:
+                by_cat.setdefault(category_of(m.id), []).append(m.id)
+            folds_of = {i: fold_of(i, ids) for ids in by_cat.values() for i in ids}
+            order_table(pool, meshes, folds_of)
+            return 0
         table = {}
         for k, params in itertools.product(ks, combos):
             rows = pool.map(level_scores, [(m, k, params) for m in meshes])

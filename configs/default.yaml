@@ -48,6 +48,12 @@ stages:
       size_area: 0.05
       size_power: 0.5
       min_area: 0.005
+      # Below the automatic count (every boundary left above the threshold), pieces under
+      # max(5 %, 0.8 / parts left) of the area count as small, so the tree's coarse cuts
+      # (Result.at, --k below it) keep the parts that are large for their count: the cow at
+      # 3 parts is head, body and tail, not body, tail and a horn. Chosen by 2-fold CV on
+      # each person's count; the automatic count and its labels do not change.
+      size_count: 0.8
   # Every face of the full mesh takes the label of its nearest working face,
   # then each boundary settles on the cheapest cut nearby (minimum cut), its
   # costs with distance's eta (cross-validated: 0.02-0.4 score alike).

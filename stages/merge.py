@@ -72,11 +72,11 @@ class MergeStage(Stage):
         "size_power": Param(float, 0.5, "exponent of that scaling", low=0.0),
         "size_count": Param(
             float,
-            0.0,
-            "with c parts left, pieces under max(size_area, size_count / c) of the area count "
-            "as small: the coarse cuts of the merge tree keep the parts that are large for "
-            "their count (0 turns it off; merges down to size_count / size_area parts are "
-            "unchanged)",
+            0.8,
+            "below the automatic count (every boundary left above threshold), with c parts left "
+            "pieces under max(size_area, size_count / c) of the area count as small: the tree's "
+            "coarser cuts (and --k below the automatic count) keep the parts that are large for "
+            "their count; the automatic count and its labels do not change (0 turns it off)",
             low=0.0,
         ),
         "min_area": Param(
@@ -122,6 +122,7 @@ class MergeStage(Stage):
             size_power=self.size_power,
             cut_weight=self.cut,
             size_count=self.size_count,
+            size_count_after=self.threshold,
         )
         if self.k == "auto":
             count = tree.count_at(self.threshold, self.k_min, self.k_max)

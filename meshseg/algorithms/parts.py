@@ -153,6 +153,7 @@ def merge_tree(
     size_power: float = 1.0,
     cut_weight: float = 0.0,
     size_count: float = 0.0,
+    size_count_after: float | None = None,
 ) -> MergeTree:
     """Merge the pieces of ``labels`` greedily, least salient boundary first.
 
@@ -187,6 +188,12 @@ def merge_tree(
         so the last merges keep the parts that are large for that count (a
         person who draws three parts does not draw a tail). The merges down to
         ``size_count / size_area`` parts are unchanged.
+    size_count_after : float, optional
+        Apply ``size_count`` only once every boundary left is more salient
+        than this (the automatic count's threshold): the merges down to the
+        automatic count are exactly those without it, and the merges after it
+        follow the count-aware order but record each boundary's own salience,
+        so :meth:`MergeTree.count_at` at that threshold gives the same count.
 
     Returns
     -------
@@ -226,8 +233,9 @@ def merge_tree(
         neighbours[j][i] = entry
 
     left = [m]  # parts left, for size_count
+    counting = [size_count_after is None]  # whether size_count applies yet
 
-    def salience(i: int, j: int) -> float:
+    def salience(i: int, j: int, counted: bool = True) -> float:
         blen, bkap = neighbours[i][j]
         score = (bkap / max(blen, 1e-300)) / mean_kappa
         if thickness_weight:
@@ -235,7 +243,8 @@ def merge_tree(
         if cut_weight:
             small = min(area[i], area[j])
             score += cut_weight * np.log(max(np.sqrt(small), 1e-300) / max(blen, 1e-300))
-        small_share = max(size_area, size_count / left[0]) if size_count else size_area
+        on = size_count and counting[0] and counted
+        small_share = max(size_area, size_count / left[0]) if on else size_area
         if small_share > 0:
             share = min(area[i], area[j]) / total
             if share < small_share:
@@ -262,7 +271,16 @@ def merge_tree(
                             best = (s, i, j)
             if best is None:
                 break
+            if not counting[0] and size_count and best[0] > size_count_after:
+                counting[0] = True  # past the automatic count: the count-aware order
+                best = min(
+                    (salience(a, b), a, b) for a in sorted(alive_set) for b in neighbours[a] if a < b
+                )
             score, i, j = best
+            if size_count_after is not None and counting[0]:
+                # the order is count-aware, the recorded salience the boundary's own: every
+                # boundary left is above the threshold, so the automatic count stays where it was
+                score = salience(i, j, counted=False)
         kept, gone = (i, j) if area[i] >= area[j] else (j, i)
         for x, entry in neighbours[gone].items():
             if x == kept:
