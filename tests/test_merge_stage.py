@@ -162,3 +162,28 @@ def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     assert shipped.k == 5
     assert meshseg.segment(mesh, overrides=["merge.threshold=3.0"]).k == 6
     assert meshseg.segment(mesh, overrides=["merge.threshold=5.0"]).k == 4
+
+
+def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_count() -> None:
+    """size_count (shipped 0.8) only orders the merges past the automatic count: the automatic
+    labels are the plain order's, and at 3 parts the two thick limbs stay apart instead of
+    the thin one (4 % of the area) that the plain minima-rule order keeps longest."""
+    mesh, truth = body_with_limbs(3, 2000, limb_radius=[0.12, 0.45, 0.5])
+    plain = meshseg.segment(mesh, overrides=["merge.size_count=0"])
+    counted = meshseg.segment(mesh)
+    assert counted.k == plain.k == 5
+    assert np.array_equal(counted.labels, plain.labels)
+    for count in range(plain.k, plain.tree.n_pieces + 1):
+        assert np.array_equal(counted.at(count), plain.at(count))
+
+    def limbs_apart(labels: np.ndarray) -> set[int]:
+        """The true parts (0 body, 1-3 limbs) that are each a part of their own."""
+        parts = {int(np.bincount(truth[labels == p]).argmax()) for p in np.unique(labels)}
+        return parts - {0}
+
+    assert limbs_apart(plain.at(3)) == {1, 2}  # the thin limb and one thick one
+    assert limbs_apart(counted.at(3)) == {2, 3}  # both thick limbs
+    # the merges past the switch record each boundary's own salience, all above the threshold
+    stop = plain.tree.n_pieces - plain.k
+    assert (counted.tree.scores[stop:] > 4.0).all()
+    assert np.array_equal(counted.tree.merges[:stop], plain.tree.merges[:stop])

@@ -274,7 +274,10 @@ def merge_tree(
             if not counting[0] and size_count and best[0] > size_count_after:
                 counting[0] = True  # past the automatic count: the count-aware order
                 best = min(
-                    (salience(a, b), a, b) for a in sorted(alive_set) for b in neighbours[a] if a < b
+                    (salience(a, b), a, b)
+                    for a in sorted(alive_set)
+                    for b in neighbours[a]
+                    if a < b
                 )
             score, i, j = best
             if size_count_after is not None and counting[0]:
