@@ -281,15 +281,12 @@ def cmd_tree(args: argparse.Namespace) -> int:
             f"{path}: its merge order does not fit its pieces file {pieces_path.name} "
             f"({type(exc).__name__}: {exc}); run the mesh again"
         ) from None
-    count = args.k
-    low, high = tree.min_count, tree.n_pieces
-    if not low <= count <= high:
-        near = high if count > high else low
+    count, which = tree.nearest_cut(args.k)
+    if which is not None:
         sys.stderr.write(
-            f"meshseg: {path.name}: the tree holds {low} to {high} parts; {count} asked for, "
-            f"writing its {'finest' if count > high else 'coarsest'} cut ({near} parts)\n"
+            f"meshseg: {path.name}: the tree holds {tree.min_count} to {tree.n_pieces} parts; "
+            f"{args.k} asked for, writing its {which} cut ({count} parts)\n"
         )
-        count = near
     labels = renumber(tree.labels(count))
     output = Path(args.output)
     write_files_atomic({output: seg_text(labels)})

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +31,7 @@ from meshseg.io.stl import READ_REPAIRS_KEY
 from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import face_components
-from meshseg.mesh.polygons import file_face_labels, file_faces, unify_mesh_polygons
+from meshseg.mesh.polygons import file_face_labels, file_faces, polygon_unifier
 from meshseg.pipeline.config import (
     PipelineSpec,
     StageSpec,
@@ -229,20 +229,17 @@ class Result:
                 "'merge', such as the default, or give the count with --k"
             )
         count = int(count)
-        low, high = self.tree.min_count, self.tree.n_pieces
-        if not low <= count <= high:
-            near = high if count > high else low
-            which = "finest" if count > high else "coarsest"
+        near, which = self.tree.nearest_cut(count)
+        if which is not None:
             (log.debug if quiet else log.warning)(
                 "the tree holds %d to %d parts; %d asked for, giving its %s cut (%d parts)",
-                low,
-                high,
+                self.tree.min_count,
+                self.tree.n_pieces,
                 count,
                 which,
                 near,
             )
-            count = near
-        return renumber(self.tree.labels(count))
+        return renumber(self.tree.labels(near))
 
     @property
     def k(self) -> int:
@@ -277,15 +274,17 @@ def _start_working_data(state: State, replaced: bool) -> None:
 
 
 def _restore_outputs(
-    mesh: trimesh.Trimesh, checked: CheckedMesh, outputs: Outputs
+    mesh: trimesh.Trimesh,
+    checked: CheckedMesh,
+    outputs: Outputs,
+    unify: Callable[[np.ndarray], np.ndarray],
 ) -> dict[str, OutputFile]:
-    """The stages' outputs with per-face data mapped to the input's faces and renumbered."""
+    """The stages' outputs mapped to the input's faces (``unify``: one label per polygon)."""
     restored = {}
     for name, output in outputs.items():
         if output.per_face:
             labels = restore_labels(mesh, checked, np.asarray(output.data))
-            labels = unify_mesh_polygons(mesh, labels, checked.shift)
-            output = OutputFile(output.kind, renumber(labels))
+            output = OutputFile(output.kind, renumber(unify(labels)))
         restored[name] = output
     return restored
 
@@ -454,13 +453,14 @@ class Pipeline:
         if target is not None:
             labels = exact_count(work, labels, target)
         labels = restore_labels(mesh, checked, labels)
-        labels = renumber(unify_mesh_polygons(mesh, labels, checked.shift))
+        unify = polygon_unifier(mesh, checked.shift)  # one label per polygon of the file
+        labels = renumber(unify(labels))
         tree = None
         if state.tree is not None and len(state.tree.pieces) == len(work.faces):
             pieces = restore_labels(mesh, checked, state.tree.pieces)
-            pieces = unify_mesh_polygons(mesh, pieces, checked.shift)
+            pieces = unify(pieces)
             tree = MergeTree(pieces, state.tree.merges, state.tree.scores)
-        outputs = _restore_outputs(mesh, checked, state.outputs)
+        outputs = _restore_outputs(mesh, checked, state.outputs, unify)
         state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
         report = {
             "seed": self.seed,

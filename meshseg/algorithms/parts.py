@@ -84,6 +84,18 @@ class MergeTree:
         """Fewest parts reachable (one per group of pieces that touch)."""
         return self.n_pieces - len(self.merges)
 
+    def nearest_cut(self, count: int) -> tuple[int, str | None]:
+        """The count of the cut nearest ``count``, and which end of the tree it lies beyond.
+
+        Returns ``(count, None)`` when the tree holds that many parts, else
+        ``(n_pieces, "finest")`` or ``(min_count, "coarsest")``.
+        """
+        if count > self.n_pieces:
+            return self.n_pieces, "finest"
+        if count < self.min_count:
+            return self.min_count, "coarsest"
+        return int(count), None
+
     def labels(self, count: int) -> np.ndarray:
         """Labels ``0 .. count-1`` after merging down to ``count`` parts, shape (n,).
 

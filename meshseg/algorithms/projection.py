@@ -223,12 +223,15 @@ def pieces_within_parts(
     if len(moved) == 0:
         return pieces
     centers = face_centroids(np.asarray(working_mesh.vertices), np.asarray(working_mesh.faces))
-    full_centers = face_centroids(np.asarray(full_mesh.vertices), np.asarray(full_mesh.faces))
+    # centroids of the moved faces alone (a thin band along the refined boundaries)
+    moved_centers = face_centroids(
+        np.asarray(full_mesh.vertices), np.asarray(full_mesh.faces)[moved]
+    )
     for part in np.unique(full_parts[moved]):
         inside = np.flatnonzero(working_parts == part)
-        asking = moved[full_parts[moved] == part]
+        asking = full_parts[moved] == part
         if len(inside) == 0:  # a part with no working face: keep the plain nearest piece
             continue
-        _, found = cKDTree(centers[inside]).query(full_centers[asking])
-        pieces[asking] = working_pieces[inside[found]]
+        _, found = cKDTree(centers[inside]).query(moved_centers[asking])
+        pieces[moved[asking]] = working_pieces[inside[found]]
     return pieces

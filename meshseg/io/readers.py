@@ -19,6 +19,7 @@ import base64
 import json
 import re
 import struct
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -84,26 +85,24 @@ def _mesh(
     return mesh
 
 
-def _floats(rows: list[str], path: Path, what: str, first_line: int) -> np.ndarray:
-    """(n, 3) float64 coordinates from text rows whose first three numbers are x, y, z."""
+def _floats(rows: list[str], path: Path, what: str, line_of: Callable[[int], int]) -> np.ndarray:
+    """(n, 3) float64 coordinates from text rows whose first three numbers are x, y, z.
+
+    ``line_of(i)`` is row i's 1-based line in the file, for the message naming a bad row.
+    """
     tokens = [row.split() for row in rows]
     widths = {len(t) for t in tokens}
-    if min(widths, default=3) < 3:
-        bad = next(i for i, t in enumerate(tokens) if len(t) < 3)
-        raise MeshError(
-            f"{path}: {what} {bad} (line {first_line + bad}) is not three numbers: "
-            f"{rows[bad].strip()[:60]!r}; repair the file"
-        )
     try:
+        if min(widths, default=3) < 3:
+            raise ValueError
         if len(widths) == 1:
-            width = widths.pop()
             values = np.array(" ".join(rows).split(), dtype=np.float64)
-            return values.reshape(len(rows), width)[:, :3]
+            return values.reshape(len(rows), widths.pop())[:, :3]
         return np.array([[float(x) for x in t[:3]] for t in tokens], dtype=np.float64)
     except ValueError:
         bad = next((i for i, row in enumerate(rows) if not _three_numbers(row)), 0)
         raise MeshError(
-            f"{path}: {what} {bad} (line {first_line + bad}) is not three numbers: "
+            f"{path}: {what} {bad} (line {line_of(bad)}) is not three numbers: "
             f"{rows[bad].strip()[:60]!r}; repair the file"
         ) from None
 
@@ -151,8 +150,7 @@ def read_off(path: Path) -> trimesh.Trimesh:
             f"file has {len(body)} lines after it; the file is truncated or its counts are wrong"
         )
     vertex_rows = [row for _, row in body[:n_vertices]]
-    first = body[0][0] if body else 1
-    vertices = _floats(vertex_rows, path, "vertex", first)
+    vertices = _floats(vertex_rows, path, "vertex", lambda i: body[i][0])
     face_rows = body[n_vertices : n_vertices + n_faces]
     flat, sizes = _face_rows(path, face_rows)
     triangles, face = fan_triangles(flat, sizes)
@@ -199,9 +197,10 @@ def _three_numbers(row: str) -> bool:
     """Whether a text row starts with three numbers."""
     parts = row.split()
     try:
-        return len(parts) >= 3 and all(isinstance(float(x), float) for x in parts[:3])
+        [float(x) for x in parts[:3]]
     except ValueError:
         return False
+    return len(parts) >= 3
 
 
 def read_obj(path: Path) -> trimesh.Trimesh:
@@ -229,14 +228,7 @@ def read_obj(path: Path) -> trimesh.Trimesh:
 
     vertices = np.zeros((0, 3), dtype=np.float64)
     if vertex_rows:
-        try:
-            vertices = _floats(vertex_rows, path, "vertex", 1)
-        except MeshError:
-            bad = next(i for i, r in enumerate(vertex_rows) if not _three_numbers(r))
-            raise MeshError(
-                f"{path}: vertex {bad + 1} (line {line_of('v', bad)}) is not three numbers: "
-                f"{vertex_rows[bad].strip()[:60]!r}; repair the file"
-            ) from None
+        vertices = _floats(vertex_rows, path, "vertex", lambda i: line_of("v", i))
     if not face_rows:
         raise MeshError(f"{path}: the file has no faces ('f' lines); give a triangle mesh")
     joined = "\n".join(face_rows)

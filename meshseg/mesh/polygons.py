@@ -9,6 +9,8 @@ covering most of the polygon's area (:func:`unify_polygons`), and the
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import trimesh
 
@@ -64,19 +66,29 @@ def unify_polygons(labels: np.ndarray, face: np.ndarray, area: np.ndarray) -> np
     return winner[face]
 
 
-def unify_mesh_polygons(mesh: trimesh.Trimesh, labels: np.ndarray, shift: int = 0) -> np.ndarray:
-    """:func:`unify_polygons` for a mesh read from a file with polygons; else ``labels``.
+def polygon_unifier(mesh: trimesh.Trimesh, shift: int = 0) -> Callable[[np.ndarray], np.ndarray]:
+    """:func:`unify_polygons` for a mesh read from a file, its areas computed once.
 
-    ``shift`` scales the mesh by ``2 ** shift`` for the areas
-    (:attr:`meshseg.mesh.check.CheckedMesh.shift`), so they neither overflow
-    nor vanish at extreme units.
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The mesh as read; without polygons the function returns its labels as they are.
+    shift : int
+        Scales the mesh by ``2 ** shift`` for the areas
+        (:attr:`meshseg.mesh.check.CheckedMesh.shift`), so they neither overflow
+        nor vanish at extreme units.
+
+    Returns
+    -------
+    callable
+        ``unify(labels)``: (t,) labels per triangle to (t,) int64, equal within each polygon.
     """
     face = file_faces(mesh)
     if face is None:
-        return np.asarray(labels, dtype=np.int64)
+        return lambda labels: np.asarray(labels, dtype=np.int64)
     corners = np.ldexp(np.asarray(mesh.vertices, dtype=np.float64), shift)[mesh.faces]
     area = row_norms(cross_rows(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
-    return unify_polygons(labels, face, area)
+    return lambda labels: unify_polygons(labels, face, area)
 
 
 def file_face_labels(mesh: trimesh.Trimesh | None, labels: np.ndarray) -> np.ndarray:
