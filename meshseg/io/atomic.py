@@ -467,6 +467,23 @@ def _plain_name(name: str) -> bool:
     return bool(name) and name not in (".", "..") and "/" not in name and os.sep not in name
 
 
+def _set_name(name: str) -> bool:
+    """A name a set may hold: a plain file name, or one in subfolders (``a.parts/part_0.ply``).
+
+    Relative, ``/``-separated, every part a plain name (no ``.``, ``..`` or empty part).
+    """
+    return bool(name) and all(_plain_name(part) for part in name.split("/"))
+
+
+def _inside(folder: Path, path: Path) -> bool:
+    """Whether ``path`` (resolved, symlinks followed) lies in ``folder``."""
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def _default_manifest(outputs: Mapping[str, Any]) -> str:
     return json.dumps({"outputs": outputs}, indent=2) + "\n"
 
@@ -475,8 +492,10 @@ def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     """The ``outputs`` record of a manifest written by :func:`write_output_set`, or None.
 
     None when the file is missing, is not JSON, or holds no well-formed
-    ``outputs`` record (``run_id`` and ``files``, each file a plain ``name``
-    with ``bytes`` and ``sha256``): such a file is not treated as a manifest.
+    ``outputs`` record (``run_id`` and ``files``, each file a ``name`` with
+    ``bytes`` and ``sha256``; a name is a plain file name or a relative path
+    into subfolders, ``a.parts/part_0.ply``, never ``..``): such a file is
+    not treated as a manifest.
     """
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -489,7 +508,7 @@ def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
         if not (
             isinstance(entry, dict)
             and isinstance(entry.get("name"), str)
-            and _plain_name(entry["name"])
+            and _set_name(entry["name"])
             and isinstance(entry.get("bytes"), int)
             and isinstance(entry.get("sha256"), str)
         ):
@@ -554,7 +573,8 @@ def _remove_stale_temps(folder: Path, names: list[str]) -> None:
     """Remove temporary files of these names left by processes that died long ago."""
     now = time.time()
     for name in names:
-        for tmp in folder.glob(glob.escape(f".{name}.") + "*.tmp"):
+        where, _, name = name.rpartition("/")  # a file in a subfolder: its temps are there
+        for tmp in (folder / where).glob(glob.escape(f".{name}.") + "*.tmp"):
             parts = tmp.name[len(name) + 2 :].split(".")
             if len(parts) != 3 or not parts[0].isdigit():
                 continue
@@ -585,7 +605,12 @@ def write_output_set(
     folder : path-like
         Where the set goes (made if missing). Other files in it are left alone.
     files : mapping of name (or path in ``folder``) to bytes or str
-        The files of the set, except the manifest.
+        The files of the set, except the manifest. A name (a ``str``) is a
+        file name in ``folder``, or a relative ``/``-separated path into
+        subfolders of it (``a.parts/part_0.ply``), which are made when
+        missing and removed again when a later set leaves them empty; a
+        :class:`~pathlib.Path` is a file's path, which must lie in ``folder``
+        (in a subfolder or not).
     manifest_name : str
         File name of the manifest, renamed into place last.
     manifest : callable, optional
@@ -624,12 +649,8 @@ def write_output_set(
     folder = Path(folder)
     names: dict[str, bytes] = {}
     for key, content in files.items():
-        path = Path(key)
-        if path.is_absolute() or len(path.parts) > 1:
-            if path.parent.resolve() != folder.resolve():
-                raise ValueError(f"{path} is not a file in {folder}")
-        name = path.name
-        if not _plain_name(name) or name == manifest_name:
+        name = _name_in(folder, key)
+        if not _set_name(name) or name == manifest_name:
             raise ValueError(f"bad output name {name!r}")
         names[name] = _as_bytes(content)
     if not _plain_name(manifest_name):
@@ -646,8 +667,10 @@ def write_output_set(
 
     _make_dirs(folder, option)
     staged: list[tuple[str, Path]] = []
+    made: list[Path] = []  # subfolders this call made: removed again if it fails
     try:
         for name, data in names.items():
+            _make_subfolders(folder, name, made, option)
             _stage(folder / name, data, staged, option)
         _stage(folder / manifest_name, manifest_data, staged, option)
         with _folder_lock(folder) as dir_fd:
@@ -657,10 +680,59 @@ def write_output_set(
             with _commit_signals():
                 _commit(folder, staged, manifest_name, set(names))
                 _fsync_dir(dir_fd)
+                _fsync_subfolders(folder, names)
     except BaseException:
         _discard(staged)
+        _remove_empty(made)
         raise
     return [target for _, target in staged]
+
+
+def _name_in(folder: Path, key: str | os.PathLike[str]) -> str:
+    """The set's name of a file given by name (``str``) or by path (in ``folder``)."""
+    if isinstance(key, str):
+        return key
+    path = Path(key)
+    try:
+        relative = path.absolute().relative_to(folder.absolute())
+    except ValueError:
+        try:
+            relative = path.resolve().relative_to(folder.resolve())
+        except ValueError:
+            raise ValueError(f"{path} is not a file in {folder}") from None
+    return relative.as_posix()
+
+
+def _fsync_subfolders(folder: Path, names: Mapping[str, bytes]) -> None:
+    """Flush the renames into the set's subfolders too (the folder's own: :func:`_fsync_dir`)."""
+    for where in sorted({name.rpartition("/")[0] for name in names} - {""}):
+        with contextlib.suppress(OSError):
+            fd = os.open(folder / where, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+def _make_subfolders(folder: Path, name: str, made: list[Path], option: str) -> None:
+    """Make the subfolders of a set's file name that are missing; note them in ``made``."""
+    current = folder
+    for part in name.split("/")[:-1]:
+        current = current / part
+        if current.is_dir():
+            continue
+        try:
+            current.mkdir()
+        except OSError as exc:
+            raise _write_error(current, exc, option) from None
+        made.append(current)
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove these folders, deepest first, where they are empty (others are left)."""
+    for path in sorted(folders, key=lambda p: len(p.parts), reverse=True):
+        with contextlib.suppress(OSError):
+            path.rmdir()
 
 
 def _commit(folder: Path, staged: list[tuple[str, Path]], manifest_name: str, new: set) -> None:
@@ -676,16 +748,21 @@ def _commit(folder: Path, staged: list[tuple[str, Path]], manifest_name: str, ne
             current = target.name
             os.replace(tmp, target)
             _COMMITTED.append(target)
+        emptied: set[Path] = set()
         for entry in (old or {}).get("files", []):
             name = entry["name"]
             if name in new or name == manifest_name:
                 continue
             path = folder / name
-            if _matches(path, entry):
+            if _inside(folder, path) and _matches(path, entry):
                 current = name
                 path.unlink()
+                emptied.update(
+                    folder.joinpath(*name.split("/")[:i]) for i in range(1, name.count("/") + 1)
+                )
             elif path.exists():
                 log.warning("kept %s: listed by the previous run but changed since", path)
+        _remove_empty(sorted(emptied))  # the old set's subfolders the new one left empty
         current = manifest_name
         os.replace(staged[-1][0], manifest_path)
         _COMMITTED.append(manifest_path)
