@@ -48,8 +48,8 @@ from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.api import resolve_config
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
-from meshseg.parallel import keep_freed_memory, prefer_small_pages, run_blas_threads
 from meshseg.pipeline.runner import Pipeline, RunHooks
+from meshseg.runtime import keep_freed_memory, prefer_small_pages, run_blas_threads
 
 SHARED_MESHES = ("horse.ply", "igea.ply", "armadillo_subdiv2_800k.ply")
 SYNTHETIC_FACES = (100_000, 400_000)

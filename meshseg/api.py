@@ -11,6 +11,7 @@ from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.io.meshes import as_mesh
 from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config
 from meshseg.pipeline.runner import Pipeline, Result, RunHooks
+from meshseg.runtime import run_blas_threads
 
 #: Folder of the configs that ship with meshseg (``configs/`` in the repository).
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -137,9 +138,19 @@ def segment(
     -------
     Result
         ``result.labels`` (n_faces,) int64 and ``result.report``.
+
+    Notes
+    -----
+    The run follows the command line's BLAS thread rule
+    (:func:`meshseg.runtime.run_blas_threads`: one thread unless
+    ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` or ``OMP_NUM_THREADS`` is
+    set; the previous counts are restored afterwards), so ``meshseg.segment()``
+    and ``meshseg segment`` give the same labels on any machine.
     """
     extra = list(overrides) + k_override(k) + ([] if seed is None else [f"seed={int(seed)}"])
     spec = resolve_config(config, extra, allow_code=allow_code)
     mesh = as_mesh(mesh_or_path)
     source = str(mesh_or_path) if isinstance(mesh_or_path, str | os.PathLike) else "<mesh>"
-    return Pipeline.from_spec(spec).run(mesh, hooks=hooks, source=source)
+    pipeline = Pipeline.from_spec(spec)
+    with run_blas_threads():  # the command line's rule: same labels from both
+        return pipeline.run(mesh, hooks=hooks, source=source)

@@ -39,16 +39,10 @@ from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg, seg_text
 from meshseg.labels import renumber
 from meshseg.outputs import format_tree, package_versions, tree_from_record, write_outputs
-from meshseg.parallel import (
-    Terminated,
-    keep_freed_memory,
-    prefer_small_pages,
-    run_blas_threads,
-    sigterm_raises,
-    stop_children,
-)
+from meshseg.parallel import Terminated, sigterm_raises, stop_children
 from meshseg.pipeline.registry import default_registry
 from meshseg.pipeline.runner import Pipeline, RunHooks
+from meshseg.runtime import keep_freed_memory, prefer_small_pages, run_blas_threads
 
 log = logging.getLogger("meshseg")
 
@@ -109,7 +103,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
     outdir = check_output_dir(Path(args.outdir) if args.outdir else mesh_path.parent)
     manifest = outdir / f"{mesh_path.stem}.json"
     check_set_input(manifest, mesh_path, replace=args.replace)  # before any work
-    keep_freed_memory()  # see meshseg.parallel: one mesh per process, faster at 3.2M faces
+    keep_freed_memory()  # see meshseg.runtime: one mesh per process, faster at 3.2M faces
     start = time.perf_counter()
     mesh = load_mesh(mesh_path)
     read_seconds = time.perf_counter() - start
@@ -117,7 +111,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
         sys.stderr.write(f"meshseg: {mesh_path.name}: {len(mesh.faces)} faces\n")
     pipeline = Pipeline.from_spec(spec)
     hooks = RunHooks() if args.quiet else TerminalProgress(total=len(pipeline.stages))
-    with run_blas_threads(1):  # one BLAS thread: see meshseg.parallel.run_blas_threads
+    with run_blas_threads():  # the API's thread rule: see meshseg.runtime.run_blas_threads
         result = pipeline.run(mesh, hooks=hooks, source=str(mesh_path))
     if not args.quiet:
         for repair in result.report["input"]["repairs"]:
@@ -522,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
-    prefer_small_pages()  # see meshseg.parallel: less system time on large meshes
+    prefer_small_pages()  # see meshseg.runtime: less system time on large meshes
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

@@ -19,32 +19,30 @@ the process that started them:
   removed, workers stopped) just like Ctrl-C (:func:`sigterm_raises`). A
   child forked meanwhile has a worker's signal settings from the fork on,
   before it reaches :func:`worker_setup`.
+
+How this process and its workers use the machine (BLAS threads, malloc,
+huge pages) is :mod:`meshseg.runtime`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import functools
 import logging
 import multiprocessing
 import multiprocessing.connection
 import os
 import signal
-import sys
 import threading
 import traceback
-from collections.abc import Callable, Iterator, Mapping
-from pathlib import Path
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
 from meshseg.errors import StageError
+from meshseg.runtime import set_parent_death_signal
 
 log = logging.getLogger(__name__)
-
-_PR_SET_PDEATHSIG = 1
 
 
 class Terminated(KeyboardInterrupt):
@@ -101,24 +99,6 @@ def sigterm_raises() -> Iterator[None]:
             signal.signal(signal.SIGTERM, previous)
 
 
-@functools.cache
-def _libc() -> ctypes.CDLL | None:
-    """The C library this process runs on (its own symbols), or None where ctypes has none."""
-    try:
-        return ctypes.CDLL(None, use_errno=True)
-    except (OSError, TypeError):  # Windows takes no None
-        return None
-
-
-def _set_parent_death_signal(signum: int) -> bool:
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        return _libc().prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) == 0
-    except (OSError, AttributeError):  # AttributeError: no libc, or no prctl in it
-        return False
-
-
 def worker_setup(parent_pid: int) -> None:
     """First call of every worker process meshseg starts.
 
@@ -137,7 +117,7 @@ def worker_setup(parent_pid: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _set_parent_death_signal(signal.SIGKILL)
+    set_parent_death_signal(signal.SIGKILL)
     if os.getppid() != parent_pid:  # the parent died before the death signal was armed
         os._exit(1)
 
@@ -172,86 +152,6 @@ def terminate_pool(pool: Any, timeout: float = 5.0) -> None:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
-
-
-# --------------------------------------------------------------------------- memory pages
-
-#: numpy's switch for transparent huge pages on its large arrays (read at its import).
-HUGEPAGE_VARIABLE = "NUMPY_MADVISE_HUGEPAGE"
-
-
-def prefer_small_pages() -> bool:
-    """Stop numpy asking for transparent huge pages, unless the user chose.
-
-    numpy marks each large array ``MADV_HUGEPAGE``. Where the kernel's
-    transparent huge pages are in ``madvise`` mode, every fresh array is then
-    faulted in 2 MB pages that are zeroed whole. meshseg allocates and frees
-    many large temporaries per run, and that zeroing costs system time:
-    ``bench/bench_scale.py`` and the README give the measurements. The
-    command line calls this first. It sets ``NUMPY_MADVISE_HUGEPAGE=0``, so
-    spawned workers (Dask's included) inherit it. It also switches the
-    numpy already imported in this process.
-
-    Returns
-    -------
-    bool
-        Whether it switched anything. It does nothing when the variable is
-        already set (the user's choice) or numpy lacks the switch.
-    """
-    if HUGEPAGE_VARIABLE in os.environ:
-        return False
-    os.environ[HUGEPAGE_VARIABLE] = "0"
-    import numpy as np
-
-    core = getattr(np, "_core", None) or getattr(np, "core", None)
-    switch = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
-    if switch is None:
-        return False
-    switch(False)
-    return True
-
-
-#: glibc's ``mallopt`` parameters (``malloc.h``)
-_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4
-#: variables through which a user tunes glibc's malloc (then left alone)
-MALLOC_VARIABLES = (
-    "MALLOC_MMAP_MAX_",
-    "MALLOC_MMAP_THRESHOLD_",
-    "MALLOC_TRIM_THRESHOLD_",
-    "GLIBC_TUNABLES",
-)
-
-
-def keep_freed_memory() -> bool:
-    """Make glibc keep freed large arrays in this process for the next ones.
-
-    glibc gives every allocation above 32 MB its own ``mmap`` and returns it
-    to the system when freed, so each of a run's many large temporaries is
-    faulted in afresh, page by page, and every ``munmap`` stalls the other
-    threads' page faults. Here allocations come from the heap instead
-    (``M_MMAP_MAX`` 0) and freed memory stays in it (``M_TRIM_THRESHOLD``
-    2 GB), to be reused. The peak memory grows a little (README: Speed);
-    the memory is only given back when the process ends, so ``meshseg
-    segment`` calls this, not the long-lived workers of ``batch``. Forked
-    children inherit it.
-
-    Returns
-    -------
-    bool
-        Whether it switched anything: not where the C library is not glibc,
-        nor when one of :data:`MALLOC_VARIABLES` is set (the user's choice).
-    """
-    if any(name in os.environ for name in MALLOC_VARIABLES):
-        return False
-    try:
-        if not os.confstr("CS_GNU_LIBC_VERSION"):
-            return False
-        mallopt = _libc().mallopt
-    except (AttributeError, OSError, ValueError):  # not glibc, or no confstr name here
-        return False
-    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
-    mallopt.restype = ctypes.c_int
-    return mallopt(_M_MMAP_MAX, 0) == 1 and mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1
 
 
 # --------------------------------------------------------------------------- how many workers
@@ -353,100 +253,6 @@ def resolve_n_jobs(
         log.info("%s: daemonic processes cannot start workers; running in one process", what)
         return 1
     return jobs
-
-
-# --------------------------------------------------------------------------- BLAS threads
-
-
-#: (setter, getter) symbol pairs of the BLAS libraries numpy and scipy ship or link.
-_BLAS_SYMBOLS = (
-    ("openblas_set_num_threads", "openblas_get_num_threads"),
-    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
-    ("MKL_Set_Num_Threads", "MKL_Get_Max_Threads"),
-)
-
-
-def _blas_libraries() -> list[tuple[str, Any, Any]]:
-    """(file, setter, getter) of every OpenBLAS / MKL library loaded (Linux; else none)."""
-    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS)
-
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return []
-    paths = {line.split()[-1] for line in maps.splitlines() if "/" in line}
-    found = []
-    for path in sorted(p for p in paths if "openblas" in p.lower() or "mkl_rt" in p.lower()):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for set_name, get_name in _BLAS_SYMBOLS:
-            setter, getter = getattr(lib, set_name, None), getattr(lib, get_name, None)
-            if setter is not None and getter is not None:
-                found.append((path, setter, getter))
-                break
-    return found
-
-
-def set_blas_threads(threads: int | Mapping[str, int]) -> dict[str, int]:
-    """Set the thread count of every OpenBLAS / MKL library loaded in this process.
-
-    numpy and scipy each bundle an OpenBLAS that starts one thread per core;
-    benchmark workers sharing the cores then fight each other (two workers on
-    2 busy cores ran the 38 PSB meshes 15-45 % faster with one BLAS thread
-    each). The thread count also changes the last bits of eigenvectors,
-    and so, rarely, a few labels: the benchmark runs every mesh with the same
-    count whatever ``jobs`` is. Linux only (reads ``/proc/self/maps``); elsewhere
-    nothing changes.
-
-    Parameters
-    ----------
-    threads : int or dict of str to int
-        One count for every library, or counts by library file (as returned).
-
-    Returns
-    -------
-    dict of str to int
-        The previous count of each library whose count was set, by file.
-    """
-    previous = {}
-    for path, setter, getter in _blas_libraries():
-        count = threads.get(path) if isinstance(threads, Mapping) else threads
-        if count is None:
-            continue
-        previous[path] = int(getter())
-        setter(int(count))
-    return previous
-
-
-#: Environment variables that set the BLAS thread count; :func:`run_blas_threads`
-#: leaves the libraries alone when one of them is set.
-BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
-
-
-@contextlib.contextmanager
-def run_blas_threads(threads: int = 1) -> Iterator[dict[str, int]]:
-    """Within the block, BLAS libraries use ``threads`` threads (restored afterwards).
-
-    For one run of ``meshseg segment``: at the default working size (4000 faces)
-    every BLAS call is small or memory bound (ARPACK's products with the dense
-    affinity, the K-means distances), and OpenBLAS's extra threads spin while
-    they wait for a busy core (the README's "One small mesh, start to finish"
-    has the measurements). One is also the count the benchmark runs every mesh
-    with, so the command gives the benchmark's labels whatever the number of
-    cores. Nothing changes when the user set one of :data:`BLAS_THREAD_VARIABLES`.
-    """
-    if any(os.environ.get(name) for name in BLAS_THREAD_VARIABLES):
-        yield {}
-        return
-    previous = set_blas_threads(threads)
-    try:
-        yield previous
-    finally:
-        set_blas_threads(previous)
 
 
 # --------------------------------------------------------------------------- forked phases

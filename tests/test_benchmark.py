@@ -39,8 +39,8 @@ from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.mesh.geometry import dual_graph
 from meshseg.outputs import seg_text
-from meshseg.parallel import set_blas_threads
 from meshseg.pipeline.stage import COMPONENT_SCOPE
+from meshseg.runtime import set_blas_threads
 
 from shapes import bead_chain, body_with_limbs, dumbbell
 

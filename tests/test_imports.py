@@ -108,16 +108,16 @@ def test_segment_run_loads_only_what_it_uses(tmp_path: Path, faces: int) -> None
 
 
 def test_segment_runs_with_one_blas_thread_unless_the_user_set_one(monkeypatch) -> None:
-    from meshseg import parallel
+    from meshseg import runtime
 
-    for name in parallel.BLAS_THREAD_VARIABLES:
+    for name in runtime.BLAS_THREAD_VARIABLES:
         monkeypatch.delenv(name, raising=False)
-    libraries = parallel._blas_libraries()
-    before = {path: int(get()) for path, _, get in libraries}
-    with parallel.run_blas_threads(1):
-        assert all(int(get()) == 1 for _, _, get in libraries)
-    assert {path: int(get()) for path, _, get in libraries} == before
+    before = runtime.blas_thread_counts()
+    assert before, "threadpoolctl found no BLAS library (numpy and scipy each ship one)"
+    with runtime.run_blas_threads(1):
+        assert set(runtime.blas_thread_counts().values()) == {1}
+    assert runtime.blas_thread_counts() == before
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
-    with parallel.run_blas_threads(1) as previous:
+    with runtime.run_blas_threads(1) as previous:
         assert previous == {}
-        assert {path: int(get()) for path, _, get in libraries} == before
+        assert runtime.blas_thread_counts() == before

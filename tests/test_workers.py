@@ -226,7 +226,7 @@ def test_the_command_line_stops_numpy_asking_for_huge_pages_unless_told(given, e
 MALLOC_PROBE = """
 import sys
 import numpy as np
-from meshseg.parallel import keep_freed_memory
+from meshseg.runtime import keep_freed_memory
 switched = keep_freed_memory() if sys.argv[1] == "keep" else False
 big = np.ones(50_000_000)  # 400 MB: glibc would give it a mapping of its own
 address = big.ctypes.data

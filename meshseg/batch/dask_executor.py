@@ -57,7 +57,7 @@ def run_on_worker(task: Any, fn: Callable[[Any], Any] = run_one) -> Any:
     """
     global _BLAS_SET
     if not _BLAS_SET:
-        from meshseg.parallel import set_blas_threads
+        from meshseg.runtime import set_blas_threads
 
         set_blas_threads(1)
         _BLAS_SET = True

@@ -34,10 +34,11 @@ from meshseg.errors import MeshsegError
 from meshseg.io.atomic import read_manifest
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
-from meshseg.parallel import set_blas_threads, start_context, terminate_pool, worker_setup
+from meshseg.parallel import start_context, terminate_pool, worker_setup
 from meshseg.pipeline.config import PipelineSpec, config_from_data
 from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.resources import available_memory
+from meshseg.runtime import set_blas_threads
 
 log = logging.getLogger("meshseg")
 

@@ -189,7 +189,7 @@ def run_benchmark(
     blas_threads : int or None
         BLAS threads while a mesh runs, in this process (restored afterwards)
         or in each worker; the same for every ``n_jobs`` so the numbers do not
-        depend on it (see :func:`set_blas_threads`). None: leave the libraries'
+        depend on it (see :func:`meshseg.runtime.set_blas_threads`). None: leave the libraries'
         own setting.
     executor : meshseg.batch.engine.Executor, optional
         Run the meshes there instead, e.g. a
