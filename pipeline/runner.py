@@ -390,6 +390,12 @@ class Pipeline:
     ) -> Result:
         """Run every stage on ``mesh``.
 
+        The mesh first passes :func:`meshseg.mesh.check.check_mesh`: the
+        stages see its proper faces, consistently oriented, and the faces set
+        aside take the label of their nearest face. With a fixed number of
+        segments (:meth:`segment_count`) the result has exactly that many
+        (:func:`meshseg.algorithms.segment_count.exact_count`).
+
         Parameters
         ----------
         mesh : trimesh.Trimesh
@@ -400,12 +406,6 @@ class Pipeline:
             Extra key mixed into every stage's generator (used by recursion).
         source : str
             Name of the mesh in messages (usually its file).
-
-        The mesh first passes :func:`meshseg.mesh.check.check_mesh`: the
-        stages see its proper faces, consistently oriented, and the faces set
-        aside take the label of their nearest face. With a fixed number of
-        segments (:meth:`segment_count`) the result has exactly that many
-        (:func:`meshseg.algorithms.segment_count.exact_count`).
         """
         hooks = hooks or LoggingHooks()
         start = time.perf_counter()
