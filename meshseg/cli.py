@@ -23,6 +23,13 @@ from meshseg.batch.command import add_batch_parser
 from meshseg.cli_options import add_override_options
 from meshseg.errors import MeshsegError, PluginError
 from meshseg.evaluation.command import add_benchmark_parser
+from meshseg.export.command import (
+    add_export_options,
+    add_export_parser,
+    export_choice,
+    run_exports,
+    shown_files,
+)
 from meshseg.io.atomic import (
     DEFERRED_SIGNALS,
     SignalHold,
@@ -100,6 +107,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
         raise MeshsegError("give a MESH file to segment, or --example for the shipped mesh")
     mesh_path = EXAMPLE_MESH if args.example else Path(args.mesh)
     spec = resolve_config(args.config, _overrides(args), allow_code=args.allow_code)
+    exports, parts_format = export_choice(args)  # --export, --parts-format: checked before work
     outdir = check_output_dir(Path(args.outdir) if args.outdir else mesh_path.parent)
     manifest = outdir / f"{mesh_path.stem}.json"
     check_set_input(manifest, mesh_path, replace=args.replace)  # before any work
@@ -128,6 +136,10 @@ def cmd_segment(args: argparse.Namespace) -> int:
         from meshseg.viewer.sources import result_files
 
         extra = result_files(mesh_path.stem, mesh, result, report, mesh_path.name)
+    # <stem>.glb, <stem>.parts/ (--export), and what `meshseg export` needs later, in the report
+    extra = run_exports(
+        report, mesh_path.stem, mesh, mesh_path, result, exports, parts_format, extra
+    )
     replaced: list[str] = []
 
     def same_input_or_replace(path: Path) -> None:  # under the folder's lock, before the commit
@@ -145,7 +157,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
             started=start,
             extra=extra,
         )
-        names = ", ".join(p.name for p in written)
+        names = shown_files(written, outdir)  # a parts folder as one entry
         total = time.perf_counter() - start
         lines = [f"meshseg: replaced the outputs of {old} in {outdir}\n" for old in replaced]
         lines.append(f"meshseg: {result.k} segments in {total:.2f} s; wrote {names} to {outdir}\n")
@@ -439,6 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     seg.add_argument(
         "--html", action="store_true", help="also write <stem>.html, a browser viewer of the run"
     )
+    add_export_options(seg)
     seg.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     seg.add_argument(
         "--replace",
@@ -511,6 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_benchmark_parser(sub)
     add_batch_parser(sub)
+    add_export_parser(sub)
     return parser
 
 
