@@ -43,6 +43,7 @@ from meshseg.cli_options import (
     on_cluster,
 )
 from meshseg.errors import MeshsegError
+from meshseg.export.command import add_export_options, export_choice
 from meshseg.io.atomic import (
     check_output_dir,
     check_output_set,
@@ -83,6 +84,7 @@ def add_batch_parser(sub: Any) -> None:
         help="also write <stem>.html, a browser viewer of each mesh (in its worker, one more "
         "file of the mesh's output set)",
     )
+    add_export_options(bat)
     bat.add_argument(
         "--retry-failed", action="store_true", help="rerun only the meshes that failed before"
     )
@@ -107,11 +109,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise MeshsegError(f"--jobs {args.jobs}: give 1 or more")
     check_cluster_options(args)
+    exports, parts_format = export_choice(args)
     overrides = list(args.overrides) + ([] if args.seed is None else [f"seed={args.seed}"])
     spec = resolve_config(args.config, overrides, allow_code=args.allow_code)
     outdir = check_output_dir(Path(args.outdir))
     items = collect_inputs(args.inputs, exclude=outdir)
-    chash = config_hash(spec, overrides, args.render, args.html)
+    chash = config_hash(spec, overrides, args.render, args.html, exports, parts_format)
     stream = sys.stderr
     with coordinator_lock(outdir):
         store = ResultsStore(outdir)
@@ -135,6 +138,7 @@ def _executor(args: argparse.Namespace, tasks: list[BatchTask]) -> Executor:
 def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> int:
     rows = store.rows()
     shipped = shipped_config(spec)
+    exports, parts_format = export_choice(args)
     base_dir = "" if spec.base_dir is None else str(Path(spec.base_dir).resolve())
     tasks: list[BatchTask] = []
     plan: dict[str, dict[str, Any]] = {}
@@ -166,6 +170,8 @@ def _run_batch(args, spec, overrides, chash, outdir, items, store, stream) -> in
             allow_code=bool(args.allow_code),
             render=bool(args.render),
             html=bool(args.html),
+            exports=exports,
+            parts_format=parts_format,
             estimate=estimate_peak(spec, face_count_hint(item.path)),
             config_data=shipped,
             config_source=spec.source,

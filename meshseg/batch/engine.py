@@ -31,6 +31,7 @@ from typing import Any
 
 from meshseg.api import resolve_config
 from meshseg.errors import MeshsegError
+from meshseg.export.command import run_exports
 from meshseg.io.atomic import read_manifest
 from meshseg.io.meshes import load_mesh
 from meshseg.outputs import package_versions, write_outputs
@@ -71,6 +72,8 @@ class BatchTask:
         file nor the coordinator's shipped configs.
     config_source, base_dir : str
         The config's source (for the report) and the folder it was read from.
+    exports : tuple of str
+        What ``--export`` asked for (``glb``, ``parts``), with ``parts_format``.
     estimate : int
         Planned peak bytes (:func:`estimate_peak`).
     """
@@ -87,6 +90,8 @@ class BatchTask:
     html: bool = False
     config_source: str = ""
     base_dir: str = ""
+    exports: tuple[str, ...] = ()
+    parts_format: str = "ply"
 
     @property
     def stem(self) -> str:
@@ -99,14 +104,19 @@ class BatchTask:
 
 
 def config_hash(
-    spec: PipelineSpec, overrides: Sequence[str], render: bool = False, html: bool = False
+    spec: PipelineSpec,
+    overrides: Sequence[str],
+    render: bool = False,
+    html: bool = False,
+    exports: Sequence[str] = (),
+    parts_format: str = "ply",
 ) -> str:
     """SHA-256 of the config as run: its data (overrides applied), the overrides, the seed.
 
     Canonical JSON (sorted keys, no spaces), so the same config hashes the same
     whichever file or name it came from; ``render`` and ``html`` are included
     because they change the output set (``html`` only when set, so the hashes
-    of earlier batches stay valid).
+    of earlier batches stay valid; so are the exports, with their parts format).
     """
     material = {
         "config": spec.data,
@@ -116,6 +126,8 @@ def config_hash(
     }
     if html:
         material["html"] = True
+    if exports:
+        material["export"] = [*exports, parts_format] if "parts" in exports else list(exports)
     text = json.dumps(material, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -492,6 +504,9 @@ def run_one(task: BatchTask) -> dict[str, Any]:
             from meshseg.viewer.sources import result_files
 
             extra = result_files(task.stem, mesh, result, report, Path(task.path).name)
+        extra = run_exports(
+            report, task.stem, mesh, task.path, result, task.exports, task.parts_format, extra
+        )
         written = write_outputs(
             task.outdir,
             task.stem,
