@@ -427,6 +427,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_blender_addon(args: argparse.Namespace) -> int:
+    """Build the Blender add-on's zip (install it with Blender's Install from Disk)."""
+    from meshseg.blender.build import write_addon_zip
+
+    with hold_after_commit() as held:
+        path = write_addon_zip(args.output)
+        _finish(held, [f"wrote {path}\n"], sys.stdout)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``meshseg`` command."""
     parser = argparse.ArgumentParser(
@@ -525,6 +535,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_benchmark_parser(sub)
     add_batch_parser(sub)
     add_export_parser(sub)
+
+    bla = sub.add_parser(
+        "blender-addon",
+        help="build the Blender add-on's zip",
+        description=cmd_blender_addon.__doc__,
+    )
+    bla.add_argument("-o", "--output", default="meshseg_blender.zip", help="zip file to write")
+    bla.set_defaults(func=cmd_blender_addon)
     return parser
 
 

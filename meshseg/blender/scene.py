@@ -1,0 +1,251 @@
+"""What a finished run writes into Blender: attributes, materials, part objects, collections.
+
+Everything here runs on Blender's main thread, after the worker has ended.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+from .nesting import Node, part_tree
+
+#: The face attribute holding each face's part (the ``.seg``'s labels).
+PART_ATTRIBUTE = "meshseg_part"
+
+#: Face attributes of a hierarchical run's levels: ``meshseg_level1`` ...
+LEVEL_ATTRIBUTE = "meshseg_level{}"
+
+#: Custom property naming the source object on everything a run made from it.
+SOURCE_KEY = "meshseg_source"
+
+
+def mesh_arrays(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A mesh's vertices and polygons, in Blender's order.
+
+    Returns
+    -------
+    vertices : (n, 3) float32
+        Positions in the object's own (local) coordinates.
+    corners : (sum(sizes),) int32
+        The vertex of each corner, polygon after polygon, in each polygon's loop order.
+    sizes : (f,) int32
+        Corners of each polygon.
+    """
+    vertices = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", vertices)
+    sizes = np.empty(len(mesh.polygons), dtype=np.int32)
+    starts = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    mesh.polygons.foreach_get("loop_start", starts)
+    loop_vertex = np.empty(len(mesh.loops), dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", loop_vertex)
+    offsets = np.zeros(len(sizes), dtype=np.int64)
+    np.cumsum(sizes[:-1], out=offsets[1:])
+    if not np.array_equal(offsets, starts):  # polygons whose loops are not in polygon order
+        index = np.repeat(starts - offsets, sizes) + np.arange(int(sizes.sum()))
+        loop_vertex = loop_vertex[index]
+    return vertices.reshape(-1, 3), loop_vertex, sizes
+
+
+def set_face_attribute(mesh: bpy.types.Mesh, name: str, values: np.ndarray) -> None:
+    """An INT face attribute ``name`` holding ``values`` (f,), replacing one of that name."""
+    old = mesh.attributes.get(name)
+    if old is not None:
+        mesh.attributes.remove(old)
+    attribute = mesh.attributes.new(name, "INT", "FACE")
+    attribute.data.foreach_set("value", np.ascontiguousarray(values, dtype=np.int32))
+
+
+def srgb_to_linear(colors: np.ndarray) -> np.ndarray:
+    """(k, 3) uint8 sRGB colors as (k, 3) float linear RGB (what Blender's colors hold)."""
+    c = np.asarray(colors, dtype=np.float64) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def part_materials(source: bpy.types.Object, colors: np.ndarray) -> list[bpy.types.Material]:
+    """One material per part, ``<object>.part <j>`` in meshseg's palette (reused on a re-run)."""
+    materials = []
+    for j, rgb in enumerate(srgb_to_linear(colors)):
+        name = f"{source.name}.part {j}"
+        material = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+        rgba = (*(float(x) for x in rgb), 1.0)
+        material.diffuse_color = rgba  # the viewport's and Workbench's color
+        if material.node_tree is None:  # Blender 4.x; materials always have nodes from 5.0
+            material.use_nodes = True
+        for node in material.node_tree.nodes:
+            if node.type == "BSDF_PRINCIPLED":
+                node.inputs["Base Color"].default_value = rgba
+        material[SOURCE_KEY] = source.name
+        material["meshseg_part"] = j
+        materials.append(material)
+    return materials
+
+
+def assign_materials(
+    mesh: bpy.types.Mesh, materials: list[bpy.types.Material], labels: np.ndarray
+) -> None:
+    """The mesh's materials become ``materials``, polygon ``i`` taking ``materials[labels[i]]``."""
+    mesh.materials.clear()
+    for material in materials:
+        mesh.materials.append(material)
+    mesh.polygons.foreach_set("material_index", np.ascontiguousarray(labels, dtype=np.int32))
+    mesh.update()
+
+
+def remove_previous(source: bpy.types.Object) -> None:
+    """Remove the part objects and collections an earlier run made from ``source``."""
+    for obj in [o for o in bpy.data.objects if o.get(SOURCE_KEY) == source.name]:
+        mesh = obj.data if obj.type == "MESH" else None
+        bpy.data.objects.remove(obj)
+        if mesh is not None and mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+    for collection in [c for c in bpy.data.collections if c.get(SOURCE_KEY) == source.name]:
+        bpy.data.collections.remove(collection)
+
+
+def separate_parts(context, source: bpy.types.Object, k: int) -> dict[int, bpy.types.Object]:
+    """One object per part, cut from a copy of ``source`` by material (the source stays whole).
+
+    Every part keeps the source's transform, modifiers and face data (UVs,
+    attributes), and only its own material; it is named ``<source>.part <j>``.
+    """
+    view_layer = context.view_layer
+    copy = source.copy()
+    copy.data = source.data.copy()
+    for collection in source.users_collection:
+        collection.objects.link(copy)
+    if not copy.users_collection:
+        context.scene.collection.objects.link(copy)
+    for obj in list(context.selected_objects):
+        obj.select_set(False)
+    copy.hide_set(False)
+    copy.select_set(True)
+    view_layer.objects.active = copy
+    with context.temp_override(
+        active_object=copy, object=copy, selected_objects=[copy], selected_editable_objects=[copy]
+    ):
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        if k > 1:
+            bpy.ops.mesh.separate(type="MATERIAL")
+        bpy.ops.object.mode_set(mode="OBJECT")
+    pieces = [copy] + [o for o in context.selected_objects if o is not copy]
+    parts: dict[int, bpy.types.Object] = {}
+    for obj in pieces:
+        used = {
+            obj.material_slots[p.material_index].material
+            for p in obj.data.polygons[:1]
+            if p.material_index < len(obj.material_slots)
+        }
+        material = next(iter(used), None)
+        if material is None or "meshseg_part" not in material:
+            continue
+        j = int(material["meshseg_part"])
+        obj.data.materials.clear()
+        obj.data.materials.append(material)
+        obj.data.polygons.foreach_set("material_index", np.zeros(len(obj.data.polygons), np.int32))
+        obj.name = obj.data.name = f"{source.name}.part {j}"
+        obj[SOURCE_KEY] = source.name
+        obj["meshseg_part"] = j
+        parts[j] = obj
+    return parts
+
+
+def face_center(mesh: bpy.types.Mesh) -> Vector:
+    """The area-weighted mean of a mesh's polygon centers, in its own coordinates."""
+    n = len(mesh.polygons)
+    area = np.empty(n, dtype=np.float64)
+    center = np.empty(n * 3, dtype=np.float64)
+    mesh.polygons.foreach_get("area", area)
+    mesh.polygons.foreach_get("center", center)
+    center = center.reshape(-1, 3)
+    total = area.sum()
+    mean = (center * area[:, None]).sum(axis=0) / total if total > 0 else center.mean(axis=0)
+    return Vector(mean.tolist())
+
+
+def explode(source: bpy.types.Object, parts: dict[int, bpy.types.Object], factor: float) -> None:
+    """Move each part away from the source's center by ``factor`` times its own center's offset.
+
+    The centers are area-weighted means of the faces (:func:`face_center`), so
+    a part moves along the line from the object's center through its own,
+    ``factor`` times as far as its center lies from the object's (0: in place).
+    """
+    center = face_center(source.data)
+    linear = source.matrix_world.to_3x3()
+    for obj in parts.values():
+        offset = linear @ ((face_center(obj.data) - center) * factor)
+        obj.matrix_world = Matrix.Translation(offset) @ source.matrix_world
+
+
+def collect(
+    context,
+    source: bpy.types.Object,
+    parts: dict[int, bpy.types.Object],
+    tree: Node,
+) -> bpy.types.Collection:
+    """The parts in collection ``<source> parts``, the tree's nodes as nested collections."""
+    parent = source.users_collection[0] if source.users_collection else context.scene.collection
+    root = bpy.data.collections.new(f"{source.name} parts")
+    root[SOURCE_KEY] = source.name
+    parent.children.link(root)
+
+    def fill(collection: bpy.types.Collection, node: Node) -> None:
+        for leaf in node.leaves:
+            obj = parts[leaf]
+            for old in list(obj.users_collection):
+                old.objects.unlink(obj)
+            collection.objects.link(obj)
+        for child in node.nodes:
+            sub = bpy.data.collections.new(f"{source.name}.level{child.level} part {child.label}")
+            sub[SOURCE_KEY] = source.name
+            sub["meshseg_level"] = child.level
+            collection.children.link(sub)
+            fill(sub, child)
+
+    fill(root, tree)
+    return root
+
+
+def apply_outcome(
+    context,
+    source: bpy.types.Object,
+    labels: np.ndarray,
+    levels: np.ndarray,
+    colors: np.ndarray,
+    separate: bool = False,
+    factor: float = 0.0,
+) -> dict[int, bpy.types.Object]:
+    """Write a run into the scene; returns the part objects (empty without ``separate``).
+
+    The source mesh gets the ``meshseg_part`` face attribute (and
+    ``meshseg_level<d>`` for each level of a hierarchical run) and one
+    material per part. With ``separate``, the parts become objects (moved
+    apart by ``factor``, see :func:`explode`) in a collection of their own,
+    nested as the run's tree; the source is then hidden.
+    """
+    mesh = source.data
+    for attribute in [a.name for a in mesh.attributes if a.name.startswith("meshseg_level")]:
+        mesh.attributes.remove(mesh.attributes[attribute])
+    set_face_attribute(mesh, PART_ATTRIBUTE, labels)
+    for d, row in enumerate(levels, start=1):
+        set_face_attribute(mesh, LEVEL_ATTRIBUTE.format(d), row)
+    assign_materials(mesh, part_materials(source, colors), labels)
+    remove_previous(source)
+    source.hide_render = False
+    source.hide_set(False)
+    if not separate:
+        return {}
+    parts = separate_parts(context, source, len(colors))
+    if factor:
+        explode(source, parts, factor)
+    collect(context, source, parts, part_tree(labels, levels))
+    source.hide_set(True)
+    source.hide_render = True
+    for obj in parts.values():
+        obj.select_set(True)
+    if parts:
+        context.view_layer.objects.active = parts[min(parts)]
+    return parts
