@@ -30,7 +30,7 @@ from meshseg.errors import (
 from meshseg.io.stl import READ_REPAIRS_KEY
 from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
-from meshseg.mesh.geometry import face_components
+from meshseg.mesh.geometry import detach_adjacency, face_components
 from meshseg.mesh.polygons import file_face_labels, file_faces, polygon_unifier
 from meshseg.pipeline.config import (
     PipelineSpec,
@@ -41,10 +41,10 @@ from meshseg.pipeline.config import (
     origin_text,
     whose_bug,
 )
+from meshseg.pipeline.memo import BACKGROUND_FULL_FACES
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
 from meshseg.pipeline.state import (
-    BACKGROUND_FULL_FACES,
     OUTPUT_NAME,
     ComponentInfo,
     OutputFile,
@@ -259,7 +259,7 @@ class Result:
 def _start_working_data(state: State, replaced: bool) -> None:
     """Start the later stages' working-mesh data once a stage replaced a large input's mesh.
 
-    See :meth:`~meshseg.pipeline.state.FullMeshMemo.start_with_working`: it
+    See :meth:`~meshseg.pipeline.memo.FullMeshMemo.start_with_working`: it
     then runs in threads beside the stages up to the one that asks for it.
     """
     memo = state.full_mesh_memo
@@ -462,6 +462,7 @@ class Pipeline:
             tree = MergeTree(pieces, state.tree.merges, state.tree.scores)
         outputs = _restore_outputs(mesh, checked, state.outputs, unify)
         state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
+        detach_adjacency(work)  # and the check's adjacency (work may be the caller's mesh)
         report = {
             "seed": self.seed,
             "n_faces": len(mesh.faces),

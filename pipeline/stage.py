@@ -29,8 +29,9 @@ from typing import Any, ClassVar
 import trimesh
 
 from meshseg.errors import ConfigError, ConfigProblem
+from meshseg.pipeline.memo import WorkingCompute
 from meshseg.pipeline.params import Param, check_params
-from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State, WorkingCompute
+from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State
 
 #: Where a stage's work sits relative to the mesh's connected components.
 MESH_SCOPE = "mesh"
@@ -178,7 +179,7 @@ class Stage:
         """Full-mesh data this stage will ask for, by name, with the function computing it.
 
         The stage gets it with ``state.full_mesh_data(name, compute)``
-        (:class:`~meshseg.pipeline.state.FullMeshMemo`). Declared here, the
+        (:class:`~meshseg.pipeline.memo.FullMeshMemo`). Declared here, the
         runner registers it before the first stage runs, so an earlier stage
         that waits (``simplify``, while its decimator runs in another process)
         computes it meanwhile; it is computed once either way. Default: none.
@@ -192,7 +193,7 @@ class Stage:
         (``memo.mesh`` is the full mesh; ``memo.peek`` gives full-mesh data
         already computed). The stage gets it with
         ``state.working_mesh_data(name, compute)``. Declared here, on an input
-        of :data:`~meshseg.pipeline.state.BACKGROUND_FULL_FACES` faces or more
+        of :data:`~meshseg.pipeline.memo.BACKGROUND_FULL_FACES` faces or more
         the runner starts it in a thread as soon as a stage has replaced the
         working mesh (``simplify``), so it overlaps the stages in between:
         ``compute`` should spend its time where the GIL is released (numpy,

@@ -5,8 +5,8 @@ Every stage receives a :class:`State`, reads the fields it declared in
 own data in :attr:`State.extras` under their own namespace.
 
 Two things pass between stages beside the declared fields, both owned by the
-framework: :attr:`State.full_mesh_memo` (:class:`FullMeshMemo`), data computed
-once from the full mesh and shared by every stage that asks for it, and
+framework: :attr:`State.full_mesh_memo` (:class:`~meshseg.pipeline.memo.FullMeshMemo`),
+data computed once from the full mesh and shared by every stage that asks for it, and
 :attr:`State.outputs` (:class:`Outputs`), the files stages add to the run's
 output set.
 """
@@ -22,6 +22,7 @@ import numpy as np
 import trimesh
 
 from meshseg.algorithms.parts import MergeTree
+from meshseg.pipeline.memo import FullMeshMemo, WorkingCompute
 
 #: State fields a stage may name in ``requires`` / ``provides``.
 STATE_FIELDS = (
@@ -40,13 +41,6 @@ STATE_FIELDS = (
 
 #: Fields every state has before the first stage runs.
 INITIAL_FIELDS = frozenset({"mesh", "full_mesh"})
-
-#: ``compute(working_mesh, memo)`` of a working-mesh value (:meth:`FullMeshMemo.get_with_working`)
-WorkingCompute = Callable[[trimesh.Trimesh, "FullMeshMemo"], Any]
-
-#: Inputs of at least this many faces get their working-mesh values computed in a thread
-#: (:meth:`FullMeshMemo.start_with_working`); below it they are small work, computed when asked.
-BACKGROUND_FULL_FACES = 200_000
 
 
 @dataclass(frozen=True)
@@ -77,113 +71,6 @@ class Extras(dict):
     def ns(self, namespace: str) -> dict[str, Any]:
         """The dict kept for ``namespace``, created on first use."""
         return self.setdefault(namespace, {})
-
-
-class FullMeshMemo:
-    """Data computed once from the full mesh and shared by every stage that asks for it.
-
-    A stage asks with :meth:`get` (``state.full_mesh_data(name, compute)``):
-    the first ask computes ``compute(mesh)``, later ones get the same object.
-    A stage whose data is worth computing early declares it in
-    :meth:`~meshseg.pipeline.stage.Stage.full_mesh_needs`; the runner then
-    registers it with :meth:`want` before the first stage runs, and a stage
-    that waits on something else (``simplify``, while its decimator runs in
-    another process) calls :meth:`prefetch` to compute it meanwhile. Nothing
-    is computed twice, and nothing a stage did not declare is computed early.
-
-    Data of the working mesh and the full mesh together (``project``'s
-    nearest working face of every full face) is declared in
-    :meth:`~meshseg.pipeline.stage.Stage.working_mesh_needs` and registered
-    with :meth:`want_with_working`. When a stage has replaced the working
-    mesh of a large input, the runner calls :meth:`start_with_working`, which
-    computes it in a thread while the stages in between run; the stage gets it
-    with :meth:`get_with_working` (``state.working_mesh_data(name, compute)``).
-
-    Parameters
-    ----------
-    mesh : trimesh.Trimesh
-        The full mesh every value is computed from.
-    """
-
-    def __init__(self, mesh: trimesh.Trimesh) -> None:
-        self.mesh = mesh
-        self._values: dict[str, Any] = {}
-        self._wanted: dict[str, Callable[[trimesh.Trimesh], Any]] = {}
-        self._with_working: dict[str, WorkingCompute] = {}
-        self._started: dict[str, tuple[trimesh.Trimesh, Callable[[], Any]]] = {}
-
-    def get(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> Any:
-        """The value ``name``, computed as ``compute(self.mesh)`` on the first ask."""
-        if name not in self._values:
-            self._values[name] = compute(self.mesh)
-            self._wanted.pop(name, None)
-        return self._values[name]
-
-    def peek(self, name: str) -> Any:
-        """The value ``name`` if it was computed, else None (computes nothing)."""
-        return self._values.get(name)
-
-    def want(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> None:
-        """Register ``name`` as needed later, so :meth:`prefetch` may compute it early."""
-        if name not in self._values:
-            self._wanted.setdefault(name, compute)
-
-    @property
-    def wanted(self) -> tuple[str, ...]:
-        """Names registered with :meth:`want` and not computed yet."""
-        return tuple(self._wanted)
-
-    def prefetch(self) -> None:
-        """Compute every wanted value now (call it while waiting on other work)."""
-        for name, compute in list(self._wanted.items()):
-            self.get(name, compute)
-
-    def want_with_working(self, name: str, compute: WorkingCompute) -> None:
-        """Register ``name``, ``compute(working_mesh, memo)``, for :meth:`start_with_working`."""
-        self._with_working.setdefault(name, compute)
-
-    def start_with_working(self, working: trimesh.Trimesh) -> None:
-        """Start every registered working-mesh value for ``working``, each in a thread.
-
-        ``compute(working, self)`` runs in the thread; it may read values
-        already computed here with :meth:`peek`. A value started for an
-        earlier working mesh is dropped (its thread ends unobserved).
-        """
-        from meshseg.parallel import in_thread
-
-        for name, compute in self._with_working.items():
-            result = in_thread(compute, working, self, name=f"meshseg-{name}")
-            self._started[name] = (working, result)
-
-    def get_with_working(self, name: str, compute: WorkingCompute, working: trimesh.Trimesh) -> Any:
-        """The value ``name`` for ``working``: the one started for it, or ``compute`` now.
-
-        A value started for another working mesh object is not used. Once
-        given, it is forgotten (each is asked for once); an error in its
-        thread is raised here.
-        """
-        started = self._started.pop(name, None)
-        if started is not None and started[0] is working:
-            return started[1]()
-        return compute(working, self)
-
-    def clear(self) -> None:
-        """Forget every value (the runner does so when the run ends, to free memory).
-
-        That includes the face adjacency the input check kept for the mesh
-        (:func:`meshseg.mesh.geometry.remember_adjacency`) and working-mesh
-        values started and never asked for (their threads end unobserved).
-        """
-        from meshseg.mesh.geometry import forget_adjacency
-
-        self._values.clear()
-        self._wanted.clear()
-        self._with_working.clear()
-        self._started.clear()
-        forget_adjacency(self.mesh)
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._values
 
 
 #: Output names: letters, digits, ``_``, ``-`` and inner dots (``level1``, ``tree``, ``notes.txt``).

@@ -24,9 +24,10 @@ from meshseg.algorithms.projection import (
     same_mesh,
 )
 from meshseg.algorithms.refine import PreparedMesh, prepare_refinement, refine_boundaries
+from meshseg.pipeline.memo import FullMeshMemo, WorkingCompute
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
-from meshseg.pipeline.state import FullMeshMemo, State, WorkingCompute
+from meshseg.pipeline.state import State
 
 #: Name of :func:`~meshseg.algorithms.refine.prepare_refinement` of the full mesh in
 #: the full-mesh memo (:meth:`~meshseg.pipeline.state.State.full_mesh_data`).

@@ -414,14 +414,39 @@ def test_the_check_keeps_the_adjacency_and_components_of_the_mesh_it_returns():
     joined = trimesh.util.concatenate([trimesh.Trimesh(sphere.vertices, faces), box, dust])
     for mesh in (sphere, joined, trimesh.Trimesh(joined.vertices, np.r_[joined.faces, faces[:3]])):
         checked = check_mesh(mesh)
-        known = geometry.known_adjacency(checked.mesh)
+        known = geometry.adjacency_of(checked.mesh)
         assert known is not None
         pairs, edges = geometry.face_adjacency(checked.mesh.faces)
-        assert np.array_equal(known[0], pairs) and np.array_equal(known[1], edges)
+        assert np.array_equal(known.pairs, pairs) and np.array_equal(known.edges, edges)
         components = geometry.pair_components(len(checked.mesh.faces), pairs)
-        assert np.array_equal(known[2], components)
-        geometry.forget_adjacency(checked.mesh)
-        assert geometry.known_adjacency(checked.mesh) is None
+        assert np.array_equal(known.components, components)
+        geometry.detach_adjacency(checked.mesh)
+        assert geometry.adjacency_of(checked.mesh) is None
+
+
+def test_the_adjacency_a_mesh_carries_is_ignored_once_its_faces_change():
+    from meshseg.mesh import geometry
+    from meshseg.mesh.check import check_mesh
+
+    mesh = trimesh.creation.icosphere(2, radius=0.5)  # diagonal in [1, 2): not scaled
+    checked = check_mesh(mesh)
+    assert checked.mesh is mesh and geometry.adjacency_of(mesh) is not None
+    assert geometry.adjacency_of(mesh.copy()) is None  # a copy computes its own
+    mesh.faces = mesh.faces[::-1].copy()  # same faces, other order: other pairs
+    assert geometry.adjacency_of(mesh) is None
+    pairs, _ = geometry.face_adjacency(mesh.faces)
+    assert np.array_equal(geometry.dual_graph(mesh).pairs, pairs)
+
+
+def test_a_run_leaves_no_adjacency_on_the_callers_mesh():
+    from meshseg.api import resolve_config
+    from meshseg.mesh import geometry
+    from meshseg.pipeline.runner import Pipeline
+
+    mesh = trimesh.creation.icosphere(2, radius=0.5)  # checked as it is: the stages see it
+    result = Pipeline.from_spec(resolve_config("fixed-k")).run(mesh)
+    assert result.state.full_mesh is mesh
+    assert geometry.ADJACENCY_ATTRIBUTE not in vars(mesh)
 
 
 def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypatch) -> None:
@@ -451,8 +476,9 @@ def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypat
             monkeypatch.setattr(check, "THREADED_EDGES_FACES", threshold)
             threads.clear()
             checked = check.check_mesh(mesh)
-            known = geometry.known_adjacency(checked.mesh)
-            results.append((checked, [np.asarray(a).copy() for a in known], list(threads)))
+            known = geometry.adjacency_of(checked.mesh)
+            arrays = (known.pairs, known.edges, known.components, known.slots)
+            results.append((checked, [np.asarray(a).copy() for a in arrays], list(threads)))
         (serial, serial_known, serial_threads), (threaded, threaded_known, used) = results
         assert serial.report == threaded.report
         assert np.array_equal(serial.mesh.faces, threaded.mesh.faces)

@@ -3,7 +3,7 @@
 A stage adds files to the run's output set through ``state.outputs``; the
 runner maps per-face ones to the input's faces and :func:`meshseg.outputs.write_outputs`
 writes them with the labels and the report, as one set. Full-mesh data is
-computed once, in :class:`~meshseg.pipeline.state.FullMeshMemo`. ``distance_power``
+computed once, in :class:`~meshseg.pipeline.memo.FullMeshMemo`. ``distance_power``
 is a declared field the config check follows.
 """
 
@@ -20,9 +20,10 @@ from meshseg.cli import main
 from meshseg.errors import ConfigError, StageBugError
 from meshseg.io.segfile import read_seg
 from meshseg.outputs import write_outputs
+from meshseg.pipeline.memo import FullMeshMemo
 from meshseg.pipeline.runner import Pipeline, RunHooks
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
-from meshseg.pipeline.state import FullMeshMemo, State
+from meshseg.pipeline.state import State
 from meshseg.stages.affinity import AffinityStage, affinity_matrix
 from meshseg.stages.distance import DistanceStage
 from meshseg.stages.embed import EmbedStage

@@ -37,12 +37,12 @@ from scipy.spatial import cKDTree
 from meshseg.errors import MeshError
 from meshseg.mesh.geometry import (
     EdgeStructure,
+    attach_adjacency,
     cross_rows,
     edge_structure,
     face_centroids,
     group_rows,
     pair_components,
-    remember_adjacency,
     row_norms,
 )
 from meshseg.parallel import available_cpus, in_thread
@@ -69,7 +69,10 @@ class CheckedMesh:
     ----------
     mesh : trimesh.Trimesh
         The faces the stages run on, consistently oriented. The input mesh
-        itself when nothing was set aside or flipped.
+        itself when nothing was set aside or flipped. It carries its face
+        adjacency and components (:func:`meshseg.mesh.geometry.adjacency_of`),
+        which :func:`~meshseg.mesh.geometry.dual_graph` and
+        :func:`~meshseg.mesh.geometry.face_components` reuse.
     core : (m,) int64 or None
         Indices of those faces in the input mesh; None when all are kept.
     shift : int
@@ -345,7 +348,7 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     if len(usable) == n and not flip.any():
         if shift:
             mesh = trimesh.Trimesh(vertices, faces, process=False, validate=False)
-        remember_adjacency(mesh, structure.pairs, structure.edges, component, structure.slots)
+        attach_adjacency(mesh, structure.pairs, structure.edges, component, structure.slots)
         return CheckedMesh(mesh, None, n, report, shift)
     oriented = np.where(flip[:, None], kept[:, [0, 2, 1]], kept)
     used, compact = np.unique(oriented, return_inverse=True)
@@ -355,7 +358,7 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     # (a reversed face's cells move, but stay distinct: slots remain valid)
     renumber = np.zeros(len(vertices), dtype=np.int64)
     renumber[used] = np.arange(len(used))
-    remember_adjacency(
+    attach_adjacency(
         working, structure.pairs, renumber[structure.edges], component, structure.slots
     )
     return CheckedMesh(working, None if len(usable) == n else usable, n, report, shift)

@@ -7,7 +7,6 @@ and returns plain arrays, so stages, metrics and refinement use one definition.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -714,9 +713,9 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     """
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    known = known_adjacency(mesh)
+    known = adjacency_of(mesh)
     if known is not None:
-        pairs, edges, _, slots = known
+        pairs, edges, slots = known.pairs, known.edges, known.slots
     else:
         structure = edge_structure(faces)
         pairs, edges, slots = structure.pairs, structure.edges, structure.slots
@@ -725,49 +724,72 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     )
 
 
-# id(mesh) -> (weak reference, hash of its faces, pairs, edges, components, slots)
-_ADJACENCY: dict[int, tuple] = {}
+#: Attribute of a checked mesh that holds its :class:`MeshAdjacency`.
+ADJACENCY_ATTRIBUTE = "meshseg_adjacency"
 
 
-def remember_adjacency(
+@dataclass(frozen=True)
+class MeshAdjacency:
+    """Face adjacency and components of one mesh, carried by the mesh itself.
+
+    The input check (:func:`meshseg.mesh.check.check_mesh`) computes them for
+    the mesh the stages see and attaches them to it (:func:`attach_adjacency`);
+    :func:`dual_graph` and :func:`face_components` on that mesh object then
+    reuse them instead of sorting its edges again (one of the costliest passes
+    on a large mesh). They go wherever the mesh goes (the state, the full-mesh
+    memo, a stage's worker), are freed with it, and are ignored once its faces
+    change (trimesh's hash of them).
+
+    Attributes
+    ----------
+    pairs : (m, 2) int64
+        Adjacent faces, as :func:`face_adjacency`.
+    edges : (m, 2) int64
+        Their shared edge.
+    components : (n,) int64
+        Connected component of every face, as :func:`pair_components`.
+    slots : (m, 2) int64 or None
+        Cells distinct among each face's pairs (:attr:`EdgeStructure.slots`).
+    faces_hash : int
+        ``hash(mesh.faces)`` when they were attached.
+    """
+
+    pairs: np.ndarray
+    edges: np.ndarray
+    components: np.ndarray
+    slots: np.ndarray | None
+    faces_hash: int
+
+
+def attach_adjacency(
     mesh: trimesh.Trimesh,
     pairs: np.ndarray,
     edges: np.ndarray,
     components: np.ndarray,
     slots: np.ndarray | None = None,
-) -> None:
-    """Keep the face adjacency and components of ``mesh`` for later calls on it.
+) -> MeshAdjacency:
+    """Let ``mesh`` carry its face adjacency and components (see :class:`MeshAdjacency`).
 
-    The input check computes them for the mesh the stages see; later calls
-    on the same mesh object then reuse them instead of sorting its edges
-    again (one of the costliest passes on a large mesh). They must be what
-    :func:`face_adjacency` and :func:`pair_components` give for its faces;
-    ``slots`` (m, 2), if given, cells distinct among each face's pairs
-    (:attr:`EdgeStructure.slots`).
-    They are dropped when the mesh is freed, when its faces change (trimesh's
-    hash of them) or by :func:`forget_adjacency`.
+    They must be what :func:`face_adjacency` and :func:`pair_components` give
+    for its faces. Returns what was attached.
     """
-    key = id(mesh)
-    ref = weakref.ref(mesh, lambda _ref, key=key: _ADJACENCY.pop(key, None))
-    _ADJACENCY[key] = (ref, hash(mesh.faces), pairs, edges, components, slots)
+    adjacency = MeshAdjacency(pairs, edges, components, slots, hash(mesh.faces))
+    setattr(mesh, ADJACENCY_ATTRIBUTE, adjacency)
+    return adjacency
 
 
-def forget_adjacency(mesh: trimesh.Trimesh) -> None:
-    """Drop what :func:`remember_adjacency` kept for ``mesh`` (frees its memory)."""
-    entry = _ADJACENCY.get(id(mesh))
-    if entry is not None and entry[0]() is mesh:
-        del _ADJACENCY[id(mesh)]
+def detach_adjacency(mesh: trimesh.Trimesh) -> None:
+    """Drop what :func:`attach_adjacency` attached to ``mesh`` (frees its memory)."""
+    if ADJACENCY_ATTRIBUTE in vars(mesh):
+        delattr(mesh, ADJACENCY_ATTRIBUTE)
 
 
-def known_adjacency(mesh: trimesh.Trimesh) -> tuple | None:
-    """(pairs, edges, components, slots or None) kept by :func:`remember_adjacency`, or None."""
-    entry = _ADJACENCY.get(id(mesh))
-    if entry is None or entry[0]() is not mesh:
+def adjacency_of(mesh: trimesh.Trimesh) -> MeshAdjacency | None:
+    """The :class:`MeshAdjacency` ``mesh`` carries, or None (none, or its faces changed since)."""
+    adjacency = vars(mesh).get(ADJACENCY_ATTRIBUTE)
+    if adjacency is None or adjacency.faces_hash != hash(mesh.faces):
         return None
-    if entry[1] != hash(mesh.faces):  # changed in place since
-        del _ADJACENCY[id(mesh)]
-        return None
-    return entry[2], entry[3], entry[4], entry[5]
+    return adjacency
 
 
 def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -830,8 +852,8 @@ def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
     Components are numbered by their smallest face index, so the numbering
     does not depend on anything but the mesh.
     """
-    known = known_adjacency(mesh)
+    known = adjacency_of(mesh)
     if known is not None:
-        return known[2].copy()
+        return known.components.copy()
     pairs, _ = face_adjacency(mesh.faces)
     return pair_components(len(mesh.faces), pairs)
