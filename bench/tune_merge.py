@@ -13,8 +13,8 @@ more salient than t would happen.
 
 The default grid is the neighbourhood of the shipped choice (18 combinations,
 about 12 minutes on 2 cores); the wider exploration behind it (over-segmentation
-sizes 16-40, size factors, thickness inside the distance) is summarized in the
-README.
+sizes 16-40, size factors, thickness inside the distance) is summarized in
+docs/quality.md.
 
 Folds (the issue's protocol): fold A holds the 4 lowest ids of each
 category, fold B the 4 highest. For each direction the (parameters,

@@ -313,7 +313,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def stages_markdown(names: Sequence[str]) -> str:
-    """Markdown reference of stages and their parameters (the README's config reference)."""
+    """Markdown reference of stages and their parameters (docs/configs.md's config reference)."""
     out: list[str] = []
     for name in names:
         cls = default_registry.get(name)

@@ -200,7 +200,7 @@ def default_n_jobs(size: int, min_size: int, max_resident: int | None = None) ->
     writes afterwards faults once more (copy-on-write), for the rest of the
     run. A small job forked from a large process (the 4000-face working mesh
     of a 3.2M-face input) loses more that way than its workers save
-    (README: Speed).
+    (docs/performance.md).
     """
     if size < min_size or not can_fork():
         return 1

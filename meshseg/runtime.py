@@ -69,7 +69,7 @@ def prefer_small_pages() -> bool:
     transparent huge pages are in ``madvise`` mode, every fresh array is then
     faulted in 2 MB pages that are zeroed whole. meshseg allocates and frees
     many large temporaries per run, and that zeroing costs system time:
-    ``bench/bench_scale.py`` and the README give the measurements. The
+    ``bench/bench_scale.py`` and docs/performance.md give the measurements. The
     command line calls this first. It sets ``NUMPY_MADVISE_HUGEPAGE=0``, so
     spawned workers (Dask's included) inherit it. It also switches the
     numpy already imported in this process.
@@ -112,7 +112,7 @@ def keep_freed_memory() -> bool:
     faulted in afresh, page by page, and every ``munmap`` stalls the other
     threads' page faults. Here allocations come from the heap instead
     (``M_MMAP_MAX`` 0) and freed memory stays in it (``M_TRIM_THRESHOLD``
-    2 GB), to be reused. The peak memory grows a little (README: Speed);
+    2 GB), to be reused. The peak memory grows a little (docs/performance.md);
     the memory is only given back when the process ends, so ``meshseg
     segment`` calls this, not the long-lived workers of ``batch``. Forked
     children inherit it.
@@ -199,7 +199,7 @@ def run_blas_threads(threads: int = RUN_BLAS_THREADS) -> Iterator[dict[str, int]
     the default working size (4000 faces) every BLAS call is small or memory
     bound (ARPACK's products with the dense affinity, the K-means distances),
     and OpenBLAS's extra threads spin while they wait for a busy core (the
-    README's "One small mesh, start to finish" has the measurements). One is
+    "One small mesh, start to finish" in docs/performance.md has the measurements). One is
     also the count the benchmark runs every mesh with, so the API, the
     command and the benchmark give the same labels whatever the number of
     cores. Nothing changes when the user set one of

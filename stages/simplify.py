@@ -45,7 +45,7 @@ class SimplifyStage(Stage):
         "prestep_backend": Param(
             str,
             None,
-            "decimator of the prestep (null: backend); meshoptimizer is the faster (README: Speed)",
+            "decimator of the prestep (null: backend); meshoptimizer is the faster (docs: performance)",
             choices=("fast-simplification", "meshoptimizer"),
         ),
         "prestep_sloppy": Param(

@@ -1,6 +1,6 @@
 """Damaged and unusual input meshes: each is segmented correctly or refused with one line.
 
-One test per case of what the README's "Input meshes" section promises,
+One test per case of what docs/input.md promises,
 through the command line as a user runs it where the case is about files,
 and through :func:`meshseg.segment` where it is about the mesh itself.
 """

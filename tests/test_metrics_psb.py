@@ -23,7 +23,7 @@ MESH_IDS = (
     200, 201, 213, 221, 227, 241, 243, 281, 293, 301, 309, 321, 337, 341, 344, 361, 367,
     381, 386,
 )  # fmt: skip
-#: The README says the means match the reference to 1e-14; the largest difference is ~1e-14.
+#: docs/quality.md says the means match the reference to 1e-14; the largest difference is ~1e-14.
 TOLERANCE = 1e-12
 
 

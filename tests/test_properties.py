@@ -10,7 +10,7 @@ example printed by hypothesis is a complete reproducer::
     vertices, faces, tags = build(Recipe(parts=(("icosphere", 1),), damage=(("dust", 1),)))
     meshseg.segment((vertices, faces), "fixed-k", k=3, seed=0)
 
-What is checked is what the README and the API promise:
+What is checked is what docs/input.md and the API promise:
 
 - a run ends in labels or in a :class:`~meshseg.errors.MeshsegError` with a one-line
   message, never in another exception;

@@ -31,7 +31,7 @@ def test_the_floors_file_is_read() -> None:
     assert 0 < auto["RI"] < 0.5 and 0 < data["model_38"]["RI"] < 0.5
     assert auto["segments"] > 1 and 0 < auto["each_persons_count_RI"] < 0.5
     assert 0 < limits["slack"] <= 0.02
-    # the README's promise: no category above 0.25
+    # docs/quality.md's promise: no category above 0.25
     assert limits["worst_category_RI"] <= 0.25 and auto["worst_category_RI"] <= 0.25
 
 

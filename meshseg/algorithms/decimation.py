@@ -514,7 +514,7 @@ def simplify_mesh(
         first clustered on a grid (meshoptimizer's ``simplify_sloppy``) to
         about that many faces, and the prestep's edge collapses start from
         there. At 3.2M faces to 200k this takes about 0.6 s, against 7-8 s
-        for the collapses from the input (README: Speed).
+        for the collapses from the input (docs/performance.md).
 
     Returns
     -------

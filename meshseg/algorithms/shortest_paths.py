@@ -70,7 +70,7 @@ PARALLEL_MIN_FACES = 1500
 #: By default workers are forked only while this process holds at most this many
 #: times the distance matrix (4 n^2 bytes): 512 MB at 4000 faces. A 4000-face input
 #: stays below it and forks; the working mesh of a 3.2M-face input does not (see
-#: :func:`meshseg.parallel.default_n_jobs`; the measurements are in the README, Speed).
+#: :func:`meshseg.parallel.default_n_jobs`; the measurements are in docs/performance.md).
 FORK_RESIDENT_FACTOR = 8
 #: Hop radius that keeps partition seeds apart: patches of about r^2 / 2 faces (tuned at 4000-8000).
 PATCH_RADIUS = 10

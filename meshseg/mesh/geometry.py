@@ -472,7 +472,7 @@ def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Each key is packed with its index into one int64 when both fit, and those
     are sorted (several times faster than an argsort; ties by index); larger
     keys are argsorted stably, so ties are by index on both routes (numpy's
-    stable argsort is also the faster one on half-edge keys; README: Speed).
+    stable argsort is also the faster one on half-edge keys; docs/performance.md).
     """
     key = np.asarray(key, dtype=np.int64)
     shift = max(int(len(key) - 1).bit_length(), 1)
