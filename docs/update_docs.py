@@ -10,8 +10,9 @@ tables from two runs' outputs::
     meshseg benchmark $D/psb $D/psb-extra -c default --k-from auto --jobs 2 -o DIR
     meshseg benchmark $D/psb $D/psb-extra -c hierarchical --k-from auto --jobs 2 -o DIR2
 
-Every table of ``docs/quality.md`` and the each-person's-count table of ``docs/hierarchy.md``
-come from DIR alone; the level table of ``docs/hierarchy.md`` from DIR2. Level 1 of a
+The generated tables of ``docs/quality.md`` (overall, folds, per category) and the
+each-person's-count table of ``docs/hierarchy.md`` come from DIR alone; the level table of
+``docs/hierarchy.md`` from DIR2. Each says which command made it. Level 1 of a
 hierarchical run is the flat default's labels, so the two runs must score it alike: when they do
 not (one run is older than the other, or a different data set), nothing is written.
 """

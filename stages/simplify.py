@@ -45,7 +45,8 @@ class SimplifyStage(Stage):
         "prestep_backend": Param(
             str,
             None,
-            "decimator of the prestep (null: backend); meshoptimizer is the faster (docs: performance)",
+            "decimator of the prestep (null: backend); meshoptimizer is the faster "
+            "(docs/performance.md)",
             choices=("fast-simplification", "meshoptimizer"),
         ),
         "prestep_sloppy": Param(
