@@ -23,6 +23,7 @@ _LAZY = {
     "Result": "meshseg.pipeline.runner",
     "RunHooks": "meshseg.pipeline.runner",
     "Stage": "meshseg.pipeline.stage",
+    "StageCost": "meshseg.pipeline.stage",
     "State": "meshseg.pipeline.state",
     "default_registry": "meshseg.pipeline.registry",
     "register_stage": "meshseg.pipeline.registry",
@@ -32,7 +33,7 @@ if TYPE_CHECKING:
     from meshseg.pipeline.params import Param
     from meshseg.pipeline.registry import Registry, default_registry, register_stage
     from meshseg.pipeline.runner import Pipeline, Result, RunHooks
-    from meshseg.pipeline.stage import Stage
+    from meshseg.pipeline.stage import Stage, StageCost
     from meshseg.pipeline.state import State
 
 
@@ -46,6 +47,7 @@ __all__ = [
     "Result",
     "RunHooks",
     "Stage",
+    "StageCost",
     "State",
     "default_registry",
     "register_stage",

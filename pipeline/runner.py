@@ -51,6 +51,7 @@ from meshseg.pipeline.state import (
     Outputs,
     State,
 )
+from meshseg.resources import check_memory
 
 log = logging.getLogger("meshseg")
 
@@ -533,6 +534,9 @@ class Pipeline:
         here = entry.location(name=False)
         before = dict(state.outputs)
         try:
+            cost = type(stage).cost(stage.values, len(state.mesh.faces))
+            if cost.peak_bytes:  # refused before it allocates, with the stage's own words
+                check_memory(cost.peak_bytes, cost.what or f"{stage.name!r}", cost.advice)
             result = stage.run(state)
         except InternalError as exc:
             raise InternalError(f"{exc} (in {_described(entry)})") from exc

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextvars
 import keyword
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import trimesh
@@ -36,6 +37,38 @@ from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State
 #: Where a stage's work sits relative to the mesh's connected components.
 MESH_SCOPE = "mesh"
 COMPONENT_SCOPE = "component"
+
+
+@dataclass(frozen=True)
+class StageCost:
+    """What one run of a stage costs: its face count out and its peak memory.
+
+    Returned by :meth:`Stage.cost`. ``meshseg batch`` and ``meshseg benchmark``
+    add up the stages' costs to plan how many meshes run at once, and the
+    runner checks ``peak_bytes`` against the memory available before the
+    stage runs, so work that cannot fit is refused with ``what`` and
+    ``advice`` instead of failing inside an allocation.
+
+    Attributes
+    ----------
+    faces_out : int
+        Faces of the working mesh after the stage (a ``simplify`` stage: its
+        target; most stages: the faces they were given).
+    peak_bytes : int
+        The largest memory the stage holds at once beyond the mesh itself
+        (a dense (n, n) matrix: ``n * n`` times its bytes per entry); 0 for
+        work that is small beside the mesh.
+    what : str
+        What takes that memory, for the refusal message (``"the dense
+        face-by-face matrices of 4000 faces"``).
+    advice : str
+        What the user can do instead (``"add a 'simplify' stage before it"``).
+    """
+
+    faces_out: int
+    peak_bytes: int = 0
+    what: str = ""
+    advice: str = ""
 
 
 #: The stage being built by :meth:`Stage.from_checked`: its values were checked by the config.
@@ -174,6 +207,50 @@ class Stage:
         embedding method that works from the mesh instead of the affinity.
         """
         return cls.requires
+
+    @classmethod
+    def cost(cls, values: Mapping[str, Any], faces: int) -> StageCost:
+        """What a run on a working mesh of ``faces`` faces costs, with these parameter values.
+
+        ``meshseg batch`` and ``meshseg benchmark`` ask every stage of the
+        config, in order, each with the previous stage's ``faces_out``, to
+        plan a mesh's peak memory before it runs (so a plugin's large arrays
+        are planned like the shipped stages'); the runner asks each stage
+        again just before it runs and refuses it, with the cost's ``what``
+        and ``advice``, when ``peak_bytes`` exceeds the memory available
+        (:func:`meshseg.resources.check_memory`). It is a classmethod because
+        the plan is made from the checked config, before any stage is built;
+        ``values`` are the stage's checked parameter values, defaults filled.
+
+        Override it when the stage changes the face count or allocates
+        memory that grows faster than the mesh::
+
+            from meshseg import StageCost
+
+            @classmethod
+            def cost(cls, values, faces):
+                n = min(faces, values["max_faces"])
+                return StageCost(
+                    faces_out=faces,
+                    peak_bytes=8 * n * n,  # one float64 (n, n) matrix
+                    what=f"the pair matrix of {n} faces",
+                    advice="lower max_faces, or add a 'simplify' stage before it",
+                )
+
+        Parameters
+        ----------
+        values : dict of str to Any
+            The stage's parameter values (as in :attr:`values`).
+        faces : int
+            Faces of the working mesh the stage is given.
+
+        Returns
+        -------
+        StageCost
+            Default: the same faces out and no memory of note
+            (``StageCost(faces)``).
+        """
+        return StageCost(faces)
 
     def full_mesh_needs(self) -> Mapping[str, Callable[[trimesh.Trimesh], Any]]:
         """Full-mesh data this stage will ask for, by name, with the function computing it.

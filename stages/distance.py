@@ -13,9 +13,8 @@ from meshseg.algorithms.katz_tal import DELTA, ETA
 from meshseg.algorithms.shortest_paths import face_distance_matrix
 from meshseg.errors import StageError
 from meshseg.pipeline.params import Param
-from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage, StageCost
 from meshseg.pipeline.state import State
-from meshseg.resources import check_memory
 
 #: Peak bytes per face pair of the dense path: distances, affinity and the
 #: normalized matrix in float32, and the eigensolver's float64 copy.
@@ -90,15 +89,25 @@ class DistanceStage(Stage):
         ),
     }
 
-    def run(self, state: State) -> State:
-        n = len(state.mesh.faces)
-        check_face_budget(n, self.max_faces)
-        check_memory(
-            DENSE_BYTES_PER_PAIR * n * n,
-            f"the dense face-by-face matrices of {n} faces",
+    @classmethod
+    def cost(cls, values, faces: int) -> StageCost:
+        """The dense path's matrices (:data:`DENSE_BYTES_PER_PAIR` per face pair).
+
+        Nothing above ``max_faces``: such a mesh is refused at once.
+        """
+        if faces > int(values["max_faces"]):
+            return StageCost(faces)
+        return StageCost(
+            faces,
+            DENSE_BYTES_PER_PAIR * faces * faces,
+            f"the dense face-by-face matrices of {faces} faces",
             "add a 'simplify' stage before it or lower its target_faces, or use the "
             "large-mesh config (-c large)",
         )
+
+    def run(self, state: State) -> State:
+        n = len(state.mesh.faces)
+        check_face_budget(n, self.max_faces)  # the memory: cost(), checked by the runner
         n_jobs = None if self.n_jobs == "auto" else int(self.n_jobs)
         state.distances = face_distance_matrix(
             state.mesh,

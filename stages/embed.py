@@ -30,9 +30,8 @@ from meshseg.algorithms.spectral import (
 from meshseg.errors import StageError
 from meshseg.mesh.geometry import dual_graph
 from meshseg.pipeline.params import Param
-from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
+from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage, StageCost
 from meshseg.pipeline.state import State
-from meshseg.resources import check_memory
 
 #: Peak bytes per (face, landmark) of the Nyström path: landmark distances and
 #: affinities in float32, and float64 blocks of them.
@@ -133,6 +132,22 @@ class EmbedStage(Stage):
         state.notes["jump_ratios"] = [round(float(v), 4) for v in ratios]
         return k
 
+    @classmethod
+    def cost(cls, values, faces: int) -> StageCost:
+        """Nyström's (faces, landmarks) blocks (:data:`NYSTROM_BYTES_PER_ENTRY` per entry).
+
+        The dense method's matrices are the distance stage's cost.
+        """
+        if values.get("method") != "nystrom":
+            return StageCost(faces)
+        landmarks = min(int(values["landmarks"]), faces)
+        return StageCost(
+            faces,
+            NYSTROM_BYTES_PER_ENTRY * faces * landmarks,
+            f"the Nyström embedding of {faces} faces with {landmarks} landmarks",
+            "lower embed.landmarks, or add a 'simplify' stage before it",
+        )
+
     def run(self, state: State) -> State:
         if self.method == "nystrom":
             return self._run_nystrom(state)
@@ -177,11 +192,6 @@ class EmbedStage(Stage):
             state.eigenvalues = np.ones(1)
             state.notes["k"] = 1
             return state
-        check_memory(
-            NYSTROM_BYTES_PER_ENTRY * n * landmarks,
-            f"the Nyström embedding of {n} faces with {landmarks} landmarks",
-            "lower embed.landmarks, or add a 'simplify' stage before it",
-        )
         dual = dual_graph(mesh)
         graph = undirected_graph(dual.adjacency(dual.katz_tal_weights(delta, eta)))
         wanted = min(k if k is not None else self.k_max, landmarks)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from meshseg.algorithms.decimation import BACKENDS, simplify_mesh
 from meshseg.pipeline.params import Param
-from meshseg.pipeline.stage import Stage
+from meshseg.pipeline.stage import Stage, StageCost
 from meshseg.pipeline.state import State
 
 
@@ -58,6 +58,11 @@ class SimplifyStage(Stage):
             low_open=True,
         ),
     }
+
+    @classmethod
+    def cost(cls, values, faces: int) -> StageCost:
+        """The working mesh shrinks to ``target_faces`` (decimation needs no large array)."""
+        return StageCost(min(faces, int(values["target_faces"])))
 
     def run(self, state: State) -> State:
         faces_in = len(state.mesh.faces)

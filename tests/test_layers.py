@@ -35,6 +35,7 @@ LAYERS = {
     "meshseg.labels": 0,
     "meshseg.parallel": 0,
     "meshseg.resources": 0,
+    "meshseg.runtime": 0,
 }
 
 FOLDERS = {"pipeline": "meshseg.pipeline", "stages": "meshseg.stages", "meshseg": "meshseg"}

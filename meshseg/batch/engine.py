@@ -139,34 +139,25 @@ def estimate_peak(spec: PipelineSpec, faces: int) -> int:
     """Planned peak bytes of one worker running ``spec`` on a mesh of ``faces`` faces.
 
     A worker's base, a cost per face of the input mesh, and the largest
-    working array: the dense distance path's matrices
-    (:data:`~meshseg.stages.distance.DENSE_BYTES_PER_PAIR` per face pair of the
-    working mesh, after ``simplify``; nothing when the mesh is above
-    ``distance.max_faces``, which is refused at once) or a Nyström
-    embedding (:data:`~meshseg.stages.embed.NYSTROM_BYTES_PER_ENTRY` per face
-    and landmark). Sub-pipelines (``recurse``) count with their largest stage.
+    working array of any stage. Every stage is asked in turn
+    (:meth:`~meshseg.pipeline.stage.Stage.cost`, with the faces the stage
+    before it leaves: ``simplify`` lowers them), so a plugin's own arrays
+    count like the dense distance path's or a Nyström embedding's.
+    Sub-pipelines (``recurse``) count with their largest stage, run on the
+    working mesh their stage is given.
     """
     return BASE_BYTES + FULL_MESH_BYTES_PER_FACE * faces + _working_peak(spec, faces)
 
 
 def _working_peak(spec: PipelineSpec, faces: int) -> int:
-    from meshseg.stages.distance import DENSE_BYTES_PER_PAIR, DistanceStage
-    from meshseg.stages.embed import NYSTROM_BYTES_PER_ENTRY, EmbedStage
-    from meshseg.stages.simplify import SimplifyStage
-
+    """The largest ``peak_bytes`` of the stages of ``spec`` run on a mesh of ``faces`` faces."""
     working, peak = faces, 0
     for stage in spec.stages:
-        values = stage.values
-        if issubclass(stage.cls, SimplifyStage):
-            working = min(working, int(values["target_faces"]))
-        elif issubclass(stage.cls, DistanceStage):
-            if working <= int(values["max_faces"]):
-                peak = max(peak, DENSE_BYTES_PER_PAIR * working * working)
-        elif issubclass(stage.cls, EmbedStage) and values.get("method") == "nystrom":
-            landmarks = min(int(values["landmarks"]), working)
-            peak = max(peak, NYSTROM_BYTES_PER_ENTRY * working * landmarks)
         for nested in stage.nested.values():
             peak = max(peak, _working_peak(nested, working))
+        cost = stage.cls.cost(stage.values, working)
+        peak = max(peak, int(cost.peak_bytes))
+        working = int(cost.faces_out)
     return peak
 
 
