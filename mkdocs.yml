@@ -19,6 +19,7 @@ nav:
   - Input and robustness: input.md
   - Large meshes: large-meshes.md
   - Hierarchy: hierarchy.md
+  - Exporting parts: export.md
   - Quality: quality.md
   - Performance: performance.md
   - Code layout: layout.md
