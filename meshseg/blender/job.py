@@ -21,7 +21,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -132,30 +132,56 @@ def find_meshseg(python: str = "", site_packages: str = "") -> str:
 
 @dataclass
 class Progress:
-    """Where a run is: stage ``index`` of ``total`` (``name``), components of it done."""
+    """Where a run is: ``done`` of ``total`` stages, and the ones running now.
 
-    index: int = 0
+    The stages that run per connected component start together (stages
+    ``start`` to ``end``, ``first`` to ``last`` by name) and end together,
+    once every component went through them; ``components`` counts those done.
+    """
+
     total: int = 0
-    name: str = ""
+    done: int = 0
+    start: int = 0
+    end: int = -1
+    first: str = ""
+    last: str = ""
     components: tuple[int, int] = (0, 0)
 
+    def begin(self, index: int, name: str, total: int) -> None:
+        """Stage ``index`` (of ``total``) started."""
+        self.total = total
+        if self.end < self.done:  # nothing running: a new group of stages
+            self.start, self.first, self.components = index, name, (0, 0)
+        self.end, self.last = index, name
+
+    def finish(self, index: int) -> None:
+        """Stage ``index`` ended."""
+        self.done = max(self.done, index + 1)
+
     def fraction(self) -> float:
-        """The part of the run done, 0..1 (stages done, plus the components of the current)."""
+        """The part of the run done, 0..1; it never goes back."""
         if not self.total:
             return 0.0
         done, of = self.components
-        return min(1.0, (self.index + (done / of if of else 0.0)) / self.total)
+        running = self.start + (self.end - self.start + 1) * (done / of if of else 0.0)
+        return min(1.0, max(self.done, running) / self.total)
 
     def text(self) -> str:
         """One line for Blender's status bar."""
         if not self.total:
             return "meshseg: starting (Esc to stop)"
+        if self.end < self.done:
+            where = f"{self.done}/{self.total} stages done"
+        elif self.end > self.start:
+            where = (
+                f"stages {self.start + 1}-{self.end + 1}/{self.total} ({self.first}..{self.last})"
+            )
+        else:
+            where = f"stage {self.start + 1}/{self.total} ({self.first})"
         done, of = self.components
-        parts = f", component {done}/{of}" if of > 1 else ""
-        return (
-            f"meshseg: stage {min(self.index + 1, self.total)}/{self.total} {self.name}{parts} "
-            f"- {100 * self.fraction():.0f} % (Esc to stop)"
-        )
+        if of > 1:
+            where += f", component {done}/{of}"
+        return f"meshseg: {where} - {100 * self.fraction():.0f} % (Esc to stop)"
 
 
 @dataclass
@@ -270,7 +296,7 @@ class Job:
             event = self._events.get()
             ended = self._take(event)
             if on_progress is not None and not ended:
-                on_progress(self.progress)
+                on_progress(replace(self.progress))
             if ended:
                 break
         if self.error is not None:
@@ -280,9 +306,9 @@ class Job:
 
     def _take(self, event: dict) -> bool:
         if "before" in event:
-            self.progress = Progress(int(event["index"]), int(event["total"]), event["before"])
+            self.progress.begin(int(event["index"]), str(event["before"]), int(event["total"]))
         elif "after" in event:
-            self.progress = Progress(int(event["index"]) + 1, int(event["total"]), event["after"])
+            self.progress.finish(int(event["index"]))
         elif "components" in event:
             self.progress.components = (int(event["components"]), int(event["of"]))
         elif "error" in event:
