@@ -31,7 +31,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mesh", help="default: $MESHSEG_DATA/meshes/cow.obj")
     parser.add_argument("--explode", type=float, default=0.6)
-    parser.add_argument("--size", type=int, nargs=2, default=(1200, 720), metavar=("W", "H"))
+    parser.add_argument("--size", type=int, nargs=2, default=(1000, 600), metavar=("W", "H"))
     parser.add_argument("-o", "--output", default=str(OUTPUT))
     args = parser.parse_args()
     data = os.environ.get("MESHSEG_DATA")
@@ -97,6 +97,8 @@ def render(mesh: Path, factor: float, size: tuple[int, int], output: Path, folde
     temp = output.with_name(output.stem + ".tmp.png")
     scene.render.filepath = str(temp)
     scene.render.image_settings.file_format = "PNG"
+    scene.render.image_settings.color_mode = "RGB"
+    scene.render.image_settings.compression = 100
     bpy.ops.render.render(write_still=True)
     temp.replace(output)
     print(f"wrote {output} ({len(parts)} parts, exploded x{factor}, {size[0]}x{size[1]})")
