@@ -53,13 +53,13 @@ from meshseg.io.segfile import read_seg
 
 #: the variants, as overrides of the default config (on top of ``PRESTEP``)
 VARIANTS = {
-    "default": [],
-    "no-grid": ["simplify.prestep_sloppy=null"],
-    "grid-2x": ["simplify.prestep_sloppy=2"],
-    "fast-simplification": ["simplify.prestep_backend=fast-simplification"],
+    "default": {},
+    "no-grid": {"simplify.prestep_sloppy": None},
+    "grid-2x": {"simplify.prestep_sloppy": 2.0},
+    "fast-simplification": {"simplify.prestep_backend": "fast-simplification"},
 }
 #: every subdivided benchmark mesh (43k faces and up) takes the prestep
-PRESTEP = ["simplify.prestep_faces=30000"]
+PRESTEP = {"simplify.prestep_faces": 30000}
 
 
 def subdivided(mesh: trimesh.Trimesh, rounds: int) -> tuple[trimesh.Trimesh, np.ndarray]:
@@ -89,7 +89,7 @@ def score_one(task: tuple[int, str, str, list[str], int]) -> dict:
     mesh = load_mesh(off)
     big, parent = subdivided(mesh, rounds)
     start = time.perf_counter()
-    result = segment(big, overrides=PRESTEP + VARIANTS[variant])
+    result = segment(big, overrides={**PRESTEP, **VARIANTS[variant]})
     seconds = time.perf_counter() - start
     labels = carried_back(np.asarray(result.labels), parent, len(mesh.faces))
     humans = [read_seg(path, len(mesh.faces)) for path in segs]

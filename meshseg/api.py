@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.io.meshes import as_mesh
-from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config
+from meshseg.pipeline.config import (
+    SEGMENT_COUNT_KEY,
+    Overrides,
+    PipelineSpec,
+    config_from_data,
+    load_config,
+)
 from meshseg.pipeline.runner import Pipeline, Result, RunHooks
 from meshseg.runtime import run_blas_threads
 
@@ -48,7 +54,7 @@ def config_path(name_or_path: str | Path) -> Path:
 
 def resolve_config(
     config: str | Path | Mapping[str, Any] | PipelineSpec | None,
-    overrides: Sequence[str] = (),
+    overrides: Overrides = (),
     *,
     allow_code: bool = False,
 ) -> PipelineSpec:
@@ -60,8 +66,10 @@ def resolve_config(
         A YAML file, the name of a shipped config, a config as a dict, or a
         checked spec (re-checked only when there are overrides). None: the
         shipped ``default`` config.
-    overrides : sequence of str
-        ``key=value`` strings as given to ``--set``.
+    overrides : dict of str to Any, or sequence of str
+        ``{"embed.k": 6}`` with typed values (Python), or ``key=value``
+        strings as given to ``--set``, their values read as YAML (the
+        command line).
     allow_code : bool
         Import the modules of ``module:Class`` stage references (the command
         line's ``--allow-code``); off by default, as that runs code the config
@@ -106,7 +114,7 @@ def segment(
     *,
     k: int | None = None,
     seed: int | None = None,
-    overrides: Sequence[str] = (),
+    overrides: Mapping[str, Any] | None = None,
     hooks: RunHooks | None = None,
     allow_code: bool = False,
 ) -> Result:
@@ -121,11 +129,15 @@ def segment(
         ``"fixed-k"``), a config as a dict, or an already checked spec.
         Default: the shipped ``default`` config.
     k : int, optional
-        Number of segments (``--set k=``); default from the config.
+        Number of segments (the ``k`` override: ``embed.k`` or ``merge.k``,
+        whichever decides it); default from the config.
     seed : int, optional
         Overrides the config's ``seed``.
-    overrides : sequence of str
-        ``stage.param=value`` strings, checked like the config itself.
+    overrides : dict of str to Any, optional
+        ``{"stage.param": value}``, e.g. ``{"merge.threshold": 3.0}``, checked
+        like the config itself. Values are taken as they are, never read
+        back from text (``key=value`` strings are the command line's
+        ``--set``). ``k`` and ``seed``, when given, are applied after them.
     hooks : RunHooks, optional
         Progress callbacks.
     allow_code : bool
@@ -147,7 +159,25 @@ def segment(
     set; the previous counts are restored afterwards), so ``meshseg.segment()``
     and ``meshseg segment`` give the same labels on any machine.
     """
-    extra = list(overrides) + k_override(k) + ([] if seed is None else [f"seed={int(seed)}"])
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ConfigError(
+            [
+                ConfigProblem(
+                    "overrides",
+                    None,
+                    "",
+                    f"meshseg.segment takes overrides as a dict, e.g. {{'merge.threshold': 3.0}}, "
+                    f"not a {type(overrides).__name__} ('key=value' strings are for --set)",
+                )
+            ]
+        )
+    extra = dict(overrides or {})
+    if k is not None:
+        extra.pop(SEGMENT_COUNT_KEY, None)  # applied last, as --k after --set
+        extra[SEGMENT_COUNT_KEY] = int(k)
+    if seed is not None:
+        extra.pop("seed", None)
+        extra["seed"] = int(seed)
     spec = resolve_config(config, extra, allow_code=allow_code)
     mesh = as_mesh(mesh_or_path)
     source = str(mesh_or_path) if isinstance(mesh_or_path, str | os.PathLike) else "<mesh>"

@@ -43,6 +43,10 @@ SEGMENT_COUNT_KEY = "k"
 #: (source, line) of every YAML path, e.g. marks["stages[3].k"] = ("a.yaml", 12).
 Marks = dict[str, tuple[str, int | None]]
 
+#: Overrides: ``{key: value}`` with typed values (Python), or ``key=value`` strings whose
+#: values are read as YAML (``--set`` on the command line).
+Overrides = Mapping[str, Any] | Iterable[str]
+
 
 @dataclass
 class StageSpec:
@@ -358,6 +362,58 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
+def override_items(overrides: Overrides) -> list[tuple[str, Any, str]]:
+    """(key, value, source) of every override, in order.
+
+    A mapping comes from Python: its values are taken as they are (``6`` stays
+    the int 6), and each is named ``overrides['key']`` in messages. Strings
+    come from the command line: ``key=value``, the value read as YAML
+    (:func:`parse_override`), named ``--set key=value``.
+
+    Raises
+    ------
+    ConfigError
+        For a string without ``=`` or with an empty key, a mapping key that is
+        not a non-empty string, or an item that is neither.
+    """
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    if isinstance(overrides, Mapping):
+        items = []
+        for key, value in overrides.items():
+            source = f"overrides[{key!r}]"
+            if not isinstance(key, str) or not key.strip():
+                raise ConfigError(
+                    [
+                        ConfigProblem(
+                            source,
+                            None,
+                            "",
+                            "override keys are 'stage.param' strings, e.g. 'embed.k'",
+                        )
+                    ]
+                )
+            items.append((key.strip(), value, source))
+        return items
+    items = []
+    for text in overrides:
+        if not isinstance(text, str):
+            raise ConfigError(
+                [
+                    ConfigProblem(
+                        f"override {text!r}",
+                        None,
+                        "",
+                        "give overrides as a dict {'stage.param': value} (from Python) or as "
+                        "'stage.param=value' strings (as --set takes them)",
+                    )
+                ]
+            )
+        key, value = parse_override(text)
+        items.append((key, value, f"--set {text}"))
+    return items
+
+
 def segment_count_target(stages: list[Any], registry: Registry) -> tuple[int, str] | None:
     """Where the number of segments is set: (stage index, parameter), or None.
 
@@ -383,25 +439,35 @@ def segment_count_target(stages: list[Any], registry: Registry) -> tuple[int, st
 def apply_overrides(
     data: dict[str, Any],
     marks: Marks,
-    overrides: Iterable[str],
+    overrides: Overrides,
     registry: Registry | None = None,
 ) -> list[ConfigProblem]:
-    """Apply ``--set`` overrides to ``data`` in place.
+    """Apply overrides to ``data`` in place.
 
     Keys are ``seed``, ``k`` (the number of segments, see
     :func:`segment_count_target`), ``<stage name>.<param>`` (the stage must
-    appear once) or ``stages[i].<param>``. Values are checked later with the
-    rest of the config.
+    appear once) or ``stages[i].<param>``. ``overrides`` is a ``{key: value}``
+    mapping (typed values, from Python) or ``key=value`` strings (``--set``;
+    see :func:`override_items`). Values are checked later with the rest of
+    the config.
     """
     problems: list[ConfigProblem] = []
     stages = data.get("stages") if isinstance(data.get("stages"), list) else []
-    for text in overrides:
-        source = f"--set {text}"
+    if isinstance(overrides, Mapping):
         try:
-            key, value = parse_override(text)
+            entries: list[Any] = override_items(overrides)
         except ConfigError as exc:
-            problems.extend(exc.problems)
-            continue
+            return list(exc.problems)
+    else:  # each string on its own, so every malformed one is reported in its place
+        entries = [[text] for text in ([overrides] if isinstance(overrides, str) else overrides)]
+    for entry in entries:
+        if isinstance(entry, list):
+            try:
+                (entry,) = override_items(entry)
+            except ConfigError as exc:
+                problems.extend(exc.problems)
+                continue
+        key, value, source = entry
         if key == SEGMENT_COUNT_KEY:
             target = segment_count_target(stages, registry or default_registry)
             if target is None:
@@ -416,7 +482,7 @@ def apply_overrides(
                 )
                 continue
             index, param = target
-            source = f"--set {text} (sets {_stage_entry(stages[index])[0]}.{param})"
+            source = f"{source} (sets {_stage_entry(stages[index])[0]}.{param})"
             key = f"stages[{index}].{param}"
         if "." not in key:
             if key not in TOP_LEVEL_KEYS or key == "stages":
@@ -865,7 +931,7 @@ def check_config(
 
 def load_config(
     path: str | Path,
-    overrides: Iterable[str] = (),
+    overrides: Overrides = (),
     registry: Registry | None = None,
     *,
     allow_code: bool = False,
@@ -876,8 +942,9 @@ def load_config(
     ----------
     path : path-like
         The YAML file.
-    overrides : iterable of str
-        ``key=value`` strings as given to ``--set``.
+    overrides : dict of str to Any, or iterable of str
+        ``{"embed.k": 6}`` from Python, or ``key=value`` strings as given to
+        ``--set`` (see :func:`apply_overrides`).
     registry : Registry, optional
         Where stage names are looked up (default: the global registry).
     allow_code : bool
@@ -903,7 +970,7 @@ def config_from_data(
     data: Any,
     marks: Marks | None = None,
     source: str = "<python>",
-    overrides: Iterable[str] = (),
+    overrides: Overrides = (),
     registry: Registry | None = None,
     base_dir: Path | None = None,
     *,
@@ -919,8 +986,9 @@ def config_from_data(
         Lines of its paths, when it was read from a file.
     source : str
         File name, or ``<python>``.
-    overrides : iterable of str
-        ``key=value`` strings as given to ``--set``.
+    overrides : dict of str to Any, or iterable of str
+        ``{"embed.k": 6}`` from Python, or ``key=value`` strings as given to
+        ``--set`` (see :func:`apply_overrides`).
     registry : Registry, optional
         Where stage names are looked up (default: the global registry).
     base_dir : Path, optional
@@ -937,7 +1005,8 @@ def config_from_data(
     data = copy.deepcopy(data)
     marks = dict(marks or {})
     problems: list[ConfigProblem] = []
-    overrides = list(overrides)
+    if not isinstance(overrides, Mapping | str):
+        overrides = list(overrides)
     if overrides:
         if isinstance(data, dict):
             problems = apply_overrides(data, marks, overrides, registry)

@@ -33,6 +33,7 @@ from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import detach_adjacency, face_components
 from meshseg.mesh.polygons import file_face_labels, file_faces, polygon_unifier
 from meshseg.pipeline.config import (
+    Overrides,
     PipelineSpec,
     StageSpec,
     check_stage_flow,
@@ -352,7 +353,7 @@ class Pipeline:
     def from_yaml(
         cls,
         path: str | Path,
-        overrides: Sequence[str] = (),
+        overrides: Overrides = (),
         registry: Registry | None = None,
         *,
         allow_code: bool = False,
@@ -367,7 +368,7 @@ class Pipeline:
     def from_dict(
         cls,
         data: dict[str, Any],
-        overrides: Sequence[str] = (),
+        overrides: Overrides = (),
         registry: Registry | None = None,
         *,
         allow_code: bool = False,

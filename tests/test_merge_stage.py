@@ -160,8 +160,8 @@ def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     mesh, _ = body_with_limbs(3, 1500, limb_radius=[0.25, 0.4, 0.55])
     shipped = meshseg.segment(mesh)
     assert shipped.k == 5
-    assert meshseg.segment(mesh, overrides=["merge.threshold=3.0"]).k == 6
-    assert meshseg.segment(mesh, overrides=["merge.threshold=5.0"]).k == 4
+    assert meshseg.segment(mesh, overrides={"merge.threshold": 3.0}).k == 6
+    assert meshseg.segment(mesh, overrides={"merge.threshold": 5.0}).k == 4
 
 
 def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_count() -> None:
@@ -169,7 +169,7 @@ def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_cou
     labels are the plain order's, and at 3 parts the two thick limbs stay apart instead of
     the thin one (4 % of the area) that the plain minima-rule order keeps longest."""
     mesh, truth = body_with_limbs(3, 2000, limb_radius=[0.12, 0.45, 0.5])
-    plain = meshseg.segment(mesh, overrides=["merge.size_count=0"])
+    plain = meshseg.segment(mesh, overrides={"merge.size_count": 0})
     counted = meshseg.segment(mesh)
     assert counted.k == plain.k == 5
     assert np.array_equal(counted.labels, plain.labels)

@@ -61,7 +61,7 @@ def test_nystrom_landmarks_are_refused_before_allocation(monkeypatch) -> None:
     mesh = trimesh.creation.icosphere(4)
     monkeypatch.setenv(LIMIT_VARIABLE, "5M")
     with pytest.raises(StageError, match=r"Nyström embedding of 5120 faces with 2000 landmarks"):
-        meshseg.segment(mesh, config="large", overrides=["embed.landmarks=2000"])
+        meshseg.segment(mesh, config="large", overrides={"embed.landmarks": 2000})
 
 
 def test_a_render_too_large_for_memory_is_refused(monkeypatch) -> None:
