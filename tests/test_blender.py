@@ -188,14 +188,31 @@ def _blender_missing() -> str | None:
     return None
 
 
-@pytest.fixture(scope="module")
-def blender(tmp_path_factory) -> dict:
-    """Every case below run in one Blender process, with the command line's outputs beside."""
+def _require_blender() -> None:
     why = _blender_missing()
     if why is not None:
         if os.environ.get("MESHSEG_REQUIRE_BLENDER") == "1":
             pytest.fail(f"MESHSEG_REQUIRE_BLENDER=1 but {why}")
         pytest.skip(why)
+
+
+def test_blenders_own_validator_accepts_the_zip(tmp_path: Path) -> None:
+    """``blender --command extension validate``, run from the bpy package's copy of it."""
+    _require_blender()
+    spec = importlib.util.find_spec("bpy")
+    found = sorted(Path(spec.origin).parent.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
+    assert found, "bpy has no extension validator (bl_pkg/cli/blender_ext.py)"
+    out = build.write_addon_zip(tmp_path / "meshseg_blender.zip")
+    done = subprocess.run(
+        [sys.executable, str(found[-1]), "validate", str(out)], capture_output=True, text=True
+    )
+    assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
+
+
+@pytest.fixture(scope="module")
+def blender(tmp_path_factory) -> dict:
+    """Every case below run in one Blender process, with the command line's outputs beside."""
+    _require_blender()
     root = tmp_path_factory.mktemp("blender")
     zip_path = root / "meshseg_blender.zip"
     assert meshseg_main(["blender-addon", "-o", str(zip_path)]) == 0
