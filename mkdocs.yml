@@ -20,6 +20,7 @@ nav:
   - Large meshes: large-meshes.md
   - Hierarchy: hierarchy.md
   - Exporting parts: export.md
+  - Blender: blender.md
   - Quality: quality.md
   - Performance: performance.md
   - Code layout: layout.md
