@@ -9,13 +9,8 @@ from typing import Any
 
 from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.io.meshes import as_mesh
-from meshseg.pipeline.config import (
-    SEGMENT_COUNT_KEY,
-    Overrides,
-    PipelineSpec,
-    config_from_data,
-    load_config,
-)
+from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config
+from meshseg.pipeline.overrides import SEGMENT_COUNT_KEY, Overrides
 from meshseg.pipeline.runner import Pipeline, Result, RunHooks
 from meshseg.runtime import run_blas_threads
 
@@ -102,7 +97,7 @@ def k_override(k: int | None) -> list[str]:
     """The ``--set`` override that a ``k`` argument stands for.
 
     ``k=N`` sets the number of segments on whichever stage decides it
-    (:func:`meshseg.pipeline.config.segment_count_target`): ``embed.k`` in the paper's
+    (:func:`meshseg.pipeline.overrides.segment_count_target`): ``embed.k`` in the paper's
     pipeline, ``merge.k`` in one that merges an over-segmentation.
     """
     return [] if k is None else [f"k={int(k)}"]

@@ -1,4 +1,4 @@
-"""YAML configs: load, apply ``--set`` overrides, and check everything before any work.
+"""Configs: load, override and check everything before any work (the checker).
 
 A config names a ``seed`` and the stages in order, each with its parameters::
 
@@ -16,36 +16,28 @@ Checking collects every problem at once (YAML syntax, unknown stage or
 parameter, wrong type or range, a requirement no earlier stage provides) and
 each message names the file, the line, the YAML path, the bad value, the valid
 choices and a suggestion where one is close.
+
+The YAML reader that records those lines is :mod:`meshseg.pipeline.yaml_reader`;
+overrides (``--set``, and ``{key: value}`` from Python) are
+:mod:`meshseg.pipeline.overrides`. :func:`load_config` and
+:func:`config_from_data` run the three in turn.
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from meshseg.errors import ConfigError, ConfigProblem, PluginError
+from meshseg.pipeline.overrides import TOP_LEVEL_KEYS, Overrides, apply_overrides, stage_entry
 from meshseg.pipeline.params import check_params, suggest
 from meshseg.pipeline.registry import Registry, StageSource, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
 from meshseg.pipeline.state import INITIAL_FIELDS
-
-TOP_LEVEL_KEYS = ("seed", "stages", "description")
-
-#: The override key for the number of segments (``--set k=6``, ``--k 6``): it sets the
-#: parameter named by ``segment_count_param`` of the last top-level stage that has one.
-SEGMENT_COUNT_KEY = "k"
-
-#: (source, line) of every YAML path, e.g. marks["stages[3].k"] = ("a.yaml", 12).
-Marks = dict[str, tuple[str, int | None]]
-
-#: Overrides: ``{key: value}`` with typed values (Python), or ``key=value`` strings whose
-#: values are read as YAML (``--set`` on the command line).
-Overrides = Mapping[str, Any] | Iterable[str]
+from meshseg.pipeline.yaml_reader import Marks, decode_config, load_yaml, read_config_text
 
 
 @dataclass
@@ -127,432 +119,6 @@ class PipelineSpec:
     base_dir: Path | None = None
 
 
-#: Most values (mappings, lists and scalars) a config may expand to; YAML aliases can
-#: make a short file expand to billions ("billion laughs"), which is refused.
-MAX_CONFIG_NODES = 100_000
-
-
-def _line(node: yaml.Node) -> int:
-    return node.start_mark.line + 1
-
-
-def _yaml_problem(source: str, node: yaml.Node, path: str, message: str) -> ConfigProblem:
-    mark = node.start_mark
-    return ConfigProblem(source, mark.line + 1, path, message, mark.column + 1)
-
-
-def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
-    """Parse YAML text, recording the line of every path.
-
-    Parameters
-    ----------
-    text : str
-        The YAML document.
-    source : str
-        File name used in messages.
-
-    Returns
-    -------
-    data : Any
-        The parsed document (None for an empty one).
-    marks : Marks
-        ``(source, line)`` of every YAML path.
-
-    Raises
-    ------
-    ConfigError
-        On a YAML syntax error (with line and column), a duplicated or
-        unhashable key, an alias that contains itself, a document nested too
-        deeply, or one that expands to more than :data:`MAX_CONFIG_NODES` values.
-    """
-    marks: Marks = {}
-    problems: list[ConfigProblem] = []
-    built = 0
-    loader: yaml.SafeLoader | None = None
-    try:
-        # the reader refuses control characters and lone surrogates already here
-        loader = yaml.SafeLoader(text)
-        root = loader.get_single_node()
-        open_nodes: set[int] = set()
-
-        def build(node: yaml.Node, path: str) -> Any:
-            nonlocal built
-            built += 1
-            if built > MAX_CONFIG_NODES:
-                raise ConfigError(
-                    [
-                        _yaml_problem(
-                            source,
-                            node,
-                            path,
-                            f"the config expands to more than {MAX_CONFIG_NODES} values "
-                            "(YAML aliases repeating aliases?); write the config out plainly",
-                        )
-                    ]
-                )
-            marks[path] = (source, _line(node))
-            if id(node) in open_nodes:
-                raise ConfigError(
-                    [
-                        _yaml_problem(
-                            source,
-                            node,
-                            path,
-                            "a YAML alias contains itself, which makes the config infinite; "
-                            "remove the alias",
-                        )
-                    ]
-                )
-            if isinstance(node, yaml.MappingNode):
-                open_nodes.add(id(node))
-                result: dict[Any, Any] = {}
-                for key_node, value_node in node.value:
-                    if not isinstance(key_node, yaml.ScalarNode):
-                        problems.append(
-                            _yaml_problem(
-                                source,
-                                key_node,
-                                path,
-                                "a key must be a plain value (a name or a number), "
-                                "not a list or a mapping",
-                            )
-                        )
-                        continue
-                    key = loader.construct_object(key_node, deep=True)
-                    child = f"{path}.{key}" if path else str(key)
-                    if key in result:
-                        problems.append(
-                            ConfigProblem(
-                                source, _line(key_node), child, "key given twice; keep one"
-                            )
-                        )
-                    result[key] = build(value_node, child)
-                open_nodes.discard(id(node))
-                return result
-            if isinstance(node, yaml.SequenceNode):
-                open_nodes.add(id(node))
-                items = [build(item, f"{path}[{i}]") for i, item in enumerate(node.value)]
-                open_nodes.discard(id(node))
-                return items
-            return loader.construct_object(node, deep=True)
-
-        data = None if root is None else build(root, "")
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else None
-        column = mark.column + 1 if mark is not None else None
-        reason = " ".join((exc.problem or str(exc)).split())
-        raise ConfigError(
-            [
-                ConfigProblem(
-                    source, line, "", f"invalid YAML: {reason}; fix the syntax there", column
-                )
-            ]
-        ) from None
-    except yaml.reader.ReaderError as exc:
-        pos = exc.position
-        line = text.count("\n", 0, pos) + 1
-        column = pos - (text.rfind("\n", 0, pos) + 1) + 1
-        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
-        raise ConfigError(
-            [
-                ConfigProblem(
-                    source,
-                    line,
-                    "",
-                    f"invalid YAML: the character U+{ord(char):04X} is not allowed in YAML; "
-                    "remove it",
-                    column,
-                )
-            ]
-        ) from None
-    except yaml.YAMLError as exc:
-        reason = " ".join(str(exc).split())
-        raise ConfigError([ConfigProblem(source, None, "", f"invalid YAML: {reason}")]) from None
-    except RecursionError:
-        raise ConfigError(
-            [
-                ConfigProblem(
-                    source,
-                    None,
-                    "",
-                    "invalid YAML: the config is nested too deeply to read; a config needs "
-                    "only a few levels of lists and mappings",
-                )
-            ]
-        ) from None
-    finally:
-        if loader is not None:
-            loader.dispose()
-    if problems:
-        raise ConfigError(problems)
-    return data, marks
-
-
-def read_config_text(path: Path) -> str:
-    """The text of a config file, which must be UTF-8 (a byte-order mark is fine).
-
-    Raises
-    ------
-    ConfigError
-        When the file cannot be read, or is not UTF-8 (naming the line, the
-        column and the byte).
-    """
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(
-            [ConfigProblem(str(path), None, "", f"cannot read config: {exc.strerror}")]
-        ) from None
-    return _decode_config(raw, path)
-
-
-def _decode_config(raw: bytes, path: Path) -> str:
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        line_start = raw.rfind(b"\n", 0, exc.start) + 1
-        column = len(raw[line_start : exc.start].decode("utf-8-sig")) + 1
-        raise ConfigError(
-            [
-                ConfigProblem(
-                    str(path),
-                    line,
-                    "",
-                    f"the config is not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as UTF-8",
-                    column,
-                )
-            ]
-        ) from None
-
-
-def _stage_entry(entry: Any) -> tuple[str | None, Any]:
-    """Split a stage entry into (name, params); name None when malformed."""
-    if isinstance(entry, str):
-        return entry, {}
-    if isinstance(entry, Mapping) and len(entry) == 1:
-        name, params = next(iter(entry.items()))
-        return (str(name), {} if params is None else params)
-    return None, None
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """Split ``key=value`` into the key and the YAML-parsed value.
-
-    Raises
-    ------
-    ConfigError
-        When ``text`` has no ``=`` or an empty key.
-    """
-    key, sep, raw = text.partition("=")
-    source = f"--set {text}"
-    if not sep or not key.strip():
-        raise ConfigError(
-            [
-                ConfigProblem(
-                    source, None, "", "write overrides as stage.param=value, e.g. embed.k=6"
-                )
-            ]
-        )
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else None
-    except yaml.YAMLError:
-        value = raw
-    return key.strip(), value
-
-
-def override_items(overrides: Overrides) -> list[tuple[str, Any, str]]:
-    """(key, value, source) of every override, in order.
-
-    A mapping comes from Python: its values are taken as they are (``6`` stays
-    the int 6), and each is named ``overrides['key']`` in messages. Strings
-    come from the command line: ``key=value``, the value read as YAML
-    (:func:`parse_override`), named ``--set key=value``.
-
-    Raises
-    ------
-    ConfigError
-        For a string without ``=`` or with an empty key, a mapping key that is
-        not a non-empty string, or an item that is neither.
-    """
-    if isinstance(overrides, str):
-        overrides = [overrides]
-    if isinstance(overrides, Mapping):
-        items = []
-        for key, value in overrides.items():
-            source = f"overrides[{key!r}]"
-            if not isinstance(key, str) or not key.strip():
-                raise ConfigError(
-                    [
-                        ConfigProblem(
-                            source,
-                            None,
-                            "",
-                            "override keys are 'stage.param' strings, e.g. 'embed.k'",
-                        )
-                    ]
-                )
-            items.append((key.strip(), value, source))
-        return items
-    items = []
-    for text in overrides:
-        if not isinstance(text, str):
-            raise ConfigError(
-                [
-                    ConfigProblem(
-                        f"override {text!r}",
-                        None,
-                        "",
-                        "give overrides as a dict {'stage.param': value} (from Python) or as "
-                        "'stage.param=value' strings (as --set takes them)",
-                    )
-                ]
-            )
-        key, value = parse_override(text)
-        items.append((key, value, f"--set {text}"))
-    return items
-
-
-def segment_count_target(stages: list[Any], registry: Registry) -> tuple[int, str] | None:
-    """Where the number of segments is set: (stage index, parameter), or None.
-
-    That is the last top-level stage whose class names a ``segment_count_param``
-    (``embed``'s ``k``, or ``merge``'s when the pipeline merges an
-    over-segmentation). Stages named by ``module:Class`` are not imported here.
-    """
-    found = None
-    for index, entry in enumerate(stages):
-        name, _ = _stage_entry(entry)
-        if name is None or ":" in name:
-            continue
-        try:
-            cls = registry.get(name)  # never imports a module:Class reference
-        except PluginError:
-            continue
-        param = getattr(cls, "segment_count_param", None)
-        if param:
-            found = (index, param)
-    return found
-
-
-def apply_overrides(
-    data: dict[str, Any],
-    marks: Marks,
-    overrides: Overrides,
-    registry: Registry | None = None,
-) -> list[ConfigProblem]:
-    """Apply overrides to ``data`` in place.
-
-    Keys are ``seed``, ``k`` (the number of segments, see
-    :func:`segment_count_target`), ``<stage name>.<param>`` (the stage must
-    appear once) or ``stages[i].<param>``. ``overrides`` is a ``{key: value}``
-    mapping (typed values, from Python) or ``key=value`` strings (``--set``;
-    see :func:`override_items`). Values are checked later with the rest of
-    the config.
-    """
-    problems: list[ConfigProblem] = []
-    stages = data.get("stages") if isinstance(data.get("stages"), list) else []
-    if isinstance(overrides, Mapping):
-        try:
-            entries: list[Any] = override_items(overrides)
-        except ConfigError as exc:
-            return list(exc.problems)
-    else:  # each string on its own, so every malformed one is reported in its place
-        entries = [[text] for text in ([overrides] if isinstance(overrides, str) else overrides)]
-    for entry in entries:
-        if isinstance(entry, list):
-            try:
-                (entry,) = override_items(entry)
-            except ConfigError as exc:
-                problems.extend(exc.problems)
-                continue
-        key, value, source = entry
-        if key == SEGMENT_COUNT_KEY:
-            target = segment_count_target(stages, registry or default_registry)
-            if target is None:
-                problems.append(
-                    ConfigProblem(
-                        source,
-                        None,
-                        key,
-                        "no stage of this config sets the number of segments "
-                        "(embed or merge); set a stage parameter with stage.param=value",
-                    )
-                )
-                continue
-            index, param = target
-            source = f"{source} (sets {_stage_entry(stages[index])[0]}.{param})"
-            key = f"stages[{index}].{param}"
-        if "." not in key:
-            if key not in TOP_LEVEL_KEYS or key == "stages":
-                problems.append(
-                    ConfigProblem(
-                        source,
-                        None,
-                        key,
-                        f"unknown top-level key{suggest(key, ['seed', 'k'])}; "
-                        "write stage.param=value to set a stage parameter",
-                    )
-                )
-                continue
-            data[key] = value
-            marks[key] = (source, None)
-            continue
-        target, _, param = key.rpartition(".")
-        index: int | None = None
-        if target.startswith("stages[") and target.endswith("]"):
-            try:
-                index = int(target[7:-1])
-            except ValueError:
-                index = None
-            if index is None or not 0 <= index < len(stages):
-                problems.append(
-                    ConfigProblem(
-                        source, None, target, f"no such stage; the config has {len(stages)}"
-                    )
-                )
-                continue
-        else:
-            names = [_stage_entry(entry)[0] for entry in stages]
-            hits = [i for i, name in enumerate(names) if name == target]
-            if not hits:
-                valid = sorted({n for n in names if n})
-                problems.append(
-                    ConfigProblem(
-                        source,
-                        None,
-                        target,
-                        f"no stage named {target!r} in the config{suggest(target, valid)} "
-                        f"(stages: {', '.join(valid) or 'none'})",
-                    )
-                )
-                continue
-            if len(hits) > 1:
-                forms = ", ".join(f"stages[{i}].{param}" for i in hits)
-                problems.append(
-                    ConfigProblem(
-                        source,
-                        None,
-                        target,
-                        f"stage {target!r} appears more than once; use {forms}",
-                    )
-                )
-                continue
-            index = hits[0]
-        name, params = _stage_entry(stages[index])
-        if name is None or not isinstance(params, Mapping):
-            problems.append(
-                ConfigProblem(source, None, f"stages[{index}]", "malformed stage entry")
-            )
-            continue
-        params = dict(params)
-        params[param] = value
-        stages[index] = {name: params}
-        marks[f"stages[{index}].{param}"] = (source, None)
-    return problems
-
-
 class ConfigChecker:
     """Collects problems while checking one config (and its sub-pipelines).
 
@@ -622,7 +188,7 @@ class ConfigChecker:
         specs: list[StageSpec] = []
         for i, entry in enumerate(stages):
             entry_path = f"{path}[{i}]"
-            name, params = _stage_entry(entry)
+            name, params = stage_entry(entry)
             if name is not None:
                 self.entry_names[entry_path] = name
             if name is None:
@@ -699,7 +265,7 @@ class ConfigChecker:
                 self.add(path, f"cannot read sub-pipeline config {str(file)!r}: {exc.strerror}")
                 return None
             try:
-                data, marks = load_yaml(_decode_config(raw, file), str(file))
+                data, marks = load_yaml(decode_config(raw, file), str(file))
             except ConfigError as exc:
                 self.problems.extend(exc.problems)
                 return None

@@ -33,7 +33,6 @@ from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
 from meshseg.mesh.geometry import detach_adjacency, face_components
 from meshseg.mesh.polygons import file_face_labels, file_faces, polygon_unifier
 from meshseg.pipeline.config import (
-    Overrides,
     PipelineSpec,
     StageSpec,
     check_stage_flow,
@@ -43,6 +42,7 @@ from meshseg.pipeline.config import (
     whose_bug,
 )
 from meshseg.pipeline.memo import BACKGROUND_FULL_FACES
+from meshseg.pipeline.overrides import Overrides
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
 from meshseg.pipeline.state import (

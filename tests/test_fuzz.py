@@ -42,8 +42,9 @@ from meshseg.io.meshes import load_mesh
 from meshseg.io.segfile import read_seg
 from meshseg.mesh.check import check_mesh as check_faces
 from meshseg.mesh.polygons import file_faces
-from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config, load_yaml
+from meshseg.pipeline.config import PipelineSpec, config_from_data, load_config
 from meshseg.pipeline.registry import Registry
+from meshseg.pipeline.yaml_reader import load_yaml
 
 from mesh_files import write_glb_nodes, write_obj_relative, write_off, write_ply
 

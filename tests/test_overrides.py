@@ -8,8 +8,9 @@ import trimesh
 import meshseg
 from meshseg.api import resolve_config
 from meshseg.errors import ConfigError
-from meshseg.pipeline import config as config_module
-from meshseg.pipeline.config import apply_overrides, config_from_data, override_items
+from meshseg.pipeline import overrides as overrides_module
+from meshseg.pipeline.config import config_from_data
+from meshseg.pipeline.overrides import apply_overrides, override_items
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
 
@@ -52,7 +53,7 @@ def test_segment_passes_k_seed_and_overrides_without_text(monkeypatch) -> None:
     def no_text(text):
         raise AssertionError(f"parsed {text!r} back from text")
 
-    monkeypatch.setattr(config_module, "parse_override", no_text)
+    monkeypatch.setattr(overrides_module, "parse_override", no_text)
     mesh = trimesh.creation.icosphere(2, radius=0.5)
     result = meshseg.segment(mesh, "fixed-k", k=3, seed=5, overrides={"kmeans.max_iter": 50})
     assert result.k == 3
