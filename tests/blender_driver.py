@@ -12,7 +12,9 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 import traceback
+import types
 
 import bpy
 import numpy as np
@@ -165,6 +167,109 @@ def run_case(case: dict) -> dict:
     return result
 
 
+class _WindowManager:
+    """The window manager's timer, progress and modal-handler calls, recorded."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+        self.progress: list[int] = []
+
+    def event_timer_add(self, step, window=None):
+        self.calls.append("timer_add")
+        return object()
+
+    def event_timer_remove(self, timer) -> None:
+        self.calls.append("timer_remove")
+
+    def modal_handler_add(self, operator) -> None:
+        self.calls.append("modal_handler_add")
+
+    def progress_begin(self, low, high) -> None:
+        self.calls.append("progress_begin")
+
+    def progress_update(self, value) -> None:
+        self.progress.append(int(value))
+
+    def progress_end(self) -> None:
+        self.calls.append("progress_end")
+
+
+class _Context:
+    """Blender's context, but its window manager and status bar recorded (no event loop)."""
+
+    def __init__(self) -> None:
+        self.window_manager = _WindowManager()
+        self.status: list[str | None] = []
+        self.workspace = self
+        self.window = None
+
+    def status_text_set(self, text) -> None:
+        self.status.append(text)
+
+    def __getattr__(self, name):
+        return getattr(bpy.context, name)
+
+
+def modal_case(case: dict) -> dict:
+    """The operator's invoke and modal methods, driven by TIMER and ESC events as Blender would.
+
+    The module has no event loop, so the events are made here and the window manager's calls
+    recorded; the methods, the worker and the scene are the real ones.
+    """
+    clear_scene()
+    ops = sys.modules[f"{ADDON}.ops"]
+    ops._LAST.clear()  # a run of its own, not the outcome of an earlier case
+    name = import_mesh(case).name
+    operator_class = ops.MESHSEG_OT_segment
+
+    class Operator:
+        config, k, separate, explode, show_dialog = "default", 0, False, 0.0, False
+        _job = _timer = None
+
+        def __init__(self) -> None:
+            self.reports: list[list[str]] = []
+            for key, value in case["props"].items():
+                setattr(self, key, value)
+
+        def report(self, kind, message) -> None:
+            self.reports.append([sorted(kind)[0], message])
+
+    for method in ("invoke", "modal", "cancel", "_end", "_status", "_source", "_prepare"):
+        setattr(Operator, method, operator_class.__dict__[method])
+    for method in ("_start", "_finish_run"):
+        setattr(Operator, method, operator_class.__dict__[method])
+    operator, context = Operator(), _Context()
+    out: dict = {"invoked": sorted(operator.invoke(context, None))}
+    events, returned = 0, ["PASS_THROUGH"]
+    deadline = time.monotonic() + 120
+    while returned == ["PASS_THROUGH"] and time.monotonic() < deadline:
+        if case.get("escape_after") is not None and events >= case["escape_after"]:
+            event = types.SimpleNamespace(type="ESC", value="PRESS", timer=None)
+        elif case.get("move_vertex") and events == 1:
+            bpy.data.objects[name].data.vertices[0].co.x += 1.0  # the mesh changes meanwhile
+            event = types.SimpleNamespace(type="TIMER", value="NOTHING", timer=operator._timer)
+        else:
+            event = types.SimpleNamespace(type="TIMER", value="NOTHING", timer=operator._timer)
+        if events == 0:  # an unrelated event first: passed on to Blender, the run goes on
+            event = types.SimpleNamespace(type="MOUSEMOVE", value="NOTHING", timer=None)
+        returned = sorted(operator.modal(context, event))
+        events += 1
+        time.sleep(0.05)
+    worker = operator._job.process
+    out.update(
+        returned=returned,
+        events=events,
+        reports=operator.reports,
+        status=context.status,
+        progress=context.window_manager.progress,
+        calls=context.window_manager.calls,
+        worker_ended=worker.poll() is not None,
+        temp_left=operator._job.folder.exists(),
+    )
+    out.update(describe(name))
+    return out
+
+
 def import_gltf(case: dict) -> dict:
     clear_scene()
     bpy.ops.import_scene.gltf(filepath=case["gltf"])
@@ -198,7 +303,12 @@ def main() -> None:
     }
     for name, case in plan["cases"].items():
         try:
-            out[name] = import_gltf(case) if "gltf" in case else run_case(case)
+            if "gltf" in case:
+                out[name] = import_gltf(case)
+            elif case.get("modal"):
+                out[name] = modal_case(case)
+            else:
+                out[name] = run_case(case)
         except Exception:
             out[name] = {"driver_error": traceback.format_exc()}
     sys.stdout.write("RESULT " + json.dumps(out) + "\n")

@@ -6,9 +6,10 @@ is installed and enabled as an extension, the operator runs from a script on
 meshes imported with Blender's importers, and what it made is compared with
 ``meshseg segment`` on the same files. They skip when bpy is missing, unless
 ``MESHSEG_REQUIRE_BLENDER=1`` (which ``.ci/run`` sets), and then fail. The
-modal run (progress in the status bar, Esc) needs Blender's event loop, which
-the module has not: its engine, :class:`meshseg.blender.job.Job`, is tested
-here directly (progress, stopping, the outcome).
+module has no event loop: the modal run (progress in the status bar, Esc) is
+driven by events the driver makes, calling the operator's own invoke and
+modal methods, and its engine, :class:`meshseg.blender.job.Job`, is tested
+here directly too (progress, stopping, the outcome).
 """
 
 from __future__ import annotations
@@ -256,6 +257,9 @@ def blender(tmp_path_factory) -> dict:
             "mesh": str(tree_mesh),
             "props": {"config": "hierarchical", "separate": True},
         },
+        "modal": {"mesh": str(EXAMPLE), "modal": True, "props": {"separate": True}},
+        "modal_escape": {"mesh": str(EXAMPLE), "modal": True, "escape_after": 2, "props": {}},
+        "modal_changed": {"mesh": str(EXAMPLE), "modal": True, "move_vertex": True, "props": {}},
         "not_mesh": {"mesh": str(EXAMPLE), "active": "camera", "props": {}},
         "bad_config": {"mesh": str(EXAMPLE), "props": {"config": "nonesuch"}},
         "no_python": {
@@ -425,6 +429,42 @@ def _one_line_error(run: dict) -> str:
     assert "\n" not in message and "Traceback" not in message
     assert "labels" not in run and run["objects"] == {}  # and changed nothing
     return message
+
+
+def test_the_modal_run_shows_progress_and_finishes(blender: dict) -> None:
+    """invoke and modal as Blender calls them from the menu (events made by the driver)."""
+    run = blender["modal"]
+    assert run["invoked"] == ["RUNNING_MODAL"] and run["returned"] == ["FINISHED"]
+    assert run["events"] >= 3  # a mouse move (passed through), then timer events until the end
+    calls = run["calls"]
+    assert calls[:3] == ["timer_add", "progress_begin", "modal_handler_add"]
+    assert calls[-2:] == ["timer_remove", "progress_end"]
+    texts = [t for t in run["status"] if t]
+    assert texts and all(t.startswith("meshseg: ") and "Esc to stop" in t for t in texts)
+    assert any("stage" in t for t in texts) and run["status"][-1] is None  # cleared at the end
+    assert run["progress"] == sorted(run["progress"]) and run["progress"][-1] == 100
+    assert run["worker_ended"] and not run["temp_left"]
+    expected = _seg(blender, "cli")
+    assert np.array_equal(run["labels"], expected)
+    assert len(run["objects"]) == int(expected.max()) + 1
+    assert run["reports"][-1][0] == "INFO" and "parts" in run["reports"][-1][1]
+
+
+def test_esc_stops_the_run_and_leaves_the_mesh(blender: dict) -> None:
+    run = blender["modal_escape"]
+    assert run["returned"] == ["CANCELLED"]
+    assert run["reports"] == [["WARNING", "meshseg: stopped; the mesh is unchanged"]]
+    assert run["worker_ended"] and not run["temp_left"]
+    assert run["attributes"] == [] and run["objects"] == {} and run["collections"] == {}
+    assert run["calls"][-2:] == ["timer_remove", "progress_end"] and run["status"][-1] is None
+
+
+def test_a_mesh_changed_during_the_run_is_left_alone(blender: dict) -> None:
+    run = blender["modal_changed"]
+    assert run["returned"] == ["CANCELLED"]
+    (kind, message), *_ = run["reports"]
+    assert kind == "ERROR" and "changed while meshseg ran; nothing was changed" in message
+    assert run["attributes"] == [] and run["objects"] == {}
 
 
 def test_errors_are_one_line_reports(blender: dict) -> None:
