@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 import meshseg
+from meshseg.algorithms.hierarchy import cut_contrast
 from meshseg.cli import main
 from meshseg.errors import ConfigError
 from meshseg.evaluation.metrics import rand_index_error
@@ -16,7 +18,6 @@ from meshseg.io.atomic import write_files_atomic
 from meshseg.outputs import format_tree, hierarchy_levels
 from meshseg.pipeline.config import config_from_data
 from meshseg.pipeline.runner import Pipeline
-from meshseg.stages.recurse import cut_contrast
 
 from shapes import limbs_with_joints
 
@@ -209,3 +210,30 @@ def test_parallel_levels_give_the_same_tree(jointed, tree_result) -> None:
     assert timeless(forked.outputs["tree"].data["nodes"]) == timeless(
         serial.outputs["tree"].data["nodes"]
     )
+
+
+def test_grow_tree_applies_the_stop_rules_to_any_split_function() -> None:
+    # the tree is pure algorithm: a split that halves every node by face order
+    # (min_contrast 0: any cut passes) stops at max_depth, or at min_faces
+    from meshseg.algorithms.hierarchy import StopRules, grow_tree, level_labels
+
+    mesh = trimesh.creation.icosphere(3)  # 1280 faces
+    top = (np.arange(len(mesh.faces)) >= 640).astype(np.int64)
+    calls = []
+
+    def halves(work):
+        calls.append(len(work))
+        return [((np.arange(len(f)) >= len(f) // 2).astype(np.int64), 2, 0.0) for _, f in work]
+
+    rules = StopRules(max_depth=3, min_faces=200, min_area=0.0, min_contrast=0.0, eta=0.2)
+    tree = grow_tree(mesh, top, halves, rules)
+    assert calls == [2, 4, 0]  # level 1: 2 nodes of 640; level 2: 4 of 320; 3: max_depth
+    assert tree.depth == 3
+    assert sorted(n.stop for n in tree.nodes if not n.children) == ["max_depth"] * 8
+    assert [len(np.unique(level_labels(tree.leaf_of_face, tree.nodes, d))) for d in (1, 2, 3)] == [
+        2,
+        4,
+        8,
+    ]
+    strict = StopRules(max_depth=3, min_faces=400, min_area=0.0, min_contrast=0.0, eta=0.2)
+    assert grow_tree(mesh, top, halves, strict).depth == 2  # 320-face nodes: min_faces
