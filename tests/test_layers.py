@@ -25,6 +25,7 @@ LAYERS = {
     "meshseg.outputs": 3,
     "meshseg.testing": 3,
     "meshseg.viewer": 3,
+    "meshseg.blender": 3,
     "meshseg.stages": 2,
     "meshseg.pipeline": 1,
     "meshseg.algorithms": 0,

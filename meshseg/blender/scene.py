@@ -209,6 +209,14 @@ def collect(
     return root
 
 
+def _hide(obj: bpy.types.Object, hidden: bool) -> None:
+    """Hide or show ``obj`` in the view layer (nothing when it is not in the view layer)."""
+    try:
+        obj.hide_set(hidden)
+    except RuntimeError:
+        pass
+
+
 def apply_outcome(
     context,
     source: bpy.types.Object,
@@ -235,14 +243,14 @@ def apply_outcome(
     assign_materials(mesh, part_materials(source, colors), labels)
     remove_previous(source)
     source.hide_render = False
-    source.hide_set(False)
+    _hide(source, False)
     if not separate:
         return {}
     parts = separate_parts(context, source, len(colors))
     if factor:
         explode(source, parts, factor)
     collect(context, source, parts, part_tree(labels, levels))
-    source.hide_set(True)
+    _hide(source, True)
     source.hide_render = True
     for obj in parts.values():
         obj.select_set(True)
