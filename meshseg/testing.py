@@ -101,7 +101,7 @@ def run_stage(
     state = State(mesh=mesh, full_mesh=mesh, rng=stage_rng(seed, (0,)))
     for name, value in (fields or {}).items():
         _give(state, name, value)
-    needed = [name for name in type(built).requirements(built.values) if not _filled(state, name)]
+    needed = [name for name in type(built).requirements(built.values) if not state.filled(name)]
     steps: list[Stage] = []
     if needed:
         steps = _fillers(needed, type(built), fill, state)
@@ -135,12 +135,6 @@ def _give(state: State, name: str, value: Any) -> None:
         setattr(state, name, value)
 
 
-def _filled(state: State, name: str) -> bool:
-    if name.startswith("extras."):
-        return name.removeprefix("extras.") in state.extras
-    return getattr(state, name, None) is not None
-
-
 def _default_spec() -> PipelineSpec:
     return load_config(config_path("default"))
 
@@ -169,7 +163,7 @@ def _fillers(needed: list[str], cls: type[Stage], fill: bool, given: State) -> l
         chosen.add(index)
         entry = entries[index]
         for name in entry.cls.requirements(entry.values):
-            if _filled(given, name) or name in entry.cls.provides:
+            if given.filled(name) or name in entry.cls.provides:
                 continue
             if first.get(name, index) >= index:
                 raise ValueError(_missing_text(entry.cls, [name], entries, "while filling"))
@@ -215,7 +209,7 @@ def _run(stage: Stage, state: State, seed: int, index: int) -> State:
     result = stage.run(state)
     if not isinstance(result, State):
         raise StageBugError(f"{cls.__name__}.run returned {type(result).__name__}, not a State")
-    missing = [name for name in cls.provides if not _filled(result, name)]
+    missing = [name for name in cls.provides if not result.filled(name)]
     if missing:
         raise StageBugError(
             f"{cls.__name__} declares that it provides {', '.join(map(repr, missing))} but left "

@@ -489,7 +489,7 @@ def check_config(
         checker.check_flow(specs)
         for spec in specs:
             for nested in spec.nested.values():
-                checker.check_flow(nested.stages, spec.cls.nested_initial_fields)
+                checker.check_flow(nested.stages)
     if checker.problems:
         raise ConfigError(checker.problems)
     return PipelineSpec(seed, specs, source, copy.deepcopy(dict(data)), allow_code, base_dir)

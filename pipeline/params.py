@@ -45,7 +45,7 @@ class Param:
     doc : str
         One-line description, shown by ``meshseg stages``.
     low, high : float, optional
-        Inclusive bounds for numbers (exclusive when ``low_open`` / ``high_open``).
+        Inclusive bounds for numbers (``low`` exclusive when ``low_open``).
     choices : tuple of str, optional
         Allowed values of a string parameter.
     literals : tuple of str
@@ -58,7 +58,6 @@ class Param:
     low: float | None = None
     high: float | None = None
     low_open: bool = False
-    high_open: bool = False
     choices: tuple[str, ...] | None = None
     literals: tuple[str, ...] = field(default_factory=tuple)
 
@@ -72,7 +71,7 @@ class Param:
                 lo = "-inf" if self.low is None else _format_value(self.low)
                 hi = "inf" if self.high is None else _format_value(self.high)
                 left = "(" if self.low_open or self.low is None else "["
-                right = ")" if self.high_open or self.high is None else "]"
+                right = ")" if self.high is None else "]"
                 text += f" in {left}{lo}, {hi}{right}"
         if self.literals:
             text += " or " + " or ".join(repr(lit) for lit in self.literals)
@@ -115,9 +114,7 @@ class Param:
                     return value, bad
             if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
                 return value, bad
-            if self.high is not None and (
-                value > self.high or (self.high_open and value == self.high)
-            ):
+            if self.high is not None and value > self.high:
                 return value, bad
             return value, None
         if not isinstance(value, self.kind):

@@ -12,7 +12,6 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,7 +36,6 @@ from meshseg.pipeline.config import (
     StageSpec,
     check_stage_flow,
     config_from_data,
-    load_config,
     origin_text,
     whose_bug,
 )
@@ -97,13 +95,6 @@ def _with_context(exc: MeshsegError, where: str) -> MeshsegError:
         return type(exc)(f"{where}: {exc}")
     except Exception:
         return StageError(f"{where}: {exc}")
-
-
-def _filled(state: State, name: str) -> bool:
-    """Whether ``state`` holds the declared field ``name`` (``extras.<ns>``: the namespace)."""
-    if name.startswith("extras."):
-        return name.removeprefix("extras.") in state.extras
-    return getattr(state, name, None) is not None
 
 
 def _output_problem(before: dict[str, OutputFile], state: State) -> str | None:
@@ -350,21 +341,6 @@ class Pipeline:
         return cls(stages, seed=spec.seed, spec=spec)
 
     @classmethod
-    def from_yaml(
-        cls,
-        path: str | Path,
-        overrides: Overrides = (),
-        registry: Registry | None = None,
-        *,
-        allow_code: bool = False,
-    ) -> Pipeline:
-        """Load, check and build a YAML config file.
-
-        See :func:`meshseg.pipeline.config.load_config`.
-        """
-        return cls.from_spec(load_config(path, overrides, registry, allow_code=allow_code))
-
-    @classmethod
     def from_dict(
         cls,
         data: dict[str, Any],
@@ -562,7 +538,7 @@ class Pipeline:
                 f"{here}: {_described(entry)} returned {type(result).__name__} from run(), "
                 f"not a State; {whose_bug(entry.package)}"
             )
-        missing = [name for name in type(stage).provides if not _filled(result, name)]
+        missing = [name for name in type(stage).provides if not result.filled(name)]
         if missing:
             raise StageBugError(
                 f"{here}: {_described(entry)} declares that it provides "

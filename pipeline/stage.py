@@ -32,7 +32,7 @@ import trimesh
 from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.pipeline.memo import WorkingCompute
 from meshseg.pipeline.params import Param, check_params
-from meshseg.pipeline.state import INITIAL_FIELDS, STATE_FIELDS, State
+from meshseg.pipeline.state import STATE_FIELDS, State
 
 #: Where a stage's work sits relative to the mesh's connected components.
 MESH_SCOPE = "mesh"
@@ -149,8 +149,6 @@ class Stage:
         Parameters holding a sub-pipeline (a list of stages or a config
         file), checked when the config loads and passed to the stage as a
         :class:`~meshseg.pipeline.config.PipelineSpec`.
-    nested_initial_fields : frozenset of str
-        State fields a sub-pipeline starts with.
     segment_count_param : str or None
         The parameter that sets the number of segments, if this stage decides
         it; ``--k N`` (``--set k=N``) sets it on the last such stage.
@@ -164,7 +162,6 @@ class Stage:
     replaces_mesh: ClassVar[bool] = False
     restores_mesh: ClassVar[bool] = False
     nested_pipelines: ClassVar[tuple[str, ...]] = ()
-    nested_initial_fields: ClassVar[frozenset[str]] = INITIAL_FIELDS
     segment_count_param: ClassVar[str | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:

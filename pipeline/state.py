@@ -241,6 +241,12 @@ class State:
             self.full_mesh_memo = FullMeshMemo(self.full_mesh)
         return self.full_mesh_memo
 
+    def filled(self, name: str) -> bool:
+        """Whether the state holds the declared field ``name`` (``extras.<ns>``: the namespace)."""
+        if name.startswith("extras."):
+            return name.removeprefix("extras.") in self.extras
+        return getattr(self, name, None) is not None
+
     def present(self) -> frozenset[str]:
         """Names of the state fields that currently hold a value."""
         return frozenset(f.name for f in fields(self) if f.name in STATE_FIELDS) - frozenset(

@@ -35,11 +35,6 @@ class AffinityStage(Stage):
             low_open=True,
             literals=("mean",),
         ),
-        "keep_distances": Param(
-            bool,
-            False,
-            "keep the distance matrix for later stages (costs one more n x n float32 matrix)",
-        ),
     }
 
     def run(self, state: State) -> State:
@@ -47,10 +42,9 @@ class AffinityStage(Stage):
         if distances is None:
             raise StageError("no distances to turn into affinities; add a 'distance' stage first")
         sigma = None if self.sigma == "mean" else float(self.sigma)
-        out = None if self.keep_distances else distances
-        state.affinity, used = affinity_matrix(distances, self.kernel, sigma, out=out)
+        # in place: the distances become the affinity (one n x n matrix, not two)
+        state.affinity, used = affinity_matrix(distances, self.kernel, sigma, out=distances)
         state.distance_power = DISTANCE_POWER[self.kernel]
-        if not self.keep_distances:
-            state.distances = None
+        state.distances = None
         state.notes["sigma"] = round(used, 6)
         return state

@@ -11,7 +11,7 @@ import yaml
 from scipy.sparse import coo_matrix, csgraph
 
 import meshseg
-from meshseg.api import CONFIG_DIR, shipped_configs
+from meshseg.api import CONFIG_DIR, resolve_config, shipped_configs
 from meshseg.evaluation.metrics import rand_index_error
 from meshseg.io.meshes import load_mesh
 from meshseg.mesh.geometry import face_adjacency
@@ -69,11 +69,11 @@ def test_a_vertices_faces_pair_gives_the_labels_of_the_mesh(shape) -> None:
     assert np.array_equal(pair.labels, meshseg.segment(mesh).labels)
 
 
-def test_pipeline_from_yaml_with_overrides(tmp_path: Path, shape) -> None:
+def test_a_config_file_of_ones_own_with_overrides(tmp_path: Path, shape) -> None:
     mesh, _ = shape
     path = tmp_path / "mine.yaml"
     path.write_text((CONFIG_DIR / "default.yaml").read_text())
-    pipeline = meshseg.Pipeline.from_yaml(path, overrides=["k=3"])
+    pipeline = meshseg.Pipeline.from_spec(resolve_config(path, {"k": 3}))
     result = pipeline.run(mesh)
     assert result.k == 3
     assert result.report["config_source"] == str(path)

@@ -458,7 +458,6 @@ def simplify_mesh(
     target_faces: int,
     backend: str = "fast-simplification",
     agg: float = 5,
-    rng: np.random.Generator | None = None,
     *,
     beside: Callable[[], None] | None = None,
     prestep: float | None = None,
@@ -483,9 +482,6 @@ def simplify_mesh(
         clean where the library's default 7 leaves fins; lower values
         preserve shape better but may stop short of the target on large
         meshes.
-    rng : numpy.random.Generator, optional
-        Unused: both decimators are deterministic. Accepted so every stage
-        function takes one.
     beside : callable, optional
         Work for this process while the first decimation runs: on a mesh of
         at least :data:`OVERLAP_MIN_FACES` faces, fast-simplification runs
@@ -528,7 +524,6 @@ def simplify_mesh(
         ``target_faces`` below 4, an unknown backend, or every attempt split
         a connected component of the input (the message lists what happened).
     """
-    del rng
     if backend not in BACKENDS:
         raise StageError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
     if isinstance(target_faces, bool) or int(target_faces) != target_faces or target_faces < 4:

@@ -32,7 +32,8 @@ This module ties the steps together; each has its own module:
 :mod:`meshseg.evaluation.contact_sheet`
     the pictures of ``contact_sheet.png``.
 :mod:`meshseg.evaluation.command`
-    the ``meshseg benchmark`` command (:func:`add_benchmark_parser`).
+    the ``meshseg benchmark`` command
+    (:func:`~meshseg.evaluation.command.add_benchmark_parser`).
 
 k reaches the pipeline as the ``k`` override (:func:`meshseg.api.k_override`): the
 k of the stage that decides the number of segments (``embed``, or ``merge``).
@@ -65,7 +66,6 @@ from meshseg.batch.engine import (
 )
 from meshseg.batch.inputs import face_count_hint
 from meshseg.errors import MeshsegError
-from meshseg.evaluation.command import add_benchmark_parser
 from meshseg.evaluation.contact_sheet import sheet_png
 from meshseg.evaluation.dataset import scan_dataset
 from meshseg.evaluation.plan import describe_k_from, parse_k_from
@@ -89,7 +89,7 @@ from meshseg.io.atomic import check_output_dir, write_files_atomic
 from meshseg.outputs import package_versions
 from meshseg.pipeline.config import PipelineSpec, config_from_data
 
-__all__ = ["BenchmarkResult", "add_benchmark_parser", "run_benchmark"]
+__all__ = ["BenchmarkResult", "run_benchmark"]
 
 log = logging.getLogger("meshseg")
 

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from meshseg.errors import MeshsegError
-from meshseg.labels import distinct
+from meshseg.labels import as_labels, distinct
 
 #: Well-separated qualitative colors for labels 0..len-1 (Tableau 10 without its gray,
 #: then colors from Kelly's list of maximum contrast). Labels beyond use golden-ratio hues.
@@ -64,20 +64,6 @@ def _label_color(label: int) -> tuple[int, int, int]:
     return round(r * 255), round(g * 255), round(b * 255)
 
 
-def _as_labels(labels: np.ndarray | Sequence[int], name: str = "labels") -> np.ndarray:
-    """Labels as a 1-D int64 array; MeshsegError when not integral."""
-    arr = np.asarray(labels)
-    if arr.ndim != 1:
-        raise MeshsegError(f"{name} must be a 1-D array of integers, got shape {arr.shape}")
-    if arr.dtype.kind in "iub":
-        return arr.astype(np.int64, copy=False)
-    if arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
-        return arr.astype(np.int64)
-    raise MeshsegError(
-        f"{name} must hold integers (one segment id per face), got dtype {arr.dtype}"
-    )
-
-
 def segment_colors(labels: np.ndarray | Sequence[int]) -> np.ndarray:
     """Deterministic color of each label.
 
@@ -94,7 +80,7 @@ def segment_colors(labels: np.ndarray | Sequence[int]) -> np.ndarray:
     colors : (n, 3) uint8
         RGB per entry of ``labels``.
     """
-    arr = _as_labels(labels)
+    arr = as_labels(labels)
     ids, inverse = distinct(arr)
     table = np.array([_label_color(int(u)) for u in ids], dtype=np.uint8).reshape(-1, 3)
     return table[inverse]
@@ -122,8 +108,8 @@ def match_labels(labels: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """
     from scipy.optimize import linear_sum_assignment
 
-    ours = _as_labels(labels)
-    ref = _as_labels(reference, "reference")
+    ours = as_labels(labels)
+    ref = as_labels(reference, "reference")
     if ours.shape != ref.shape:
         raise MeshsegError(
             f"labels has {ours.size} entries but reference has {ref.size}; "

@@ -33,7 +33,8 @@ import numpy as np
 import trimesh
 
 from meshseg.errors import MeshsegError
-from meshseg.render.colors import _as_labels, segment_colors
+from meshseg.labels import as_labels
+from meshseg.render.colors import segment_colors
 from meshseg.render.views import DEFAULT_VIEWS, resolve_views, up_rotation, view_rotation
 from meshseg.resources import check_memory
 
@@ -105,7 +106,7 @@ def _prepare(vertices: np.ndarray, faces: np.ndarray) -> _Mesh:
 
 
 def _check_labels(labels: np.ndarray | Sequence[int], n_faces: int) -> np.ndarray:
-    arr = _as_labels(labels)
+    arr = as_labels(labels)
     if arr.size != n_faces:
         raise MeshsegError(
             f"labels has {arr.size} entries but the mesh has {n_faces} faces; "
