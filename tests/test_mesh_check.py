@@ -212,10 +212,53 @@ def test_flipped_faces_are_turned_back_and_reported(limbs, clean_labels) -> None
 
 def test_an_inside_out_mesh_is_turned_outward(limbs, clean_labels) -> None:
     mesh, _ = limbs
+    inverted = trimesh.Trimesh(mesh.vertices, mesh.faces[:, ::-1], process=False)
+    assert inverted.volume < 0  # every face consistent with its neighbours, all inward
+    checked = check_mesh(inverted)
+    # the stages see the faces wound as in the outward mesh, enclosing a positive volume
+    assert checked.mesh.volume > 0
+    assert np.array_equal(_normals(checked.mesh), _normals(mesh))
     result = meshseg.segment((mesh.vertices, mesh.faces[:, ::-1]), k=5)
     assert rand_index_error(result.labels, clean_labels) < 0.01
     assert result.report["input"]["inverted_components"] == 1
     assert result.report["input"]["flipped_faces"] == len(mesh.faces)
+
+
+def _wavy_sheet(n: int = 24) -> trimesh.Trimesh:
+    """An open height field (a sheet with a boundary): no volume to tell inside from out."""
+    x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    z = 0.08 * np.sin(2 * np.pi * x) * np.sin(np.pi * y)
+    vertices = np.c_[x.ravel(), y.ravel(), z.ravel()]
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    a = (i * (n + 1) + j).ravel()
+    b, c, d = a + 1, a + n + 1, a + n + 2
+    faces = np.r_[np.c_[a, b, d], np.c_[a, d, c]]
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+@pytest.mark.parametrize("share", [0.3, 0.7])
+def test_on_an_open_surface_the_majoritys_winding_wins(share: float) -> None:
+    # an open sheet has no inside: the volume test cannot rescue a wrong choice, so the
+    # winding most faces already have decides. Face 0 is always reversed, so orienting
+    # "like the first face" would keep the minority's winding when share is 0.3.
+    sheet = _wavy_sheet()
+    rng = np.random.default_rng(1)
+    reversed_ = rng.random(len(sheet.faces)) < share
+    reversed_[0] = True
+    faces = np.where(reversed_[:, None], sheet.faces[:, ::-1], sheet.faces)
+    checked = check_mesh(trimesh.Trimesh(sheet.vertices, faces, process=False))
+    majority_reversed = reversed_.mean() > 0.5
+    expected = sheet.faces[:, ::-1] if majority_reversed else sheet.faces
+    minority = reversed_ != majority_reversed
+    assert checked.report["inverted_components"] == 0  # no volume test at work
+    assert checked.report["flipped_faces"] == int(minority.sum())
+    assert np.array_equal(_normals(checked.mesh), _normals(trimesh.Trimesh(sheet.vertices,
+                                                                            expected)))  # fmt: skip
+
+
+def _normals(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Unit face normals, rounded (the check may rotate a face's vertex order)."""
+    return np.round(mesh.face_normals, 9)
 
 
 def test_inside_out_concave_creases_are_seen_as_concave_again(limbs) -> None:
