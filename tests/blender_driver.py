@@ -138,6 +138,87 @@ def describe(source_name: str) -> dict:
     return out
 
 
+def decorate(obj) -> None:
+    """Data the parts must carry: a UV map, a point color, sharp edges, a face attribute."""
+    mesh = obj.data
+    n_loops = len(mesh.loops)
+    uv = mesh.uv_layers.new(name="UVMap")
+    uv.data.foreach_set("uv", np.stack([np.arange(n_loops), -np.arange(n_loops)], 1).ravel())
+    co = np.zeros(len(mesh.vertices) * 3)
+    mesh.vertices.foreach_get("co", co)
+    color = np.column_stack([co.reshape(-1, 3), np.ones(len(mesh.vertices))])
+    mesh.attributes.new("col", "FLOAT_COLOR", "POINT").data.foreach_set("color", color.ravel())
+    pairs = np.zeros(len(mesh.edges) * 2, dtype=np.int64)
+    mesh.edges.foreach_get("vertices", pairs)
+    sharp = pairs.reshape(-1, 2).sum(axis=1) % 3 == 0
+    mesh.attributes.new("sharp_edge", "BOOLEAN", "EDGE").data.foreach_set("value", sharp)
+    tag = np.arange(len(mesh.polygons), dtype=np.int32)
+    mesh.attributes.new("tag", "INT", "FACE").data.foreach_set("value", tag)
+
+
+def _values(mesh, name: str, key: str, width: int) -> np.ndarray:
+    data = mesh.attributes[name].data
+    out = np.zeros(len(data) * width)
+    data.foreach_get(key, out)
+    return out.reshape(-1, width) if width > 1 else out
+
+
+def _corner_vertices(mesh) -> np.ndarray:
+    out = np.zeros(len(mesh.loops), dtype=np.int64)
+    mesh.loops.foreach_get("vertex_index", out)
+    return out
+
+
+def _edge_flags(mesh, name: str) -> dict:
+    pairs = np.zeros(len(mesh.edges) * 2, dtype=np.int64)
+    mesh.edges.foreach_get("vertices", pairs)
+    co = np.zeros(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    flags = _values(mesh, name, "value", 1)
+    return {
+        tuple(sorted((tuple(co[a]), tuple(co[b])))): bool(f)
+        for (a, b), f in zip(pairs.reshape(-1, 2), flags, strict=True)
+    }
+
+
+def carried(source_name: str) -> dict:
+    """Whether each part carries the source's decorated data on its own faces, in order."""
+    source = bpy.data.objects[source_name].data
+    labels = np.array(face_ints(source, "meshseg_part"))
+    uv, col = _values(source, "UVMap", "vector", 2), _values(source, "col", "color", 4)
+    corner_vertex = _corner_vertices(source)
+    sizes = np.zeros(len(source.polygons), dtype=np.int64)
+    source.polygons.foreach_get("loop_total", sizes)
+    corner_label = np.repeat(labels, sizes)
+    sharp = _edge_flags(source, "sharp_edge")
+    out = {"tag": True, "uv": True, "col": True, "sharp": True, "sharp_edges": 0}
+    for obj in bpy.data.objects:
+        if obj.get("meshseg_source") != source_name:
+            continue
+        part, j = obj.data, obj["meshseg_part"]
+        corners = np.flatnonzero(corner_label == j)
+        out["tag"] &= bool(
+            np.array_equal(_values(part, "tag", "value", 1), np.flatnonzero(labels == j))
+        )
+        out["uv"] &= bool(np.array_equal(_values(part, "UVMap", "vector", 2), uv[corners]))
+        part_col = _values(part, "col", "color", 4)[_corner_vertices(part)]
+        out["col"] &= bool(np.array_equal(part_col, col[corner_vertex[corners]]))
+        flags = _edge_flags(part, "sharp_edge")
+        out["sharp"] &= all(sharp[edge] == flag for edge, flag in flags.items())
+        out["sharp_edges"] += sum(flags.values())
+        out["uv_active"] = part.uv_layers.active.name if part.uv_layers.active else None
+    return out
+
+
+def weights(obj) -> None:
+    """A vertex group on every vertex and a shape key: what only Blender's separation keeps."""
+    group = obj.vertex_groups.new(name="all")
+    group.add(list(range(len(obj.data.vertices))), 0.5, "REPLACE")
+    obj.shape_key_add(name="Basis")
+    obj.shape_key_add(name="Key 1")
+
+
 def run_case(case: dict) -> dict:
     clear_scene()
     prefs = bpy.context.preferences.addons[ADDON].preferences
@@ -145,6 +226,10 @@ def run_case(case: dict) -> dict:
     prefs.site_packages = ""
     obj = import_mesh(case)
     name = obj.name
+    if case.get("decorate"):
+        decorate(obj)
+    if case.get("weights"):
+        weights(obj)
     if case.get("active") == "camera":
         bpy.ops.object.camera_add()
     if case.get("undo"):
@@ -158,6 +243,17 @@ def run_case(case: dict) -> dict:
         bpy.context.view_layer.objects.active = bpy.data.objects[name]
         bpy.ops.object.meshseg_segment("EXEC_DEFAULT", **case["again"])
     result.update(describe(name))
+    if case.get("decorate"):
+        result["carried"] = carried(name)
+    if case.get("weights"):
+        result["weights"] = {
+            o.name: {
+                "shape_keys": len(o.data.shape_keys.key_blocks) if o.data.shape_keys else 0,
+                "weighted": all(len(v.groups) == 1 for v in o.data.vertices),
+            }
+            for o in bpy.data.objects
+            if o.get("meshseg_source") == name
+        }
     if case.get("undo"):
         # the step Blender makes after an operator with UNDO ends in its interface (a call
         # from a script makes none); Ctrl+Z then goes back to the step before the run

@@ -236,8 +236,10 @@ def blender(tmp_path_factory) -> dict:
         "separate": {
             "mesh": str(EXAMPLE),
             "transform": transform,
+            "decorate": True,
             "props": {"separate": True, "explode": 0.5},
         },
+        "weights": {"mesh": str(EXAMPLE), "weights": True, "props": {"separate": True}},
         "again": {
             "mesh": str(EXAMPLE),
             "props": {"separate": True},
@@ -367,6 +369,27 @@ def test_separated_parts_and_the_exploded_view(blender: dict) -> None:
         distance, 2 * 0.5 * np.linalg.norm(np.array(far["center"]) - center), rel_tol=1e-5
     )
     assert run["collections"]["example parts"]["parents"] == ["Scene Collection"]  # the source's
+
+
+def test_parts_carry_the_meshs_data(blender: dict) -> None:
+    """UV map, a point color, sharp edges and a face attribute, on each part's own faces."""
+    carried = blender["separate"]["carried"]
+    assert carried["tag"] and carried["uv"] and carried["col"]  # in the faces' order
+    assert carried["sharp"] and carried["sharp_edges"] > 0
+    assert carried["uv_active"] == "UVMap"
+
+
+def test_shape_keys_and_weights_are_kept(blender: dict) -> None:
+    """A mesh with shape keys and vertex group weights is cut by Blender's own separation."""
+    run = blender["weights"]
+    counts = np.bincount(_seg(blender, "cli"))
+    assert np.array_equal(run["labels"], _seg(blender, "cli"))
+    assert sorted(run["weights"]) == sorted(f"example.part {j}" for j in range(len(counts)))
+    for j, count in enumerate(counts):
+        part = run["objects"][f"example.part {j}"]
+        assert part["faces"] == count and part["parts"] == [j]
+        assert part["materials"] == [f"example.part {j}"]
+        assert run["weights"][f"example.part {j}"] == {"shape_keys": 2, "weighted": True}
 
 
 def test_running_again_replaces_the_parts(blender: dict) -> None:

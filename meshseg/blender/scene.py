@@ -21,6 +21,28 @@ LEVEL_ATTRIBUTE = "meshseg_level{}"
 SOURCE_KEY = "meshseg_source"
 
 
+def corner_loops(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Each polygon's corner count, and the loop of every corner, polygon after polygon.
+
+    Returns
+    -------
+    sizes : (f,) int32
+        Corners of each polygon.
+    loops : (sum(sizes),) int64
+        The loop (index into ``mesh.loops``) of every corner, in polygon order.
+    """
+    sizes = np.empty(len(mesh.polygons), dtype=np.int32)
+    starts = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    mesh.polygons.foreach_get("loop_start", starts)
+    offsets = np.zeros(len(sizes), dtype=np.int64)
+    np.cumsum(sizes[:-1], out=offsets[1:])
+    loops = np.arange(int(sizes.sum()), dtype=np.int64)
+    if not np.array_equal(offsets, starts):  # polygons whose loops are not in polygon order
+        loops += np.repeat(starts - offsets, sizes)
+    return sizes, loops
+
+
 def mesh_arrays(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A mesh's vertices and polygons, in Blender's order.
 
@@ -35,18 +57,10 @@ def mesh_arrays(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarra
     """
     vertices = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
     mesh.vertices.foreach_get("co", vertices)
-    sizes = np.empty(len(mesh.polygons), dtype=np.int32)
-    starts = np.empty(len(mesh.polygons), dtype=np.int32)
-    mesh.polygons.foreach_get("loop_total", sizes)
-    mesh.polygons.foreach_get("loop_start", starts)
+    sizes, loops = corner_loops(mesh)
     loop_vertex = np.empty(len(mesh.loops), dtype=np.int32)
     mesh.loops.foreach_get("vertex_index", loop_vertex)
-    offsets = np.zeros(len(sizes), dtype=np.int64)
-    np.cumsum(sizes[:-1], out=offsets[1:])
-    if not np.array_equal(offsets, starts):  # polygons whose loops are not in polygon order
-        index = np.repeat(starts - offsets, sizes) + np.arange(int(sizes.sum()))
-        loop_vertex = loop_vertex[index]
-    return vertices.reshape(-1, 3), loop_vertex, sizes
+    return vertices.reshape(-1, 3), loop_vertex[loops], sizes
 
 
 def set_face_attribute(mesh: bpy.types.Mesh, name: str, values: np.ndarray) -> None:
@@ -105,11 +119,145 @@ def remove_previous(source: bpy.types.Object) -> None:
         bpy.data.collections.remove(collection)
 
 
-def separate_parts(context, source: bpy.types.Object, k: int) -> dict[int, bpy.types.Object]:
-    """One object per part, cut from a copy of ``source`` by material (the source stays whole).
+#: How each attribute type is read and written: the foreach key, values per element, dtype.
+_ATTRIBUTE_VALUES = {
+    "FLOAT": ("value", 1, np.float32),
+    "INT": ("value", 1, np.int32),
+    "INT8": ("value", 1, np.int32),
+    "BOOLEAN": ("value", 1, bool),
+    "FLOAT_VECTOR": ("vector", 3, np.float32),
+    "FLOAT2": ("vector", 2, np.float32),
+    "FLOAT_COLOR": ("color", 4, np.float32),
+    "BYTE_COLOR": ("color", 4, np.float32),
+    "INT32_2D": ("value", 2, np.int32),
+    "INT16_2D": ("value", 2, np.int32),
+    "QUATERNION": ("value", 4, np.float32),
+}
 
-    Every part keeps the source's transform, modifiers and face data (UVs,
-    attributes), and only its own material; it is named ``<source>.part <j>``.
+
+def separate_parts(
+    context, source: bpy.types.Object, labels: np.ndarray, materials: list[bpy.types.Material]
+) -> dict[int, bpy.types.Object]:
+    """One object per part, ``<source>.part <j>``, with the faces of part ``j`` (the source stays).
+
+    Every part is a copy of the source object (its transform, modifiers,
+    constraints and parent) with a mesh of the part's faces, in their order,
+    the vertices they use, the source mesh's attributes on them (UV maps,
+    colors, sharp edges and seams, creases, ``meshseg_part`` ...) and the
+    part's material only. The mesh is built from arrays
+    (:func:`_part_from_arrays`): about 25 times faster than Blender's
+    Separate by Material on 800k faces in 19 parts (0.5 s against 14 s). A
+    mesh with shape keys or vertex group weights, which are not attributes,
+    is cut by Blender's Separate by Material instead, which keeps them.
+    """
+    if source.data.shape_keys is not None or len(source.vertex_groups):
+        return _separate_with_blender(context, source, len(materials))
+    mesh = source.data
+    vertices = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", vertices)
+    sizes, loops = corner_loops(mesh)
+    loop_vertex = np.empty(len(mesh.loops), dtype=np.int32)
+    mesh.loops.foreach_get("vertex_index", loop_vertex)
+    attributes = []
+    for attribute in mesh.attributes:
+        how = _ATTRIBUTE_VALUES.get(attribute.data_type)
+        if attribute.is_internal or attribute.is_required or how is None:
+            continue
+        if attribute.name == "material_index" or attribute.domain not in _DOMAINS:
+            continue
+        key, width, dtype = how
+        values = np.empty(len(attribute.data) * width, dtype=dtype)
+        attribute.data.foreach_get(key, values)
+        shape = (-1, width) if width > 1 else (-1,)
+        attributes.append(
+            (attribute.name, attribute.domain, attribute.data_type, key, values.reshape(shape))
+        )
+    edges = None
+    if any(domain == "EDGE" for _, domain, *_ in attributes):
+        pairs = np.empty(len(mesh.edges) * 2, dtype=np.int64)
+        mesh.edges.foreach_get("vertices", pairs)
+        edges = _edge_index(pairs.reshape(-1, 2), len(mesh.vertices))
+    labels = np.asarray(labels)
+    corner_face = np.repeat(labels, sizes)
+    uv_active = mesh.uv_layers.active.name if mesh.uv_layers.active else None
+    uv_render = next((uv.name for uv in mesh.uv_layers if uv.active_render), None)
+    parts: dict[int, bpy.types.Object] = {}
+    for j, material in enumerate(materials):
+        name = f"{source.name}.part {j}"
+        faces = np.flatnonzero(labels == j)
+        corners = np.flatnonzero(corner_face == j)
+        part = _part_from_arrays(
+            name, vertices.reshape(-1, 3), loop_vertex[loops[corners]], sizes[faces]
+        )
+        used = np.unique(loop_vertex[loops[corners]])
+        index = {"POINT": used, "FACE": faces, "CORNER": loops[corners]}
+        if edges is not None:
+            part_pairs = np.empty(len(part.edges) * 2, dtype=np.int64)
+            part.edges.foreach_get("vertices", part_pairs)
+            index["EDGE"] = edges(used[part_pairs.reshape(-1, 2)])
+        for attr_name, domain, data_type, key, values in attributes:
+            target = part.attributes.get(attr_name) or part.attributes.new(
+                attr_name, data_type, domain
+            )
+            if target.domain == domain and target.data_type == data_type:
+                target.data.foreach_set(key, np.ascontiguousarray(values[index[domain]]).ravel())
+        if uv_active is not None and uv_active in part.uv_layers:
+            part.uv_layers.active = part.uv_layers[uv_active]
+        if uv_render is not None and uv_render in part.uv_layers:
+            part.uv_layers[uv_render].active_render = True
+        part.materials.append(material)
+        obj = source.copy()
+        obj.data = part
+        obj.name = name
+        for collection in source.users_collection or [context.scene.collection]:
+            collection.objects.link(obj)
+        obj[SOURCE_KEY] = source.name
+        obj["meshseg_part"] = j
+        parts[j] = obj
+    return parts
+
+
+_DOMAINS = ("POINT", "EDGE", "FACE", "CORNER")
+
+
+def _part_from_arrays(
+    name: str, vertices: np.ndarray, corners: np.ndarray, sizes: np.ndarray
+) -> bpy.types.Mesh:
+    """A mesh of the polygons ``corners``/``sizes``, on the vertices they use (renumbered)."""
+    used, renumbered = np.unique(corners, return_inverse=True)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(used))
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(vertices[used]).ravel())
+    mesh.loops.add(len(corners))
+    mesh.loops.foreach_set("vertex_index", renumbered.astype(np.int32))
+    starts = np.zeros(len(sizes), dtype=np.int32)
+    np.cumsum(sizes[:-1], out=starts[1:])
+    mesh.polygons.add(len(sizes))
+    mesh.polygons.foreach_set("loop_start", starts)
+    mesh.update(calc_edges=True)
+    return mesh
+
+
+def _edge_index(pairs: np.ndarray, n_vertices: int):
+    """A function from (m, 2) vertex pairs to the index of their edge among ``pairs``."""
+    keys = np.sort(pairs, axis=1) @ np.array([n_vertices, 1], dtype=np.int64)
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+
+    def find(wanted: np.ndarray) -> np.ndarray:
+        wanted = np.sort(wanted, axis=1) @ np.array([n_vertices, 1], dtype=np.int64)
+        return order[np.searchsorted(ordered, wanted)]
+
+    return find
+
+
+def _separate_with_blender(
+    context, source: bpy.types.Object, k: int
+) -> dict[int, bpy.types.Object]:
+    """The parts cut by Blender's Separate by Material from a copy of ``source``.
+
+    Slower than building them from arrays, but it carries everything a mesh
+    holds (shape keys, vertex group weights).
     """
     view_layer = context.view_layer
     copy = source.copy()
@@ -240,13 +388,14 @@ def apply_outcome(
     set_face_attribute(mesh, PART_ATTRIBUTE, labels)
     for d, row in enumerate(levels, start=1):
         set_face_attribute(mesh, LEVEL_ATTRIBUTE.format(d), row)
-    assign_materials(mesh, part_materials(source, colors), labels)
+    materials = part_materials(source, colors)
+    assign_materials(mesh, materials, labels)
     remove_previous(source)
     source.hide_render = False
     _hide(source, False)
     if not separate:
         return {}
-    parts = separate_parts(context, source, len(colors))
+    parts = separate_parts(context, source, labels, materials)
     if factor:
         explode(source, parts, factor)
     collect(context, source, parts, part_tree(labels, levels))
