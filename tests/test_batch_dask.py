@@ -28,11 +28,28 @@ try:
 except ImportError:  # the [dask] extra is not installed: only the install hint is tested
     distributed = None
 
-needs_dask = pytest.mark.skipif(distributed is None, reason="dask[distributed] not installed")
+#: Set by .ci/run, which installs the [dask] extra: the Dask tests then fail instead of
+#: skipping when distributed cannot be imported (as MESHSEG_REQUIRE_BROWSER does for the viewer).
+REQUIRE_DASK = "MESHSEG_REQUIRE_DASK"
 
 
 @pytest.fixture(scope="module")
-def cluster():
+def dask_available() -> None:
+    """Skip without dask[distributed], or fail when ``MESHSEG_REQUIRE_DASK=1``."""
+    if distributed is None:
+        if os.environ.get(REQUIRE_DASK) == "1":
+            pytest.fail(
+                f"{REQUIRE_DASK}=1 but dask[distributed] cannot be imported; "
+                "install the extra: pip install -e '.[dask]'"
+            )
+        pytest.skip("dask[distributed] not installed")
+
+
+needs_dask = pytest.mark.usefixtures("dask_available")
+
+
+@pytest.fixture(scope="module")
+def cluster(dask_available):
     with distributed.LocalCluster(
         n_workers=2,
         processes=True,
