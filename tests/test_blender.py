@@ -180,6 +180,14 @@ def test_job_errors_are_one_line(tmp_path: Path) -> None:
     assert job.find_meshseg().startswith("meshseg ") and "hierarchical" in job.list_configs()
 
 
+def test_a_blender_without_its_python_says_to_set_one(monkeypatch) -> None:
+    """A Blender linked to a Python it cannot name (sys.executable is Blender itself)."""
+    monkeypatch.setattr(job.sys, "executable", "/usr/bin/blender")
+    with pytest.raises(job.JobError, match=r"Python interpreter was not found .*Preferences"):
+        job.python_command("")
+    assert job.python_command(__file__) == [__file__]  # a preference is taken as it is
+
+
 # -- in Blender -----------------------------------------------------------------------------
 
 

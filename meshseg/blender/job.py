@@ -85,6 +85,11 @@ def python_command(python: str = "") -> list[str]:
                 "Preferences > Add-ons > meshseg, or leave it empty for Blender's own Python"
             )
         return [str(path)]
+    if not sys.executable or "python" not in Path(sys.executable).name.lower():
+        raise JobError(
+            f"meshseg: Blender's Python interpreter was not found (sys.executable is "
+            f"{sys.executable!r}); set a Python that has meshseg in Preferences > Add-ons > meshseg"
+        )
     return [sys.executable]
 
 

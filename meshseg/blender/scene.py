@@ -161,7 +161,8 @@ def separate_parts(
     attributes = []
     for attribute in mesh.attributes:
         how = _ATTRIBUTE_VALUES.get(attribute.data_type)
-        if attribute.is_internal or attribute.is_required or how is None:
+        required = getattr(attribute, "is_required", attribute.name == "position")
+        if attribute.is_internal or required or how is None:
             continue
         if attribute.name == "material_index" or attribute.domain not in _DOMAINS:
             continue
