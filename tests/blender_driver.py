@@ -397,6 +397,15 @@ def main() -> None:
             for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize()
         ),
     }
+    # the preferences' Check meshseg button, with the default Python and a wrong one
+    out["install"]["check"] = sorted(bpy.ops.preferences.meshseg_check())
+    prefs = bpy.context.preferences.addons[ADDON].preferences
+    prefs.python = "/nonexistent/python"
+    try:
+        bpy.ops.preferences.meshseg_check()
+    except RuntimeError as exc:
+        out["install"]["check_error"] = str(exc)
+    prefs.python = ""
     for name, case in plan["cases"].items():
         try:
             if "gltf" in case:

@@ -318,6 +318,10 @@ def test_addon_installs_and_enables_as_an_extension(blender: dict) -> None:
     assert install["returned"] == ["FINISHED"] and install["enabled"] and install["operator"]
     assert install["menu"]  # Object > Segment Mesh (meshseg)
     assert set(install["bl_options"]) >= {"REGISTER", "UNDO"}
+    # the preferences' Check meshseg: finds this meshseg; a wrong Python is one line
+    assert install["check"] == ["FINISHED"]
+    message = install["check_error"].strip()
+    assert "'/nonexistent/python' does not exist" in message and "\n" not in message
 
 
 def test_attribute_equals_the_command_lines_labels(blender: dict) -> None:
