@@ -21,6 +21,7 @@ LAYERS = {
     "meshseg.api": 3,
     "meshseg.evaluation": 3,
     "meshseg.batch": 3,
+    "meshseg.export": 3,
     "meshseg.render": 3,
     "meshseg.outputs": 3,
     "meshseg.testing": 3,
