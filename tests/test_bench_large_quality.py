@@ -45,7 +45,7 @@ def test_labels_go_back_by_majority_of_the_children() -> None:
 
 def test_every_variant_is_a_valid_default_config_with_the_prestep_taken() -> None:
     for overrides in bench.VARIANTS.values():
-        spec = resolve_config("default", bench.PRESTEP + overrides)
+        spec = resolve_config("default", {**bench.PRESTEP, **overrides})
         simplify = spec.stages[0].values
         assert simplify["prestep_faces"] == 30000
         # 16 times the smallest benchmark mesh (2.7k faces) is above it
@@ -54,7 +54,9 @@ def test_every_variant_is_a_valid_default_config_with_the_prestep_taken() -> Non
 
 def test_the_grid_variants_differ_from_the_default_only_in_the_grid() -> None:
     def simplify(variant: str) -> dict:
-        return resolve_config("default", bench.PRESTEP + bench.VARIANTS[variant]).stages[0].values
+        return (
+            resolve_config("default", {**bench.PRESTEP, **bench.VARIANTS[variant]}).stages[0].values
+        )
 
     default = simplify("default")
     assert default["prestep_sloppy"] == 10.0 and default["prestep_backend"] == "meshoptimizer"
