@@ -180,6 +180,22 @@ def test_job_errors_are_one_line(tmp_path: Path) -> None:
     assert job.find_meshseg().startswith("meshseg ") and "hierarchical" in job.list_configs()
 
 
+def test_a_python_without_meshseg_is_one_line(tmp_path: Path) -> None:
+    """The add-on's Python preference naming a Python that has no meshseg (the venv's base)."""
+    base = Path(sys.base_prefix) / "bin" / "python3"
+    probe = subprocess.run(
+        [str(base), "-c", "import meshseg"], capture_output=True, cwd=tmp_path, check=False
+    )
+    if not base.is_file() or probe.returncode == 0:
+        pytest.skip(f"no Python without meshseg at {base}")
+    _, arrays = _limbs(tmp_path)
+    with pytest.raises(job.JobError) as missing:
+        job.Job(*arrays, config="default", python=str(base)).wait()
+    message = str(missing.value)
+    assert "cannot import meshseg" in message and "preferences" in message and "\n" not in message
+    assert job.find_meshseg(str(base)).startswith("meshseg: ")
+
+
 def test_a_blender_without_its_python_says_to_set_one(monkeypatch) -> None:
     """A Blender linked to a Python it cannot name (sys.executable is Blender itself)."""
     monkeypatch.setattr(job.sys, "executable", "/usr/bin/blender")

@@ -12,7 +12,7 @@ class MeshsegPreferences(bpy.types.AddonPreferences):
     """Which Python runs meshseg, and a folder to find it in.
 
     Empty (the default), the add-on runs meshseg with Blender's own Python, which
-    finds it when it was installed there (``<blender python> -m pip install meshseg``).
+    finds it when it was installed there (``<blender python> -m pip install <meshseg folder>``).
     """
 
     bl_idname = __package__
@@ -35,8 +35,8 @@ class MeshsegPreferences(bpy.types.AddonPreferences):
 
     def draw(self, context):
         layout = self.layout
-        layout.label(text="meshseg runs in a Python process of its own. Leave both empty")
-        layout.label(text="if it is installed in Blender's Python (python -m pip install meshseg).")
+        layout.label(text="meshseg runs in a Python process of its own. Leave both empty if")
+        layout.label(text="meshseg is installed in Blender's Python (python -m pip install ...).")
         layout.prop(self, "python")
         layout.prop(self, "site_packages")
         layout.operator(MESHSEG_OT_check.bl_idname, icon="CHECKMARK")

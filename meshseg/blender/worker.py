@@ -124,8 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError as exc:
         emit(
             error=f"meshseg: {sys.executable} cannot import meshseg ({exc}); install it into "
-            "that Python (python -m pip install meshseg) or point the add-on's preferences at "
-            "a Python or site-packages folder that has it"
+            "that Python (python -m pip install <meshseg folder>) or point the add-on's "
+            "preferences at a Python or site-packages folder that has it"
         )
         return 1
     if args.list_configs:
