@@ -145,8 +145,8 @@ def separate_parts(
     the vertices they use, the source mesh's attributes on them (UV maps,
     colors, sharp edges and seams, creases, ``meshseg_part`` ...) and the
     part's material only. The mesh is built from arrays
-    (:func:`_part_from_arrays`): about 25 times faster than Blender's
-    Separate by Material on 800k faces in 19 parts (0.5 s against 14 s). A
+    (:func:`_part_from_arrays`): about 17 times faster than Blender's
+    Separate by Material on 800k faces in 19 parts (0.8 s against 13.4 s). A
     mesh with shape keys or vertex group weights, which are not attributes,
     is cut by Blender's Separate by Material instead, which keeps them.
     """
