@@ -181,7 +181,8 @@ def test_job_errors_are_one_line(tmp_path: Path) -> None:
 
 
 def test_a_python_without_meshseg_is_one_line(tmp_path: Path) -> None:
-    """The add-on's Python preference naming a Python that has no meshseg (the venv's base)."""
+    """The add-on's Python preference naming a Python without meshseg (the venv's base), alone
+    and with a site-packages folder that has it."""
     base = Path(sys.base_prefix) / "bin" / "python3"
     probe = subprocess.run(
         [str(base), "-c", "import meshseg"], capture_output=True, cwd=tmp_path, check=False
@@ -194,6 +195,14 @@ def test_a_python_without_meshseg_is_one_line(tmp_path: Path) -> None:
     message = str(missing.value)
     assert "cannot import meshseg" in message and "preferences" in message and "\n" not in message
     assert job.find_meshseg(str(base)).startswith("meshseg: ")
+    # the same Python with this environment's site-packages as the add-on's preference: its
+    # .pth files count (meshseg is an editable install here), and it runs meshseg
+    import site
+
+    packages = site.getsitepackages()[0]
+    assert job.find_meshseg(str(base), packages).startswith("meshseg ")
+    outcome = job.Job(*arrays, config="default", python=str(base), site_packages=packages).wait()
+    assert np.array_equal(outcome.labels, job.Job(*arrays, config="default").wait().labels)
 
 
 def test_a_blender_without_its_python_says_to_set_one(monkeypatch) -> None:

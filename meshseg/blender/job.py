@@ -65,12 +65,21 @@ def ply_bytes(vertices: np.ndarray, corners: np.ndarray, sizes: np.ndarray) -> b
     return header.encode("ascii") + vertices.tobytes() + records.astype("<i4").tobytes()
 
 
+#: The worker's environment variable naming the add-on's site-packages folder.
+SITE_PACKAGES_VARIABLE = "MESHSEG_BLENDER_SITE_PACKAGES"
+
+
 def worker_env(site_packages: str = "") -> dict[str, str]:
-    """The worker's environment: ``site_packages`` (if given) first on its PYTHONPATH."""
+    """The worker's environment: the site-packages folder (if given) for it to put first.
+
+    The worker adds the folder as a site directory (:func:`site.addsitedir`),
+    so its ``.pth`` files count, as they do for the Python that owns it: an
+    editable install of meshseg is found there too.
+    """
     env = dict(os.environ)
-    paths = [p for p in (site_packages, env.get("PYTHONPATH", "")) if p]
-    if paths:
-        env["PYTHONPATH"] = os.pathsep.join(paths)
+    env.pop(SITE_PACKAGES_VARIABLE, None)
+    if site_packages:
+        env[SITE_PACKAGES_VARIABLE] = os.path.expanduser(site_packages)
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 

@@ -11,12 +11,21 @@ on standard output; an error is one line, never a traceback.
 
 from __future__ import annotations
 
+import os
+import site
 import sys
 
 # Run by path, this folder comes first on sys.path; its modules are the add-on's, not
 # the standard library's or meshseg's, so the worker does not look there.
 if sys.path and sys.path[0] and __name__ == "__main__":
     sys.path.pop(0)
+
+# The add-on's site-packages preference: a site directory (its .pth files count, so an
+# editable install is found), put before everything else on the path.
+if os.environ.get("MESHSEG_BLENDER_SITE_PACKAGES") and __name__ == "__main__":
+    _before = list(sys.path)
+    site.addsitedir(os.environ["MESHSEG_BLENDER_SITE_PACKAGES"])
+    sys.path[:] = [p for p in sys.path if p not in _before] + _before
 
 import argparse
 import json
