@@ -33,3 +33,25 @@ def shared_data() -> Path:
     if path is None:
         pytest.skip("MESHSEG_DATA is not set")
     return path
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _environment_of_the_session():
+    """Every test module leaves ``os.environ`` as it found it.
+
+    Some libraries write into the environment of the process that uses them:
+    starting a distributed ``LocalCluster`` (tests/test_batch_dask.py) puts its
+    workers' ``OPENBLAS_NUM_THREADS=1``, ``MKL_NUM_THREADS=1``,
+    ``OMP_NUM_THREADS=1`` and ``MALLOC_TRIM_THRESHOLD_`` into this process's
+    ``os.environ``. Left there, every later test took them for the user's
+    choice: meshseg's BLAS rule (:func:`meshseg.runtime.run_blas_threads`) then
+    left the libraries at their own count (every core), so the rest of the
+    session ran outside the command line's thread rule, and 3-8 times slower
+    on a busy machine (the 1200-face runs of test_file_order: 0.14 s alone,
+    1.15 s after the Dask tests).
+    """
+    saved = dict(os.environ)
+    yield
+    if dict(os.environ) != saved:
+        os.environ.clear()
+        os.environ.update(saved)
