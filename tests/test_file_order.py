@@ -109,6 +109,14 @@ def limbs_mesh() -> trimesh.Trimesh:
     return mesh
 
 
+@pytest.fixture(scope="module")
+def limbs_labels(limbs_mesh: trimesh.Trimesh) -> np.ndarray:
+    """``meshseg.segment(limbs_mesh).labels``, once for the module (the run is deterministic)."""
+    labels = meshseg.segment(limbs_mesh).labels
+    labels.flags.writeable = False  # shared: no test may change it
+    return labels
+
+
 def segment_file(tmp_path: Path, path: Path) -> np.ndarray:
     out = tmp_path / f"out-{path.name}"
     assert main(["segment", str(path), "-o", str(out), "-q"]) == 0
@@ -116,9 +124,9 @@ def segment_file(tmp_path: Path, path: Path) -> np.ndarray:
 
 
 def test_an_obj_with_relative_indices_gives_the_labels_of_its_faces(
-    tmp_path: Path, limbs_mesh: trimesh.Trimesh
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh, limbs_labels: np.ndarray
 ) -> None:
-    reference = meshseg.segment(limbs_mesh).labels
+    reference = limbs_labels
     path = tmp_path / "relative.obj"
     write_obj_relative(path, limbs_mesh.vertices, limbs_mesh.faces.tolist())
     mesh = load_mesh(path)
@@ -212,9 +220,9 @@ def test_a_glb_of_several_nodes_gives_the_labels_in_node_order(
 
 @pytest.mark.parametrize("power", [*range(-9, 13), -300, 300])
 def test_the_labels_do_not_depend_on_the_meshs_unit(
-    tmp_path: Path, limbs_mesh: trimesh.Trimesh, power: int
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh, limbs_labels: np.ndarray, power: int
 ) -> None:
-    reference = meshseg.segment(limbs_mesh).labels
+    reference = limbs_labels
     scaled = trimesh.Trimesh(limbs_mesh.vertices * 10.0**power, limbs_mesh.faces, process=False)
     path = tmp_path / f"scaled{power}.off"
     write_off(path, scaled.vertices, scaled.faces.tolist())
@@ -272,9 +280,9 @@ def test_a_nan_edge_weight_names_the_mesh_and_blames_meshseg(
 
 @pytest.mark.parametrize("encoding", ["ascii", "binary"])
 def test_an_stl_gives_the_labels_of_its_facets_in_order(
-    tmp_path: Path, limbs_mesh: trimesh.Trimesh, encoding: str
+    tmp_path: Path, limbs_mesh: trimesh.Trimesh, limbs_labels: np.ndarray, encoding: str
 ) -> None:
-    reference = meshseg.segment(limbs_mesh).labels
+    reference = limbs_labels
     path = tmp_path / f"limbs-{encoding}.stl"
     data = limbs_mesh.export(file_type="stl_ascii" if encoding == "ascii" else "stl")
     path.write_bytes(data.encode() if isinstance(data, str) else data)
