@@ -275,6 +275,7 @@ def test_a_fake_memory_figure_below_every_estimate_runs_one_mesh_at_a_time(
         assert start >= end - 0.05  # one at a time (the row is started after the last one ended)
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_coordinator_loses_nothing_and_the_rerun_redoes_only_the_rest(
     tmp_path,
 ) -> None:

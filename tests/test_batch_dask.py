@@ -84,6 +84,7 @@ def test_without_dask_scheduler_says_how_to_install_it(capsys, tmp_path, monkeyp
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow  # a Dask LocalCluster of two worker processes
 @needs_dask
 def test_labels_equal_a_local_run_and_rows_name_the_dask_workers(
     capsys, cluster, meshes, tmp_path
@@ -114,6 +115,7 @@ def test_labels_equal_a_local_run_and_rows_name_the_dask_workers(
     assert code == 0 and "0 to run, 10 done before" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a Dask LocalCluster of two worker processes
 @needs_dask
 def test_a_worker_killed_mid_run_loses_nothing_and_counts_each_mesh_once(
     capsys, cluster, meshes, tmp_path
@@ -223,6 +225,7 @@ def test_benchmark_refuses_a_local_cluster_of_no_workers(capsys, tmp_path) -> No
     assert code == 2 and "--local-cluster 0: give 1 or more" in err
 
 
+@pytest.mark.slow  # a Dask LocalCluster of two worker processes
 @needs_dask
 def test_benchmark_on_a_dask_cluster_gives_the_bytes_of_one_job(capsys, cluster, tmp_path) -> None:
     from test_benchmark import build_dataset, seg_bytes, seg_reports, timeless_rows
@@ -242,6 +245,7 @@ def test_benchmark_on_a_dask_cluster_gives_the_bytes_of_one_job(capsys, cluster,
     assert run["executor"] == "DaskExecutor" and "--scheduler" in run["command"]
 
 
+@pytest.mark.slow  # a Dask LocalCluster of two worker processes
 @needs_dask
 def test_the_local_cluster_meshseg_starts_keeps_the_heap_and_has_no_profiler(
     monkeypatch,

@@ -163,6 +163,7 @@ def test_a_signal_while_staging_keeps_the_old_set(signum, mesh_file, out) -> Non
     assert done.stderr == f"meshseg: {word}; no output was written\n"
 
 
+@pytest.mark.slow
 def test_sigterm_at_any_moment_leaves_the_old_or_the_new_set(mesh_file, out) -> None:
     old = run_id(out)
     outcomes = set()
@@ -240,6 +241,7 @@ def test_render_on_a_full_disk_writes_nothing(mesh_file, out, tmp_path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+@pytest.mark.slow
 def test_two_runs_at_once_leave_the_set_of_one(mesh_file, out) -> None:
     procs = [
         subprocess.Popen(
@@ -257,6 +259,7 @@ def test_two_runs_at_once_leave_the_set_of_one(mesh_file, out) -> None:
     assert not (out / "limbs.png").exists()
 
 
+@pytest.mark.slow
 def test_a_run_committing_later_waits_and_then_wins_whole(mesh_file, out, tmp_path) -> None:
     marker = tmp_path / "first-is-committing"
     # the first run's renames are slow; the second asks for the lock while they happen
@@ -420,6 +423,7 @@ def test_a_signal_as_the_success_line_is_written_changes_nothing(signum, mesh_fi
     assert_one_complete_set(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", SIGNALS)
 def test_a_signal_after_the_run_returned_exits_0_silently(signum, mesh_file, out, tmp_path):
     release = tmp_path / "release"

@@ -135,6 +135,7 @@ def start(argv: list[str]) -> subprocess.Popen:
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
 
+@pytest.mark.slow
 @needs_proc
 @pytest.mark.parametrize(
     ("place", "how"),
@@ -171,6 +172,7 @@ def test_workers_end_with_the_run(place: str, how: str, mesh_file: Path, tmp_pat
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 @needs_proc
 def test_a_real_hierarchical_run_stopped_by_sigterm_leaves_no_worker(
     mesh_file: Path, tmp_path: Path
