@@ -651,3 +651,45 @@ def test_slider_and_level_picker_take_turns(browser, runs) -> None:
     assert np.array_equal(browser.js(f"return {v}.labels(0)"), level1)
     browser.js(pick, "1")
     assert shown()["idle"] is False
+
+
+# ------------------------------------------------------------------ budgets on a 100k-face page
+
+#: The budgets' margin on a 100k-face page: half of each. A page draws up to the face
+#: budget (200,000 faces, FACE_BUDGET; above it a decimated copy), twice this page's faces,
+#: and its size and load time grow about linearly with them (docs/viewer.md: the 97k horse
+#: 2.47 MB / 0.68 s, the 200k-face copy of the armadillo 5.02 MB / 1.15 s). A 100k page
+#: within half of each budget leaves the largest page within the whole of it.
+BUDGET_MARGIN = 0.5
+
+
+@pytest.fixture(scope="module")
+def page_100k(tmp_path_factory) -> Path:
+    """The ``segment --html`` page of a 100k-face mesh (default config)."""
+    root = tmp_path_factory.mktemp("page100k")
+    mesh, _ = body_with_limbs(4, 100_000)
+    assert 97_000 <= len(mesh.faces) <= 103_000
+    path = root / "limbs.ply"
+    mesh.export(path)
+    assert main(["segment", str(path), "-o", str(root), "-q", "--html"]) == 0
+    return root / "limbs.html"
+
+
+def test_a_100k_face_page_is_within_half_the_8_mb_budget(page_100k: Path) -> None:
+    from meshseg.viewer.model import FACE_BUDGET
+
+    assert PAGE_BUDGET_BYTES == 8_000_000 and FACE_BUDGET == 200_000  # the documented figures
+    size = page_100k.stat().st_size  # 2.23 MB when written
+    assert size <= BUDGET_MARGIN * PAGE_BUDGET_BYTES, f"{size / 1e6:.2f} MB"
+
+
+def test_a_100k_face_page_loads_within_half_the_5_s_budget(browser, page_100k: Path) -> None:
+    from meshseg.viewer.page import LOAD_BUDGET_SECONDS
+
+    assert LOAD_BUDGET_SECONDS == 5.0
+    loads = sorted(browser.open(page_100k) for _ in range(3))  # 0.7 s each when written
+    assert (
+        browser.js("return window.meshsegViewer.faces")
+        == _meta(page_100k.read_text())["mesh"]["faces"]
+    )
+    assert loads[1] <= BUDGET_MARGIN * LOAD_BUDGET_SECONDS, f"median of 3 loads: {loads}"
