@@ -5,7 +5,9 @@ extra), in a process of their own (tests/blender_driver.py): the add-on's zip
 is installed and enabled as an extension, the operator runs from a script on
 meshes imported with Blender's importers, and what it made is compared with
 ``meshseg segment`` on the same files. They skip when bpy is missing, unless
-``MESHSEG_REQUIRE_BLENDER=1`` (which ``.ci/run`` sets), and then fail. The
+``MESHSEG_REQUIRE_BLENDER=1`` (which ``.ci/run`` sets), and then fail; they are
+marked slow (one Blender process for all, about 20 s), so a local run leaves them
+out unless asked (``-m "slow or not slow"``), as CI asks. The
 module has no event loop: the modal run (progress in the status bar, Esc) is
 driven by events the driver makes, calling the operator's own invoke and
 modal methods, and its engine, :class:`meshseg.blender.job.Job`, is tested
@@ -338,6 +340,7 @@ def _seg(blender: dict, folder: str, stem: str = "example", suffix: str = ".seg"
     return read_seg(Path(blender["_root"]) / folder / f"{stem}{suffix}")
 
 
+@pytest.mark.slow
 def test_addon_installs_and_enables_as_an_extension(blender: dict) -> None:
     install = blender["install"]
     assert install["returned"] == ["FINISHED"] and install["enabled"] and install["operator"]
@@ -349,6 +352,7 @@ def test_addon_installs_and_enables_as_an_extension(blender: dict) -> None:
     assert "'/nonexistent/python' does not exist" in message and "\n" not in message
 
 
+@pytest.mark.slow
 def test_attribute_equals_the_command_lines_labels(blender: dict) -> None:
     run = blender["default"]
     expected = _seg(blender, "cli")
@@ -358,6 +362,7 @@ def test_attribute_equals_the_command_lines_labels(blender: dict) -> None:
     assert run["objects"] == {} and not run["source_hidden"]  # nothing separated
 
 
+@pytest.mark.slow
 def test_one_material_per_part_in_meshsegs_palette(blender: dict) -> None:
     from meshseg.render import segment_colors
 
@@ -372,6 +377,7 @@ def test_one_material_per_part_in_meshsegs_palette(blender: dict) -> None:
     assert np.allclose(colors[:, :3], linear, atol=1e-6) and np.all(colors[:, 3] == 1)
 
 
+@pytest.mark.slow
 def test_polygons_are_the_file_faces(blender: dict) -> None:
     """Quads: one label per polygon, as meshseg segment gives on the file Blender wrote."""
     run = blender["quads"]
@@ -381,6 +387,7 @@ def test_polygons_are_the_file_faces(blender: dict) -> None:
     assert np.array_equal(run["labels"], expected)
 
 
+@pytest.mark.slow
 def test_separated_parts_and_the_exploded_view(blender: dict) -> None:
     run = blender["separate"]
     expected = _seg(blender, "cli")
@@ -408,6 +415,7 @@ def test_separated_parts_and_the_exploded_view(blender: dict) -> None:
     assert run["collections"]["example parts"]["parents"] == ["Scene Collection"]  # the source's
 
 
+@pytest.mark.slow
 def test_parts_carry_the_meshs_data(blender: dict) -> None:
     """UV map, a point color, sharp edges and a face attribute, on each part's own faces."""
     carried = blender["separate"]["carried"]
@@ -416,6 +424,7 @@ def test_parts_carry_the_meshs_data(blender: dict) -> None:
     assert carried["uv_active"] == "UVMap"
 
 
+@pytest.mark.slow
 def test_shape_keys_and_weights_are_kept(blender: dict) -> None:
     """A mesh with shape keys and vertex group weights is cut by Blender's own separation."""
     run = blender["weights"]
@@ -429,6 +438,7 @@ def test_shape_keys_and_weights_are_kept(blender: dict) -> None:
         assert run["weights"][f"example.part {j}"] == {"shape_keys": 2, "weighted": True}
 
 
+@pytest.mark.slow
 def test_running_again_replaces_the_parts(blender: dict) -> None:
     run = blender["again"]
     k = int(max(run["labels"])) + 1
@@ -441,6 +451,7 @@ def test_running_again_replaces_the_parts(blender: dict) -> None:
         assert np.allclose(np.array(part["matrix"])[:3, 3], source[:3, 3] + offset, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_config_file_and_a_fixed_k(blender: dict) -> None:
     run = blender["fixed_k"]
     expected = _seg(blender, "cli_k4")
@@ -449,6 +460,7 @@ def test_a_config_file_and_a_fixed_k(blender: dict) -> None:
     assert [o["faces"] for _, o in sorted(run["objects"].items())] == np.bincount(expected).tolist()
 
 
+@pytest.mark.slow
 def test_a_hierarchical_run_as_nested_collections(blender: dict) -> None:
     run = blender["hierarchical"]
     stem = Path(blender["_tree_mesh"]).stem
@@ -491,6 +503,7 @@ def _one_line_error(run: dict) -> str:
     return message
 
 
+@pytest.mark.slow
 def test_the_modal_run_shows_progress_and_finishes(blender: dict) -> None:
     """invoke and modal as Blender calls them from the menu (events made by the driver)."""
     run = blender["modal"]
@@ -510,6 +523,7 @@ def test_the_modal_run_shows_progress_and_finishes(blender: dict) -> None:
     assert run["reports"][-1][0] == "INFO" and "parts" in run["reports"][-1][1]
 
 
+@pytest.mark.slow
 def test_esc_stops_the_run_and_leaves_the_mesh(blender: dict) -> None:
     run = blender["modal_escape"]
     assert run["returned"] == ["CANCELLED"]
@@ -519,6 +533,7 @@ def test_esc_stops_the_run_and_leaves_the_mesh(blender: dict) -> None:
     assert run["calls"][-2:] == ["timer_remove", "progress_end"] and run["status"][-1] is None
 
 
+@pytest.mark.slow
 def test_a_mesh_changed_during_the_run_is_left_alone(blender: dict) -> None:
     run = blender["modal_changed"]
     assert run["returned"] == ["CANCELLED"]
@@ -527,6 +542,7 @@ def test_a_mesh_changed_during_the_run_is_left_alone(blender: dict) -> None:
     assert run["attributes"] == [] and run["objects"] == {}
 
 
+@pytest.mark.slow
 def test_errors_are_one_line_reports(blender: dict) -> None:
     assert "'Camera' is a camera, not a mesh; select a mesh object" in _one_line_error(
         blender["not_mesh"]
@@ -536,12 +552,14 @@ def test_errors_are_one_line_reports(blender: dict) -> None:
     assert "fix the path in Preferences" in _one_line_error(blender["no_python"])
 
 
+@pytest.mark.slow
 def test_undo_restores_the_mesh(blender: dict) -> None:
     after = blender["default"]["after_undo"]
     assert after["attributes"] == [] and "labels" not in after
     assert after["faces"] == len(_seg(blender, "cli"))
 
 
+@pytest.mark.slow
 def test_the_glb_in_blenders_gltf_importer(blender: dict) -> None:
     objects = blender["glb"]["objects"]
     counts = np.bincount(_seg(blender, "cli"))
@@ -551,6 +569,7 @@ def test_the_glb_in_blenders_gltf_importer(blender: dict) -> None:
         assert parts[f"part {j}"]["faces"] == count and parts[f"part {j}"]["parent"] == "example"
 
 
+@pytest.mark.slow
 def test_the_hierarchical_glb_imports_as_the_tree(blender: dict) -> None:
     stem = Path(blender["_tree_mesh"]).stem
     leaves = _seg(blender, "cli_tree", stem)
