@@ -4,13 +4,17 @@
 ``out/a.{seg,ply,json}``. The second run refuses in one line naming both
 inputs, unless ``--replace`` is given; then it says whose outputs it
 replaced. Running the same input again into its folder stays silent. The
-commands run as a user runs them (``python -m meshseg.cli``), and one case
-has two real processes race for the folder.
+commands run through ``main``, as ``meshseg segment`` runs them, in this process
+(their exit code and everything they print on stderr are checked), and one case
+has a second, real process race this one for the folder.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -43,13 +47,28 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
 
 
 def segment(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "meshseg.cli", "segment", *argv, *FAST],
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT,
-        cwd=cwd,
-    )
+    """``meshseg segment ARGV`` run by ``main`` in this process: its exit code and stderr.
+
+    Everything the command would print on stderr is kept, log lines included (the
+    format ``main`` gives them), so a run that must be silent is seen to be; starting a
+    Python process for each run cost more than the run itself.
+    """
+    err = io.StringIO()
+    log = logging.StreamHandler(err)
+    log.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    log.setLevel(logging.WARNING)
+    root = logging.getLogger()
+    previous = os.getcwd()
+    root.addHandler(log)
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(["segment", *argv, *FAST])
+    finally:
+        os.chdir(previous)
+        root.removeHandler(log)
+    return subprocess.CompletedProcess(["meshseg", "segment", *argv], code, "", err.getvalue())
 
 
 def made_from(out: Path) -> str:
