@@ -56,5 +56,9 @@ stages:
       size_count: 0.8
   # Every face of the full mesh takes the label of its nearest working face,
   # then each boundary settles on the cheapest cut nearby (minimum cut), its
-  # costs with distance's eta (cross-validated: 0.02-0.4 score alike).
-  - project: {eta: 0.02}
+  # costs with distance's eta (cross-validated: 0.02-0.4 score alike). A
+  # boundary that lies on no crease (its cut no cheaper than 0.1 x its band's
+  # median edge) is cut again in a band twice as wide, without the pull to the
+  # projected boundary, up to 3 times: it slides to the shortest loop nearby
+  # instead of keeping the working mesh's teeth (2-fold CV: 1-RI 0.105 -> 0.102).
+  - project: {eta: 0.02, free_band: 2.0, crease_ratio: 0.1, free_passes: 3}

@@ -69,6 +69,26 @@ class ProjectStage(Stage):
             high=1.0,
             low_open=True,
         ),
+        "free_band": Param(
+            float,
+            2.0,
+            "a boundary on no crease is cut again without the pull towards the projected "
+            "boundary, in a band this many times as wide, so it slides to the shortest loop "
+            "nearby (0: it stays where the first cut put it)",
+            low=0.0,
+            high=20.0,
+        ),
+        "crease_ratio": Param(
+            float,
+            0.1,
+            "a cut whose cost per length is at most this fraction of its band's median edge "
+            "cost lies on a crease and stays",
+            low=0.0,
+            high=1.0,
+        ),
+        "free_passes": Param(
+            int, 3, "most re-cuts of one free boundary, each centred on the last", low=1, high=20
+        ),
         "eta": Param(
             float,
             ETA,
@@ -104,7 +124,14 @@ class ProjectStage(Stage):
             tick = time.perf_counter()
             projected = labels
             labels = refine_boundaries(
-                full, projected, self.band_width, self.eta, prepared=prepared
+                full,
+                projected,
+                self.band_width,
+                self.eta,
+                prepared=prepared,
+                free_band=self.free_band or None,
+                crease_ratio=self.crease_ratio,
+                free_passes=self.free_passes,
             )
             state.notes["refine_seconds"] = round(time.perf_counter() - tick, 4)
             state.notes["refined_faces_changed"] = int((labels != projected).sum())

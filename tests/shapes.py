@@ -533,3 +533,51 @@ def limbs_off_file(folder, n_limbs: int = 4, target_faces: int = 2500):
     path = Path(folder) / "limbs.off"
     path.write_text(trimesh.exchange.off.export_off(mesh))
     return path, labels
+
+
+def smooth_limb(
+    target_faces: int = 20000, noise: float = 0.0, seed: int = 0
+) -> tuple[trimesh.Trimesh, float]:
+    """A ball (radius 1) whose top flows into a limb with no crease, along z.
+
+    The profile blends the sphere into a limb of radius 0.32 (widening to 0.42
+    towards its rounded tip) with smoothsteps, so the surface is smooth
+    everywhere and the limb's base has no concave edge to follow. A fine
+    surface of revolution is decimated to ``target_faces`` by
+    fast-simplification, which leaves an irregular triangulation (no ring of
+    edges to cut along). ``noise`` moves every vertex along its normal by a
+    normal random amount with that standard deviation (ball radius 1).
+
+    Returns ``(mesh, neck_z)``: the mesh and the height of the thinnest
+    circle between ball and limb.
+    """
+    import fast_simplification
+
+    def smoothstep(t: np.ndarray) -> np.ndarray:
+        t = np.clip(t, 0.0, 1.0)
+        return t * t * (3.0 - 2.0 * t)
+
+    z = np.linspace(-1.0, 2.6, 900)
+    ball = np.sqrt(np.clip(1.0 - z**2, 0.0, None))
+    limb = 0.32 + 0.10 * smoothstep((z - 1.3) / 0.6)
+    blend = smoothstep((z - 0.55) / 0.55)
+    rho = (1.0 - blend) * ball + blend * limb
+    tip = z > 2.18
+    rho[tip] = np.sqrt(np.clip(0.42**2 - (z[tip] - 2.18) ** 2, 0.0, None))
+    keep = rho > 1e-6
+    z, rho = z[keep], rho[keep]
+    middle = (z > 0.5) & (z < 1.9)
+    neck_z = float(z[middle][np.argmin(rho[middle])])
+    profile = np.vstack([[0.0, -1.0], np.column_stack([rho, z]), [0.0, 2.6]])
+    fine = trimesh.creation.revolve(profile, sections=256)
+    fine.merge_vertices()
+    ratio = 1.0 - target_faces / len(fine.faces)
+    v, f = fast_simplification.simplify(
+        np.asarray(fine.vertices, np.float32), np.asarray(fine.faces, np.int64), ratio
+    )
+    mesh = trimesh.Trimesh(np.asarray(v, np.float64), f, process=True)
+    if noise:
+        rng = np.random.default_rng(seed)
+        offset = rng.normal(0.0, noise, (len(mesh.vertices), 1))
+        mesh = trimesh.Trimesh(mesh.vertices + mesh.vertex_normals * offset, mesh.faces)
+    return mesh, neck_z

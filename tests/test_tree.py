@@ -42,7 +42,10 @@ def simplified_run() -> meshseg.Result:
 def test_the_cut_at_the_runs_count_is_the_runs_labels(simplified_run) -> None:
     result = simplified_run
     assert result.report["stages"][0]["notes"]["faces_out"] < len(result.mesh.faces)
-    assert result.tree is not None and result.tree.n_pieces == 30
+    notes = {stage["stage"]: stage["notes"] for stage in result.report["stages"]}
+    # the merge starts from kmeans' 30 segments, each connected piece of them one piece
+    assert notes["kmeans"]["segments"] == 30
+    assert result.tree is not None and result.tree.n_pieces == notes["merge"]["pieces"] >= 30
     assert np.array_equal(result.at(result.k), result.labels)
 
 

@@ -19,6 +19,22 @@ in reach (a neck boundary to the chin line), which on the Princeton meshes
 made boundaries worse than the projected ones. :func:`merge_islands` then
 makes every segment one connected piece.
 
+Boundaries on no crease
+-----------------------
+Where a boundary crosses a featureless region (a limb that blends into the
+body, the flank of a scan), no crease holds it and the prior pins it to the
+projected boundary, whose teeth follow the working mesh's triangles. So
+after the pinned cut, the cut's mean cost per length is compared with the
+median cost of the band's edges: a cut on a crease is far cheaper than its
+surroundings, a cut on no crease is not. When it is above ``crease_ratio``
+times that median, the boundary is *free*: it is cut again without the prior,
+in a band ``free_band`` times as wide, up to ``free_passes`` times (each pass
+centred on the last cut), so it slides to the shortest loop nearby, the
+minima rule's place for a part boundary where the surface gives no other.
+Chosen by 2-fold cross-validation on the Princeton meshes (docs/quality.md):
+a band twice as wide, three passes, ratio 0.1; wider bands (6 and 8) reach
+unrelated creases and score worse.
+
 Band width
 ----------
 The band is metric, not a number of hops: a face is in the band of the
@@ -357,6 +373,38 @@ def _refine_pair(
     return changed, edge
 
 
+def _cut_and_band_costs(
+    data: DualGraph,
+    labels: np.ndarray,
+    boundary: np.ndarray,
+    a: int,
+    b: int,
+    band_edges: np.ndarray,
+    eta: float,
+    angular: np.ndarray,
+    mean_ang: float,
+) -> tuple[float, float]:
+    """Cost per length of the ``a``-``b`` cut, and the median cost of the band's edges.
+
+    The cost of an edge is the concavity factor of :func:`_refine_pair`,
+    ``1 / (1 + ang / mean_ang)``: 1 on a flat edge, near 0 on a deep
+    concave crease. ``boundary`` (e,) holds the dual edges joining different
+    labels, ``band_edges`` (r,) the dual edges at the last band's faces
+    (repeats allowed). With no ``a``-``b`` edge left the cut counts as on a
+    crease (cost 0).
+    """
+    ends = data.pairs[boundary]
+    la, lb = labels[ends[:, 0]], labels[ends[:, 1]]
+    on = boundary[((la == a) & (lb == b)) | ((la == b) & (lb == a))]
+    if len(on) == 0 or len(band_edges) == 0:
+        return 0.0, 1.0
+    length = data.edge_length[on]
+    cut = 1.0 / (1.0 + _cached_angular(data, eta, on, angular) / mean_ang)
+    band = np.unique(band_edges)
+    around = 1.0 / (1.0 + _cached_angular(data, eta, band, angular) / mean_ang)
+    return float((cut * length).sum() / max(float(length.sum()), 1e-300)), float(np.median(around))
+
+
 def _cached_angular(data: DualGraph, eta: float, edge: np.ndarray, cache: np.ndarray) -> np.ndarray:
     """Angular distance (r,) of the dual edges ``edge`` (r,), each computed once.
 
@@ -406,6 +454,9 @@ def refine_boundaries(
     graph: DualGraph | None = None,
     merge: bool = True,
     prepared: PreparedMesh | None = None,
+    free_band: float | None = None,
+    crease_ratio: float = 0.1,
+    free_passes: int = 3,
 ) -> np.ndarray:
     """Move every segment boundary onto the cheapest cut near it, on the full mesh.
 
@@ -447,6 +498,15 @@ def refine_boundaries(
     prepared : PreparedMesh, optional
         :func:`prepare_refinement` of this mesh (and ``graph``), if the
         caller built it already; it replaces all label-independent work.
+    free_band : float or None
+        A boundary on no crease (see the module docstring) is cut again
+        without the prior, in a band this many times the radius; None keeps
+        every boundary where the first cut put it.
+    crease_ratio : float
+        A cut whose mean cost per length is at most this fraction of the
+        median cost of its band's edges lies on a crease and stays.
+    free_passes : int
+        Most re-cuts of one free boundary, each centred on the last.
 
     Returns
     -------
@@ -466,6 +526,12 @@ def refine_boundaries(
         raise MeshsegError(f"band_radius must be positive, got {band_radius!r}")
     if prior_scale is not None and not (np.isfinite(prior_scale) and prior_scale > 0):
         raise MeshsegError(f"prior_scale must be positive or None, got {prior_scale!r}")
+    if free_band is not None and not (np.isfinite(free_band) and free_band > 0):
+        raise MeshsegError(f"free_band must be positive or None, got {free_band!r}")
+    if not (np.isfinite(crease_ratio) and crease_ratio >= 0):
+        raise MeshsegError(f"crease_ratio must be a non-negative number, got {crease_ratio!r}")
+    if isinstance(free_passes, bool) or int(free_passes) != free_passes or free_passes < 1:
+        raise MeshsegError(f"free_passes must be an integer >= 1, got {free_passes!r}")
     if prepared is None:
         prepared = prepare_refinement(mesh, graph)
     elif prepared.mesh is not mesh or prepared.data.n_faces != n:
@@ -515,6 +581,35 @@ def refine_boundaries(
             )
             total += changed
             if changed:
+                boundary = _update_boundary(boundary, data, labels, touched)
+            passes = 0
+            while free_band is not None and passes < free_passes:
+                cut, around = _cut_and_band_costs(
+                    data, labels, boundary, int(a), int(b), touched, eta, angular, mean_ang
+                )
+                if cut <= crease_ratio * around:
+                    break  # on a crease: it stays
+                passes += 1
+                changed, touched = _refine_pair(
+                    labels,
+                    counts,
+                    int(a),
+                    int(b),
+                    prepared.distance_graph,
+                    boundary,
+                    data,
+                    local,
+                    angular,
+                    radius * float(free_band),
+                    eta,
+                    mean_ang,
+                    mean_len,
+                    weight_by_length,
+                    None,
+                )
+                total += changed
+                if not changed:
+                    break
                 boundary = _update_boundary(boundary, data, labels, touched)
         logger.debug(
             "refined %d boundaries: %d label changes, band radius %.4g",
