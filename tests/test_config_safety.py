@@ -1,7 +1,9 @@
 """Bad configs and bad plugins, through the command line as a user runs it.
 
-Every case runs ``python -m meshseg.cli`` in a subprocess and pins the exit
-code (2), a piece of the message and that no traceback is shown:
+Every case runs the command line and pins the exit code (2), a piece of the
+message and that no traceback is shown; the cases with code to import (plugins,
+``module:Class`` references) run ``python -m meshseg.cli`` in a subprocess, the
+others ``main`` in this process:
 
 - YAML syntax errors name ``file:LINE:COL``; sub-pipeline files must be UTF-8
   like the config itself; aliases that contain themselves, alias bombs and
@@ -19,6 +21,9 @@ code (2), a piece of the message and that no traceback is shown:
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
 import os
 import subprocess
 import sys
@@ -27,6 +32,8 @@ from pathlib import Path
 
 import pytest
 import trimesh
+
+from meshseg.cli import main
 
 from shapes import limbs_off_file
 
@@ -142,7 +149,14 @@ def site(tmp_path_factory) -> Path:
 
 
 def meshseg(*argv: str, path: Path | None = None, cwd: Path | None = None, **env: str):
-    """Run ``python -m meshseg.cli ARGV``; ``path`` goes on PYTHONPATH."""
+    """Run ``python -m meshseg.cli ARGV``; ``path`` goes on PYTHONPATH.
+
+    Without ``path`` or ``env`` (nothing to import, no environment of its own) the
+    command runs through ``main`` in this process instead, as :func:`in_process` says:
+    a Python process costs more than checking a config.
+    """
+    if path is None and not env:
+        return in_process(*argv, cwd=cwd)
     environ = dict(os.environ, **env)
     if path is not None:
         environ["PYTHONPATH"] = os.pathsep.join(
@@ -156,6 +170,30 @@ def meshseg(*argv: str, path: Path | None = None, cwd: Path | None = None, **env
         env=environ,
         cwd=cwd,
     )
+
+
+def in_process(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``meshseg ARGV`` through ``main`` here: exit code, stdout and stderr (log lines too).
+
+    Log lines reach the captured stderr in ``main``'s format, as they would a
+    process's; an exception escaping ``main`` fails the test, as a traceback would.
+    """
+    out, err = io.StringIO(), io.StringIO()
+    log = logging.StreamHandler(err)
+    log.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    log.setLevel(logging.WARNING)
+    root = logging.getLogger()
+    previous = os.getcwd()
+    root.addHandler(log)
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(list(argv))
+    finally:
+        os.chdir(previous)
+        root.removeHandler(log)
+    return subprocess.CompletedProcess(["meshseg", *argv], code, out.getvalue(), err.getvalue())
 
 
 def failed(proc: subprocess.CompletedProcess, *pieces: str) -> str:
