@@ -594,6 +594,35 @@ def test_sort_order_breaks_ties_by_index_on_both_routes() -> None:
         assert np.array_equal(order, np.lexsort((np.arange(len(key)), key)))
 
 
+def test_sort_order_is_the_stable_argsort_on_every_route() -> None:
+    from meshseg.mesh import geometry
+
+    rng = np.random.default_rng(2)
+    calls = []
+    bucket = geometry._bucket_sort_order
+
+    def counted(*args):
+        calls.append(len(args[0]))
+        return bucket(*args)
+
+    # packed with the index; bucketed by the top bits (a few and many buckets); argsorted
+    cases = ((30000, 1 << 40), (30000, 1 << 50), (30000, 1 << 61), (70000, 1 << 62))
+    routes = []
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(geometry, "_bucket_sort_order", counted)
+        for n, top in cases:
+            key = rng.integers(0, top, n)
+            key[rng.integers(0, n, n // 4)] = key[5]  # a long run of ties
+            key[rng.integers(0, n, n // 10)] = top - 1  # ties in the last bucket
+            before = len(calls)
+            order, ordered = geometry.sort_order(key)
+            routes.append(len(calls) > before)
+            expected = np.argsort(key, kind="stable")
+            assert np.array_equal(order, expected)
+            assert np.array_equal(ordered, key[expected])
+    assert routes == [False, True, True, False]
+
+
 def test_each_face_lists_its_neighbours_in_pair_order() -> None:
     from meshseg.mesh.geometry import dual_graph
 

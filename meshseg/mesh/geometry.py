@@ -469,10 +469,13 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
 def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The order (r,) int64 that sorts the non-negative int64 ``key`` (r,), and ``key[order]``.
 
+    Ties are by index: the order is numpy's stable argsort's, on every route.
     Each key is packed with its index into one int64 when both fit, and those
-    are sorted (several times faster than an argsort; ties by index); larger
-    keys are argsorted stably, so ties are by index on both routes (numpy's
-    stable argsort is also the faster one on half-edge keys; docs/performance.md).
+    are sorted (several times faster than an argsort). Larger keys (the
+    half-edge keys of a mesh above about a million vertices) are bucket
+    sorted by :func:`_bucket_sort_order`: by their top bits first, then each
+    bucket packed and sorted as above, which keeps the cost linear in the
+    number of keys where one argsort of all of them is not.
     """
     key = np.asarray(key, dtype=np.int64)
     shift = max(int(len(key) - 1).bit_length(), 1)
@@ -480,8 +483,41 @@ def sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if top < 1 << (62 - shift):
         packed = np.sort((key << shift) | np.arange(len(key), dtype=np.int64))
         return packed & ((1 << shift) - 1), packed >> shift
+    low_bits = 62 - shift
+    if (top >> low_bits) < 1 << 16:
+        return _bucket_sort_order(key, low_bits)
     order = np.argsort(key, kind="stable")
     return order, key[order]
+
+
+def _bucket_sort_order(key: np.ndarray, low_bits: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sort_order` of ``key`` (r,) whose values shifted right by ``low_bits`` fit 16 bits.
+
+    The keys are first put in buckets by those top bits with numpy's stable
+    sort of 16-bit integers (a radix sort: linear, ties by index); within a
+    bucket every key's low bits and its position there (in index order)
+    fit one int64, so each bucket is one packed sort.
+    """
+    bucket = (key >> low_bits).astype(np.uint16)
+    by_bucket = np.argsort(bucket, kind="stable")
+    bounds = np.zeros(1 << 16 | 1, dtype=np.int64)
+    np.cumsum(np.bincount(bucket, minlength=1 << 16), out=bounds[1:])
+    del bucket
+    low = np.take(key, by_bucket)
+    low &= (1 << low_bits) - 1
+    order = np.empty(len(key), dtype=np.int64)
+    ordered = np.empty(len(key), dtype=np.int64)
+    for b in np.flatnonzero(np.diff(bounds)):
+        start, stop = int(bounds[b]), int(bounds[b + 1])
+        shift = max(int(stop - start - 1).bit_length(), 1)
+        packed = low[start:stop] << shift
+        packed |= np.arange(stop - start, dtype=np.int64)
+        packed.sort()
+        order[start:stop] = by_bucket[start:stop][packed & ((1 << shift) - 1)]
+        packed >>= shift
+        packed |= int(b) << low_bits
+        ordered[start:stop] = packed
+    return order, ordered
 
 
 def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
