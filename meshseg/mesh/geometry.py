@@ -424,32 +424,44 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
         empty = np.zeros((0, 2), dtype=np.int64)
         no_slots = np.zeros((0, 2), dtype=np.int8)
         return EdgeStructure(empty, empty.copy(), np.zeros(0, dtype=bool), 0, 0, no_slots)
-    # half-edge 3 f + j runs from corner j to corner j + 1 of face f
+    # half-edge 3 f + j runs from corner j to corner j + 1 of face f; its key is
+    # hi * base + lo of its vertices (built in one buffer: on a large mesh every
+    # (3 n,) array here is a copy of the faces, so the fewer at once the better)
     start = faces.reshape(-1)
-    end = np.empty_like(faces)
-    end[:, :2], end[:, 2] = faces[:, 1:], faces[:, 0]
-    end = end.reshape(-1)
-    lo = np.minimum(start, end)
-    hi = np.maximum(start, end)
-    key = hi * (int(faces.max()) + 1) + lo
+    base = int(faces.max()) + 1
+    key = np.empty_like(faces)
+    key[:, :2], key[:, 2] = faces[:, 1:], faces[:, 0]
+    key = key.reshape(-1)
+    lo = np.minimum(start, key)
+    np.maximum(start, key, out=key)
+    key *= base
+    key += lo
+    del lo  # the two vertices are the key's quotient and remainder by base
     order, ordered = sort_order(key)
+    del key
     change = np.empty(len(ordered) + 1, dtype=bool)
     change[0] = change[-1] = True
     np.not_equal(ordered[1:], ordered[:-1], out=change[1:-1])
     bounds = np.flatnonzero(change)
+    del change
     first_of_run, run_length = bounds[:-1], np.diff(bounds)
-    leader = order[first_of_run]
-    proper = lo[leader] != hi[leader]
+    leading = ordered[first_of_run]
+    proper = leading // base != leading % base
+    del leading
     twice = first_of_run[run_length == 2]
     first, second = order[twice], order[twice + 1]
+    shared = ordered[twice]
+    del order, ordered, bounds, first_of_run
     f0, f1 = first // 3, second // 3
     keep = f0 != f1
-    first, second, f0, f1 = first[keep], second[keep], f0[keep], f1[keep]
+    first, second, f0, f1, shared = first[keep], second[keep], f0[keep], f1[keep], shared[keep]
     pairs = np.empty((len(f0), 2), dtype=np.int64)
     np.minimum(f0, f1, out=pairs[:, 0])
     np.maximum(f0, f1, out=pairs[:, 1])
     edges = np.empty((len(first), 2), dtype=np.int64)
-    edges[:, 0], edges[:, 1] = lo[first], hi[first]
+    np.floor_divide(shared, base, out=edges[:, 1])
+    np.remainder(shared, base, out=edges[:, 0])
+    del shared
     # half-edge 3 f + j starts at corner j of face f
     swap = f0 > f1
     slot_first, slot_second = (first - 3 * f0).astype(np.int8), (second - 3 * f1).astype(np.int8)
@@ -503,17 +515,18 @@ def _bucket_sort_order(key: np.ndarray, low_bits: int) -> tuple[np.ndarray, np.n
     bounds = np.zeros(1 << 16 | 1, dtype=np.int64)
     np.cumsum(np.bincount(bucket, minlength=1 << 16), out=bounds[1:])
     del bucket
-    low = np.take(key, by_bucket)
-    low &= (1 << low_bits) - 1
-    order = np.empty(len(key), dtype=np.int64)
-    ordered = np.empty(len(key), dtype=np.int64)
+    # the order and the sorted keys are written over the bucket order and the
+    # low bits, bucket by bucket: two (r,) arrays besides the keys
+    order = by_bucket
+    ordered = np.take(key, by_bucket)
+    ordered &= (1 << low_bits) - 1
     for b in np.flatnonzero(np.diff(bounds)):
         start, stop = int(bounds[b]), int(bounds[b + 1])
         shift = max(int(stop - start - 1).bit_length(), 1)
-        packed = low[start:stop] << shift
+        packed = ordered[start:stop] << shift
         packed |= np.arange(stop - start, dtype=np.int64)
         packed.sort()
-        order[start:stop] = by_bucket[start:stop][packed & ((1 << shift) - 1)]
+        order[start:stop] = order[start:stop][packed & ((1 << shift) - 1)]
         packed >>= shift
         packed |= int(b) << low_bits
         ordered[start:stop] = packed
