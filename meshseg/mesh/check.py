@@ -50,6 +50,9 @@ from meshseg.parallel import available_cpus, in_thread
 #: Meshes with at least this many faces sort their edges in a thread beside the face tests.
 THREADED_EDGES_FACES = 200_000
 
+#: Per-face arithmetic of the check runs on this many faces at a time (bounded temporaries).
+CHUNK_FACES = 1 << 20
+
 #: Components with less area than this share of the largest one are dust.
 DUST_FRACTION = 0.01
 
@@ -137,14 +140,25 @@ def unit_shift(vertices: np.ndarray, source: str = "<mesh>") -> int:
 
 
 def _cross(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First corners (n, 3) and edge cross products (n, 3) of the faces."""
-    # np.take gathers rows about twice as fast as fancy indexing, with the same values
-    a = np.take(vertices, faces[:, 0], axis=0)
-    u = np.take(vertices, faces[:, 1], axis=0)
-    u -= a
-    w = np.take(vertices, faces[:, 2], axis=0)
-    w -= a
-    return a, cross_rows(u, w)
+    """First corners (n, 3) and edge cross products (n, 3) of the faces.
+
+    Computed :data:`CHUNK_FACES` faces at a time (row by row, so the values
+    do not depend on it): the edge vectors of all faces are never held at once.
+    """
+    n = len(faces)
+    corner = np.empty((n, 3), dtype=np.float64)
+    cross = np.empty((n, 3), dtype=np.float64)
+    for begin in range(0, n, CHUNK_FACES):
+        part = faces[begin : begin + CHUNK_FACES]
+        a = corner[begin : begin + CHUNK_FACES]
+        # np.take gathers rows about twice as fast as fancy indexing, with the same values
+        np.take(vertices, part[:, 0], axis=0, out=a)
+        u = np.take(vertices, part[:, 1], axis=0)
+        u -= a
+        w = np.take(vertices, part[:, 2], axis=0)
+        w -= a
+        cross[begin : begin + CHUNK_FACES] = cross_rows(u, w)
+    return corner, cross
 
 
 def degenerate_faces(faces: np.ndarray, cross: np.ndarray, scale: float) -> np.ndarray:
@@ -165,6 +179,24 @@ def degenerate_faces(faces: np.ndarray, cross: np.ndarray, scale: float) -> np.n
     return repeated | (area2 <= (2.0 * ZERO_AREA * scale**2) ** 2)
 
 
+def _sorted_rows(faces: np.ndarray) -> np.ndarray:
+    """Each face's vertices in ascending order, (n, 3) int64."""
+    # by min/max: np.sort along rows of 3 is far slower
+    a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
+    low = np.minimum(np.minimum(a, b), c)
+    high = np.maximum(np.maximum(a, b), c)
+    return np.stack([low, a + b + c - low - high, high], axis=1)
+
+
+def _row_hash(rows: np.ndarray) -> np.ndarray:
+    """The 64-bit hash (r,) uint64 of rows (r, 3) that ``group_rows`` sorts rows by."""
+    mixed = rows.astype(np.uint64)
+    key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    key ^= mixed[:, 2]
+    return key
+
+
 def duplicate_faces(faces: np.ndarray) -> np.ndarray:
     """Faces using the same three vertices as an earlier face, shape (n,) bool.
 
@@ -174,20 +206,17 @@ def duplicate_faces(faces: np.ndarray) -> np.ndarray:
     """
     if len(faces) < 2:
         return np.zeros(len(faces), dtype=bool)
-    # each row's vertices in order, by min/max (np.sort along rows of 3 is far slower)
-    a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
-    low = np.minimum(np.minimum(a, b), c)
-    high = np.maximum(np.maximum(a, b), c)
-    rows = np.stack([low, a + b + c - low - high, high], axis=1)
     # distinct hashes mean distinct rows: one plain sort settles the usual case
-    mixed = rows.astype(np.uint64)
-    key = mixed[:, 0] * np.uint64(0x9E3779B97F4A7C15)
-    key ^= mixed[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
-    key ^= mixed[:, 2]
+    # (the hashes of group_rows, CHUNK_FACES faces at a time)
+    key = np.empty(len(faces), dtype=np.uint64)
+    for begin in range(0, len(faces), CHUNK_FACES):
+        rows = _sorted_rows(faces[begin : begin + CHUNK_FACES])
+        key[begin : begin + CHUNK_FACES] = _row_hash(rows)
     key.sort()
     if not (key[1:] == key[:-1]).any():
         return np.zeros(len(faces), dtype=bool)
-    first, _ = group_rows(rows)
+    del key
+    first, _ = group_rows(_sorted_rows(faces))
     duplicate = np.ones(len(faces), dtype=bool)
     duplicate[first] = False
     return duplicate
