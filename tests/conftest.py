@@ -55,3 +55,19 @@ def _environment_of_the_session():
     if dict(os.environ) != saved:
         os.environ.clear()
         os.environ.update(saved)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_blas_thread():
+    """The session runs with the command line's BLAS thread count (one), unless the user set one.
+
+    ``meshseg.segment()`` and ``meshseg segment`` already run under that rule
+    (:func:`meshseg.runtime.run_blas_threads`); tests that call the algorithms
+    directly (Nyström against the dense embedding, the spectral helpers) would
+    otherwise run with every core's OpenBLAS threads, which spin waiting for a
+    busy core on a shared machine. Restored when the session ends.
+    """
+    from meshseg import runtime
+
+    with runtime.run_blas_threads():
+        yield

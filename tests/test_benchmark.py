@@ -572,6 +572,7 @@ def test_pool_overrides_respect_the_users_setting() -> None:
 
 
 def _blas_threads_in_worker() -> tuple[dict[str, int], dict[str, int], dict[str, int]]:
+    set_blas_threads(2)  # not the count set next (the test session runs with one)
     before = set_blas_threads(1)
     during = set_blas_threads(before)
     after = set_blas_threads(before)
@@ -588,6 +589,7 @@ def test_set_blas_threads_sets_and_restores() -> None:
         before, during, after = pool.submit(_blas_threads_in_worker).result()
     if not before:
         pytest.skip("no OpenBLAS or MKL library is loaded (another BLAS build of numpy)")
+    assert set(before.values()) == {2}
     assert set(during) == set(before) and all(c == 1 for c in during.values())
     assert after == before
 

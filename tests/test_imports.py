@@ -112,12 +112,17 @@ def test_segment_runs_with_one_blas_thread_unless_the_user_set_one(monkeypatch) 
 
     for name in runtime.BLAS_THREAD_VARIABLES:
         monkeypatch.delenv(name, raising=False)
-    before = runtime.blas_thread_counts()
-    assert before, "threadpoolctl found no BLAS library (numpy and scipy each ship one)"
-    with runtime.run_blas_threads(1):
-        assert set(runtime.blas_thread_counts().values()) == {1}
-    assert runtime.blas_thread_counts() == before
-    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
-    with runtime.run_blas_threads(1) as previous:
-        assert previous == {}
+    session = runtime.set_blas_threads(2)  # the test session runs with one (conftest)
+    try:
+        before = runtime.blas_thread_counts()
+        assert before, "threadpoolctl found no BLAS library (numpy and scipy each ship one)"
+        assert set(before.values()) == {2}
+        with runtime.run_blas_threads(1):
+            assert set(runtime.blas_thread_counts().values()) == {1}
         assert runtime.blas_thread_counts() == before
+        monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+        with runtime.run_blas_threads(1) as previous:
+            assert previous == {}
+            assert runtime.blas_thread_counts() == before
+    finally:
+        runtime.set_blas_threads(session)
