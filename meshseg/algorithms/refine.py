@@ -64,9 +64,9 @@ from meshseg.labels import as_labels, distinct
 from meshseg.mesh.geometry import (
     DualGraph,
     angular_distance,
+    distances_between,
     dual_graph,
     face_adjacency,
-    row_norms,
 )
 from meshseg.parallel import available_cpus, in_thread
 
@@ -167,9 +167,7 @@ def _min_cut_scipy(cap: sp.csr_matrix, source: int, sink: int) -> tuple[np.ndarr
 
 def _centroid_distance(data: DualGraph, centroids: np.ndarray) -> np.ndarray:
     """Centroid-to-centroid distance of every dual edge, (m,), never exactly zero."""
-    step = np.take(centroids, data.pairs[:, 0], axis=0)
-    step -= np.take(centroids, data.pairs[:, 1], axis=0)
-    dist = row_norms(step)
+    dist = distances_between(centroids, data.pairs[:, 0], data.pairs[:, 1])
     # a zero weight would drop the edge from the sparse graph
     return np.maximum(dist, 1e-12 * max(float(dist.max(initial=0.0)), 1e-300))
 
@@ -383,6 +381,7 @@ def _cut_and_band_costs(
     eta: float,
     angular: np.ndarray,
     mean_ang: float,
+    scratch: np.ndarray | None = None,
 ) -> tuple[float, float]:
     """Cost per length of the ``a``-``b`` cut, and the median cost of the band's edges.
 
@@ -391,7 +390,8 @@ def _cut_and_band_costs(
     concave crease. ``boundary`` (e,) holds the dual edges joining different
     labels, ``band_edges`` (r,) the dual edges at the last band's faces
     (repeats allowed). With no ``a``-``b`` edge left the cut counts as on a
-    crease (cost 0).
+    crease (cost 0). ``scratch`` (m,) int64, any content, is overwritten at
+    the band's edges (it spares a sort to find them once each).
     """
     ends = data.pairs[boundary]
     la, lb = labels[ends[:, 0]], labels[ends[:, 1]]
@@ -400,9 +400,21 @@ def _cut_and_band_costs(
         return 0.0, 1.0
     length = data.edge_length[on]
     cut = 1.0 / (1.0 + _cached_angular(data, eta, on, angular) / mean_ang)
-    band = np.unique(band_edges)
+    band = _each_once(band_edges, scratch) if scratch is not None else np.unique(band_edges)
     around = 1.0 / (1.0 + _cached_angular(data, eta, band, angular) / mean_ang)
     return float((cut * length).sum() / max(float(length.sum()), 1e-300)), float(np.median(around))
+
+
+def _each_once(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+    """Each of ``values`` (r,) once, in no particular order, without a sort.
+
+    ``scratch`` (m,) int64 has a cell for every value; its content does not
+    matter and is overwritten at ``values``. Each position is written at its
+    value and the last write stays: one position per distinct value.
+    """
+    position = np.arange(len(values), dtype=np.int64)
+    scratch[values] = position
+    return values[scratch[values] == position]
 
 
 def _cached_angular(data: DualGraph, eta: float, edge: np.ndarray, cache: np.ndarray) -> np.ndarray:
@@ -560,6 +572,8 @@ def refine_boundaries(
         mean_len = prepared.mean_edge_length
         local = np.full(data.n_faces, -1, dtype=np.int64)
         angular = np.full(len(data.pairs), np.nan)
+        # cells are written before they are read: never filled, so never touched elsewhere
+        scratch = np.empty(len(data.pairs), dtype=np.int64)
         total = 0
         for a, b in boundary_pairs:
             changed, touched = _refine_pair(
@@ -585,7 +599,7 @@ def refine_boundaries(
             passes = 0
             while free_band is not None and passes < free_passes:
                 cut, around = _cut_and_band_costs(
-                    data, labels, boundary, int(a), int(b), touched, eta, angular, mean_ang
+                    data, labels, boundary, int(a), int(b), touched, eta, angular, mean_ang, scratch
                 )
                 if cut <= crease_ratio * around:
                     break  # on a crease: it stays

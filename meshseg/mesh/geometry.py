@@ -204,10 +204,7 @@ class DualGraph:
 
     @cached_property
     def edge_length(self) -> np.ndarray:
-        v = self.vertices
-        ends = np.take(v, self.edges[:, 0], axis=0)
-        ends -= np.take(v, self.edges[:, 1], axis=0)
-        return row_norms(ends)
+        return distances_between(self.vertices, self.edges[:, 0], self.edges[:, 1])
 
     def _cos(self, idx) -> np.ndarray:
         normals = self.normals
@@ -569,6 +566,26 @@ def row_norms(rows: np.ndarray) -> np.ndarray:
     return np.sqrt(out, out=out)
 
 
+#: Row-by-row arithmetic over a whole mesh runs on this many rows at a time, so its
+#: temporaries stay small (the values do not depend on it).
+CHUNK_ROWS = 1 << 20
+
+
+def distances_between(points: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Distance (r,) float64 from ``points[i]`` to ``points[j]``, ``points`` (p, 3), ``i, j`` (r,).
+
+    :func:`row_norms` of the differences, :data:`CHUNK_ROWS` rows at a time.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    out = np.empty(len(i), dtype=np.float64)
+    for begin in range(0, len(i), CHUNK_ROWS):
+        stop = begin + CHUNK_ROWS
+        step = np.take(points, i[begin:stop], axis=0)
+        step -= np.take(points, j[begin:stop], axis=0)
+        out[begin:stop] = row_norms(step)
+    return out
+
+
 def _edge_crosses(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """``trimesh.triangles.cross`` of the faces' triangles, bit for bit, (n, 3) float64.
 
@@ -585,14 +602,22 @@ def _crosses_and_centroids(
     """:func:`_edge_crosses` and, from the same three row gathers, :func:`face_centroids`."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
-    # np.take gathers rows about twice as fast as fancy indexing, with the same values
-    p0 = np.take(vertices, faces[:, 0], axis=0)
-    u = np.take(vertices, faces[:, 1], axis=0)
-    w = np.take(vertices, faces[:, 2], axis=0)
-    centre = _corner_mean(p0, u, w) if centroids else None
-    w -= u  # p2 - p1
-    u -= p0  # p1 - p0
-    return cross_rows(u, w), centre
+    n = len(faces)
+    crosses = np.empty((n, 3), dtype=np.float64)
+    centre = np.empty((n, 3), dtype=np.float64) if centroids else None
+    # row by row, CHUNK_ROWS faces at a time: the corners of all faces are never held at once
+    for begin in range(0, n, CHUNK_ROWS):
+        part = faces[begin : begin + CHUNK_ROWS]
+        # np.take gathers rows about twice as fast as fancy indexing, with the same values
+        p0 = np.take(vertices, part[:, 0], axis=0)
+        u = np.take(vertices, part[:, 1], axis=0)
+        w = np.take(vertices, part[:, 2], axis=0)
+        if centre is not None:
+            _corner_mean(p0, u, w, out=centre[begin : begin + CHUNK_ROWS])
+        w -= u  # p2 - p1
+        u -= p0  # p1 - p0
+        crosses[begin : begin + CHUNK_ROWS] = cross_rows(u, w)
+    return crosses, centre
 
 
 def cross_rows(u: np.ndarray, w: np.ndarray) -> np.ndarray:
