@@ -21,6 +21,7 @@ from meshseg.algorithms.nystrom import SAMPLINGS, nystrom_embedding
 from meshseg.algorithms.segment_count import allocate_segments
 from meshseg.algorithms.shortest_paths import undirected_graph
 from meshseg.algorithms.spectral import (
+    ARPACK_TOL,
     auto_k_curve,
     choose_k,
     leading_eigenvectors,
@@ -70,6 +71,14 @@ class EmbedStage(Stage):
             "dense: the paper's n x n matrices (after distance and affinity stages); "
             "nystrom: landmark approximation from the mesh alone, memory n x landmarks",
             choices=("dense", "nystrom"),
+        ),
+        "tol": Param(
+            float,
+            ARPACK_TOL,
+            "dense: ARPACK's relative tolerance on the eigenpairs (0: machine precision); "
+            "looser is faster",
+            low=0.0,
+            high=0.5,
         ),
         "landmarks": Param(int, 400, "nystrom: number of landmark faces", low=2, high=20000),
         "sampling": Param(str, "farthest", "nystrom: landmark choice", choices=SAMPLINGS),
@@ -170,7 +179,7 @@ class EmbedStage(Stage):
             state.eigenvalues = np.ones(1)
         else:
             matrix = normalize_affinity(affinity)
-            values, vectors = leading_eigenvectors(matrix, k, state.rng)
+            values, vectors = leading_eigenvectors(matrix, k, state.rng, self.tol)
             state.embedding = normalize_rows(vectors)
             state.eigenvalues = values
             state.notes["eigenvalues"] = [round(float(v), 6) for v in values]

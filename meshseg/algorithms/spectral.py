@@ -24,6 +24,9 @@ from meshseg.errors import StageError
 #: Below this many faces a dense eigendecomposition is cheaper than ARPACK.
 DENSE_EIGEN_FACES = 300
 
+#: ARPACK's default relative tolerance on the eigenpairs (the embed stage's ``tol``).
+ARPACK_TOL = 1e-6
+
 
 def normalize_affinity(affinity: np.ndarray) -> np.ndarray:
     """``N = D^-1/2 W D^-1/2`` computed in place on ``affinity``.
@@ -57,7 +60,7 @@ def deterministic_signs(vectors: np.ndarray) -> np.ndarray:
 
 
 def leading_eigenvectors(
-    matrix: np.ndarray, k: int, rng: np.random.Generator
+    matrix: np.ndarray, k: int, rng: np.random.Generator, tol: float = ARPACK_TOL
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` largest eigenpairs of a symmetric matrix.
 
@@ -69,6 +72,10 @@ def leading_eigenvectors(
         Number of eigenpairs, ``1 <= k <= n``.
     rng : numpy.random.Generator
         Draws ARPACK's start vector, so runs repeat exactly.
+    tol : float
+        ARPACK's relative accuracy of the eigenpairs (0: machine precision).
+        Unused below ``DENSE_EIGEN_FACES`` faces, where the decomposition is
+        exact.
 
     Returns
     -------
@@ -80,13 +87,15 @@ def leading_eigenvectors(
     n = matrix.shape[0]
     if not 1 <= k <= n:
         raise StageError(f"cannot compute {k} eigenvectors of a {n}-face mesh; lower k")
+    if not tol >= 0.0:
+        raise StageError(f"ARPACK tolerance must be 0 or more, not {tol}; set embed.tol")
     if n <= DENSE_EIGEN_FACES or k >= n - 1:
         values, vectors = scipy.linalg.eigh(
             np.asarray(matrix, dtype=np.float64), subset_by_index=[n - k, n - 1]
         )
     else:
         v0 = rng.uniform(-1.0, 1.0, size=n).astype(matrix.dtype)
-        values, vectors = spla.eigsh(matrix, k=k, which="LA", v0=v0, tol=1e-6, maxiter=n * 20)
+        values, vectors = spla.eigsh(matrix, k=k, which="LA", v0=v0, tol=tol, maxiter=n * 20)
     order = np.argsort(values)[::-1]
     values = np.asarray(values[order], dtype=np.float64)
     vectors = np.asarray(vectors[:, order], dtype=np.float64)
