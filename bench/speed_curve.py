@@ -1,0 +1,266 @@
+"""Quality against speed: the working mesh size and the eigensolver's tolerance, cross-validated.
+
+Each point of the curve is one benchmark run of the default config on the 152
+meshes (``psb`` and ``psb-extra``, automatic segment count, ``--jobs 2``) with
+``simplify.target_faces`` (the working mesh size) and ``embed.tol`` (ARPACK's
+relative tolerance) overridden::
+
+    meshseg benchmark $D/psb $D/psb-extra -c default --k-from auto --jobs 2 \\
+        --set simplify.target_faces=N --set embed.tol=T -o DIR/facesN-tolT
+
+Printed per point: 1-RI on fold A, fold B and all 152 (fold A holds the lower
+half of each category's ids, as in the benchmark's summary), the mean segment
+count, the segmentation's seconds per mesh and those of ``distance`` plus
+``embed`` (inside the workers, as the benchmark's per_mesh.csv records them),
+both as a ratio to the default point's, and the machine's 1-minute load at the
+run's start and end (the machine is shared: compare times within one load).
+
+Then 2-fold cross-validation: each fold in turn is the training fold; the rule
+picks the fastest point (segmentation seconds/mesh) whose training-fold 1-RI
+is within ``--margin`` (0.001) of the best training-fold 1-RI, and the pick is
+scored on the other fold. The held-out 1-RI is the mean of the two.
+
+    MESHSEG_DATA=/work/shared/data .venv/bin/python bench/speed_curve.py -o DIR
+    .venv/bin/python bench/speed_curve.py --from DIR
+
+The first runs the points whose ``DIR/<name>/per_mesh.csv`` is missing (about
+2-4 minutes each on 2 cores), then prints; the second only reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+#: The shipped default's working size and tolerance.
+DEFAULT_FACES = 4000
+DEFAULT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Point:
+    """One configuration of the curve."""
+
+    faces: int
+    tol: float
+
+    @property
+    def name(self) -> str:
+        return f"faces{self.faces}-tol{self.tol:g}"
+
+    @property
+    def overrides(self) -> list[str]:
+        # decimal notation: YAML reads "1e-4" as a string, "0.0001" as a number
+        tol = f"{self.tol:.12f}".rstrip("0")
+        return [f"simplify.target_faces={self.faces}", f"embed.tol={tol}"]
+
+
+#: Sizes at the default tolerance, tolerances at the default size, and one mix.
+POINTS = (
+    *(Point(n, DEFAULT_TOL) for n in (2000, 3000, 4000, 6000)),
+    *(Point(DEFAULT_FACES, t) for t in (1e-4, 1e-3, 1e-2, 1e-1)),
+    Point(3000, 1e-2),
+)
+
+
+@dataclass
+class Run:
+    """One point's benchmark output, per mesh."""
+
+    point: Point
+    rows: list[dict[str, str]]
+    load: tuple[float | None, float | None]
+    #: a second run of the same point (``DIR/<name>-repeat``): shown, not chosen
+    repeat: bool = False
+
+
+def fold_of(rows: list[dict[str, str]]) -> dict[str, str]:
+    """``{id: 'A' | 'B'}``: fold A is the lower half of each category's ids."""
+    by_category: dict[str, list[int]] = {}
+    for row in rows:
+        by_category.setdefault(row["category"], []).append(int(row["id"]))
+    folds = {}
+    for ids in by_category.values():
+        ids.sort()
+        half = len(ids) // 2
+        for i, mesh_id in enumerate(ids):
+            folds[str(mesh_id)] = "A" if i < half else "B"
+    return folds
+
+
+def mean(values: list[float]) -> float:
+    return sum(values) / len(values) if values else float("nan")
+
+
+def score(run: Run, fold: str | None = None) -> float:
+    """Mean 1 - Rand index over the fold's meshes (all when ``fold`` is None)."""
+    folds = fold_of(run.rows)
+    return mean([float(r["RI"]) for r in run.rows if fold is None or folds[r["id"]] == fold])
+
+
+def column_mean(run: Run, *columns: str) -> float:
+    return mean([sum(float(r[c] or 0.0) for c in columns) for r in run.rows])
+
+
+def read_loads(directory: Path) -> dict[str, list[float]]:
+    """The 1-minute load averages the runner logged for each point (start, end)."""
+    loads: dict[str, list[float]] = {}
+    log = directory / "load.log"
+    if not log.exists():
+        return loads
+    for line in log.read_text().splitlines():
+        match = re.match(r"(\S+) (start|end) .*load average: ([\d.]+)", line)
+        if match:
+            loads.setdefault(match.group(1), []).append(float(match.group(3)))
+    return loads
+
+
+def read_run(
+    directory: Path, point: Point, loads: dict[str, list[float]], repeat: bool = False
+) -> Run | None:
+    """The point's run under ``directory`` (its repeat with ``repeat``), None if absent."""
+    name = point.name + ("-repeat" if repeat else "")
+    path = directory / name / "per_mesh.csv"
+    if not path.exists():
+        return None
+    with path.open(newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["status"] == "ok"]
+    logged = loads.get(name, [])
+    start = logged[0] if logged else None
+    end = logged[1] if len(logged) > 1 else None
+    return Run(point, rows, (start, end), repeat)
+
+
+def run_point(directory: Path, point: Point, data: Path, jobs: int) -> None:
+    """Run the benchmark for one point, logging the load before and after."""
+    out = directory / point.name
+    command = [
+        str(Path(sys.executable).with_name("meshseg")),
+        "benchmark",
+        str(data / "psb"),
+        str(data / "psb-extra"),
+        "-c",
+        "default",
+        "--k-from",
+        "auto",
+        "--jobs",
+        str(jobs),
+        *(a for o in point.overrides for a in ("--set", o)),
+        "-o",
+        str(out),
+    ]
+    log = directory / "load.log"
+
+    def note(what: str) -> None:
+        uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+        with log.open("a") as handle:
+            handle.write(f"{point.name} {what} {time.strftime('%H:%M:%S')} {uptime}\n")
+
+    note("start")
+    print("running:", " ".join(command), file=sys.stderr)
+    with (directory / f"{point.name}.log").open("w") as handle:
+        subprocess.run(command, check=True, stdout=handle, stderr=subprocess.STDOUT)
+    note("end")
+
+
+def choose(runs: list[Run], train: str, margin: float) -> Run:
+    """The fastest run within ``margin`` of the best 1-RI on the training fold."""
+    best = min(score(r, train) for r in runs)
+    near = [r for r in runs if score(r, train) <= best + margin]
+    return min(near, key=lambda r: column_mean(r, "seconds"))
+
+
+def fmt_load(load: tuple[float | None, float | None]) -> str:
+    return " / ".join("?" if v is None else f"{v:.1f}" for v in load)
+
+
+def report(shown: list[Run], margin: float) -> str:
+    """The curve's table and the cross-validated choice, as Markdown."""
+    runs = [r for r in shown if not r.repeat]
+    default = next((r for r in runs if r.point == Point(DEFAULT_FACES, DEFAULT_TOL)), runs[0])
+    base_seg = column_mean(default, "seconds")
+    base_de = column_mean(default, "seconds_distance", "seconds_embed")
+    lines = [
+        "| working faces | embed.tol | fold A 1-RI | fold B 1-RI | all 1-RI | segments "
+        "| s/mesh | x default | distance+embed s/mesh | x default | load start / end |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in sorted(shown, key=lambda r: (r.point.faces, -r.point.tol, r.repeat)):
+        seg = column_mean(r, "seconds")
+        de = column_mean(r, "seconds_distance", "seconds_embed")
+        mark = " (default)" if r is default else " (repeat)" if r.repeat else ""
+        lines.append(
+            f"| {r.point.faces}{mark} | {r.point.tol:g} | {score(r, 'A'):.4f} "
+            f"| {score(r, 'B'):.4f} | {score(r):.4f} | {column_mean(r, 'segments'):.2f} "
+            f"| {seg:.2f} | {seg / base_seg:.2f} | {de:.2f} | {de / base_de:.2f} "
+            f"| {fmt_load(r.load)} |"
+        )
+    lines += [
+        "",
+        f"Rule: on the training fold, the fastest point (s/mesh) within {margin} of the best 1-RI.",
+        "",
+        "| training fold | best there | chosen | its training 1-RI | held-out fold "
+        "| held-out 1-RI | default's held-out 1-RI |",
+        "| --- | --- | --- | ---: | --- | ---: | ---: |",
+    ]
+    held = []
+    for train, test in (("A", "B"), ("B", "A")):
+        best = min(runs, key=lambda r: score(r, train))
+        pick = choose(runs, train, margin)
+        held.append(score(pick, test))
+        lines.append(
+            f"| {train} | {best.point.name} | {pick.point.name} | {score(pick, train):.4f} "
+            f"| {test} | {score(pick, test):.4f} | {score(default, test):.4f} |"
+        )
+    lines += [
+        "",
+        f"Held-out 1-RI of the rule: {mean(held):.4f} "
+        f"(the default's, both folds: {score(default):.4f}).",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("-o", "--out", type=Path, help="run the missing points into DIR")
+    where.add_argument("--from", dest="source", type=Path, help="only read DIR's runs")
+    parser.add_argument("--margin", type=float, default=0.001, help="CV rule's 1-RI margin")
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args(argv)
+    directory = args.out or args.source
+    if args.out:
+        data = os.environ.get("MESHSEG_DATA")
+        if not data:
+            parser.error("set MESHSEG_DATA to the folder holding psb and psb-extra")
+        directory.mkdir(parents=True, exist_ok=True)
+        for point in POINTS:
+            if not (directory / point.name / "per_mesh.csv").exists():
+                run_point(directory, point, Path(data), args.jobs)
+    loads = read_loads(directory)
+    runs = [
+        r
+        for p in POINTS
+        for repeat in (False, True)
+        if (r := read_run(directory, p, loads, repeat)) is not None
+    ]
+    if not runs:
+        print(
+            f"speed_curve: no runs under {directory} (expected e.g. "
+            f"{directory / POINTS[0].name / 'per_mesh.csv'})",
+            file=sys.stderr,
+        )
+        return 1
+    print(report(runs, args.margin))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
