@@ -109,10 +109,18 @@ def _by_face_from_slots(
     else:
         np.cumsum((a < empty).astype(np.int64) + (b < empty) + (c < empty), out=indptr[1:])
         keys = keys[keys < empty]
+    del table, a, b, c, low, mid, high, rows
+    # the edge ids are written over the keys, the neighbours' positions computed in one
+    # buffer: on a large mesh each of these (2 m,) arrays is a copy of the pairs
     second = keys >= m
-    edge_id = keys - m * second
+    edge_id = keys
+    np.subtract(edge_id, m, out=edge_id, where=second)
     # the other face: pairs[e, 1] for a first face, pairs[e, 0] for a second
-    neighbour = np.take(pairs.reshape(-1), 2 * edge_id + 1 - second)
+    where = edge_id * 2
+    where += 1
+    where -= second
+    del second
+    neighbour = np.take(pairs.reshape(-1), where)
     return indptr, neighbour, edge_id
 
 
