@@ -25,6 +25,14 @@ scored on the other fold. The held-out 1-RI is the mean of the two.
 
 The first runs the points whose ``DIR/<name>/per_mesh.csv`` is missing (about
 2-4 minutes each on 2 cores), then prints; the second only reads.
+
+The runs' times share the machine with whatever else runs then. ``--paired M``
+adds times that do not: in this one process, M benchmark meshes (spread over
+the categories) are segmented at every point in turn, ``--rounds`` times in a
+rotating order, and each point's time is divided by the default's on the same
+mesh in the same round; printed are the medians of those ratios::
+
+    MESHSEG_DATA=/work/shared/data .venv/bin/python bench/speed_curve.py --from DIR --paired 8
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ import argparse
 import csv
 import os
 import re
+import statistics
 import subprocess
 import sys
 import time
@@ -227,6 +236,55 @@ def report(shown: list[Run], margin: float) -> str:
     return "\n".join(lines)
 
 
+def paired_ratios(data: Path, meshes: int, rounds: int) -> str:
+    """Each point's time over the default's, same mesh and round, in this process."""
+    from meshseg.api import segment
+    from meshseg.evaluation.dataset import scan_dataset
+    from meshseg.io.meshes import load_mesh
+
+    entries = scan_dataset([data / "psb", data / "psb-extra"]).meshes
+    step = max(1, len(entries) // meshes)
+    chosen = entries[step // 2 :: step][:meshes]
+    default = Point(DEFAULT_FACES, DEFAULT_TOL)
+    seg: dict[Point, list[float]] = {p: [] for p in POINTS}
+    de: dict[Point, list[float]] = {p: [] for p in POINTS}
+    for entry in chosen:
+        mesh = load_mesh(entry.off)
+        for round_ in range(rounds):
+            times = {}
+            shift = (round_ * 3 + entry.id) % len(POINTS)
+            for point in POINTS[shift:] + POINTS[:shift]:
+                overrides = {
+                    "simplify.target_faces": point.faces,
+                    "embed.tol": point.tol,
+                }
+                report = segment(mesh.copy(), overrides=overrides).report
+                stages = sum(
+                    float(r["seconds"])
+                    for r in report["stages"]
+                    if r["stage"] in ("distance", "embed")
+                )
+                times[point] = (float(report["seconds"]), stages)
+            for point in POINTS:
+                seg[point].append(times[point][0] / times[default][0])
+                de[point].append(times[point][1] / times[default][1])
+    uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    lines = [
+        f"Paired in one process: {len(chosen)} meshes (ids "
+        f"{', '.join(str(e.id) for e in chosen)}) x {rounds} rounds; load at the end: "
+        f"{uptime.split('load average:')[-1].strip()}",
+        "",
+        "| working faces | embed.tol | s/mesh x default | distance+embed x default |",
+        "| ---: | ---: | ---: | ---: |",
+    ]
+    for point in sorted(POINTS, key=lambda p: (p.faces, -p.tol)):
+        lines.append(
+            f"| {point.faces} | {point.tol:g} | {statistics.median(seg[point]):.2f} "
+            f"| {statistics.median(de[point]):.2f} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     where = parser.add_mutually_exclusive_group(required=True)
@@ -234,12 +292,16 @@ def main(argv: list[str] | None = None) -> int:
     where.add_argument("--from", dest="source", type=Path, help="only read DIR's runs")
     parser.add_argument("--margin", type=float, default=0.001, help="CV rule's 1-RI margin")
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument(
+        "--paired", type=int, default=0, metavar="M", help="paired timing on M meshes"
+    )
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of the paired timing")
     args = parser.parse_args(argv)
     directory = args.out or args.source
+    data = os.environ.get("MESHSEG_DATA")
+    if (args.out or args.paired) and not data:
+        parser.error("set MESHSEG_DATA to the folder holding psb and psb-extra")
     if args.out:
-        data = os.environ.get("MESHSEG_DATA")
-        if not data:
-            parser.error("set MESHSEG_DATA to the folder holding psb and psb-extra")
         directory.mkdir(parents=True, exist_ok=True)
         for point in POINTS:
             if not (directory / point.name / "per_mesh.csv").exists():
@@ -259,6 +321,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 1
     print(report(runs, args.margin))
+    if args.paired:
+        print()
+        print(paired_ratios(Path(data), args.paired, args.rounds))
     return 0
 
 
