@@ -21,9 +21,6 @@ others ``main`` in this process:
 
 from __future__ import annotations
 
-import contextlib
-import io
-import logging
 import os
 import subprocess
 import sys
@@ -33,8 +30,7 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from meshseg.cli import main
-
+from cli_helpers import run_main
 from shapes import limbs_off_file
 
 TIMEOUT = 120
@@ -152,11 +148,11 @@ def meshseg(*argv: str, path: Path | None = None, cwd: Path | None = None, **env
     """Run ``python -m meshseg.cli ARGV``; ``path`` goes on PYTHONPATH.
 
     Without ``path`` or ``env`` (nothing to import, no environment of its own) the
-    command runs through ``main`` in this process instead, as :func:`in_process` says:
-    a Python process costs more than checking a config.
+    command runs through ``main`` in this process instead
+    (:func:`cli_helpers.run_main`): a Python process costs more than checking a config.
     """
     if path is None and not env:
-        return in_process(*argv, cwd=cwd)
+        return run_main(argv, cwd=cwd)
     environ = dict(os.environ, **env)
     if path is not None:
         environ["PYTHONPATH"] = os.pathsep.join(
@@ -170,30 +166,6 @@ def meshseg(*argv: str, path: Path | None = None, cwd: Path | None = None, **env
         env=environ,
         cwd=cwd,
     )
-
-
-def in_process(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """``meshseg ARGV`` through ``main`` here: exit code, stdout and stderr (log lines too).
-
-    Log lines reach the captured stderr in ``main``'s format, as they would a
-    process's; an exception escaping ``main`` fails the test, as a traceback would.
-    """
-    out, err = io.StringIO(), io.StringIO()
-    log = logging.StreamHandler(err)
-    log.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-    log.setLevel(logging.WARNING)
-    root = logging.getLogger()
-    previous = os.getcwd()
-    root.addHandler(log)
-    try:
-        if cwd is not None:
-            os.chdir(cwd)
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = main(list(argv))
-    finally:
-        os.chdir(previous)
-        root.removeHandler(log)
-    return subprocess.CompletedProcess(["meshseg", *argv], code, out.getvalue(), err.getvalue())
 
 
 def failed(proc: subprocess.CompletedProcess, *pieces: str) -> str:

@@ -11,10 +11,7 @@ has a second, real process race this one for the folder.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
-import logging
 import os
 import subprocess
 import sys
@@ -27,6 +24,7 @@ import trimesh
 from meshseg.cli import main
 from meshseg.io.atomic import check_output_set
 
+from cli_helpers import run_main
 from shapes import body_with_limbs
 
 FAST = ["--set", "simplify.target_faces=800", "--k", "3"]
@@ -47,28 +45,8 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
 
 
 def segment(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """``meshseg segment ARGV`` run by ``main`` in this process: its exit code and stderr.
-
-    Everything the command would print on stderr is kept, log lines included (the
-    format ``main`` gives them), so a run that must be silent is seen to be; starting a
-    Python process for each run cost more than the run itself.
-    """
-    err = io.StringIO()
-    log = logging.StreamHandler(err)
-    log.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-    log.setLevel(logging.WARNING)
-    root = logging.getLogger()
-    previous = os.getcwd()
-    root.addHandler(log)
-    try:
-        if cwd is not None:
-            os.chdir(cwd)
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            code = main(["segment", *argv, *FAST])
-    finally:
-        os.chdir(previous)
-        root.removeHandler(log)
-    return subprocess.CompletedProcess(["meshseg", "segment", *argv], code, "", err.getvalue())
+    """``meshseg segment ARGV`` (fast settings) through ``main`` in this process."""
+    return run_main(["segment", *argv, *FAST], cwd=cwd)
 
 
 def made_from(out: Path) -> str:
