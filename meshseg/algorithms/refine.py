@@ -563,10 +563,12 @@ def refine_boundaries(
         np.stack([np.minimum(la[cross], lb[cross]), np.maximum(la[cross], lb[cross])], axis=1),
         axis=0,
     )
+    del la, lb  # per dual edge: on a large mesh, no copies of the edges are kept
     if len(boundary_pairs):
         # every band is found from the boundary edges alone, by a Dijkstra that stops
         # at the band radius, so it touches the faces near that boundary only
         boundary = np.flatnonzero(cross)
+        del cross
         counts = np.bincount(labels)
         mean_ang = prepared.mean_angular(eta)
         mean_len = prepared.mean_edge_length
@@ -631,6 +633,7 @@ def refine_boundaries(
             total,
             radius,
         )
+        del local, angular, scratch, boundary  # their memory serves merge_islands
     if merge:
         labels = merge_islands(data, labels)
     return ids[labels].astype(np.int64)
