@@ -26,6 +26,20 @@ def shared_data_dir() -> Path | None:
     return path
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip the tests marked ``slow`` unless ``MESHSEG_SLOW=1`` (``.ci/run`` sets it).
+
+    So the README's test command is the same command everywhere: quick on a
+    newcomer's machine, everything in CI.
+    """
+    if os.environ.get("MESHSEG_SLOW") == "1":
+        return
+    skip = pytest.mark.skip(reason="a slow test: set MESHSEG_SLOW=1 to run it (CI does)")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """Path to the shared data; skips the test when MESHSEG_DATA is unset."""

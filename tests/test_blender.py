@@ -6,8 +6,8 @@ is installed and enabled as an extension, the operator runs from a script on
 meshes imported with Blender's importers, and what it made is compared with
 ``meshseg segment`` on the same files. They skip when bpy is missing, unless
 ``MESHSEG_REQUIRE_BLENDER=1`` (which ``.ci/run`` sets), and then fail; they are
-marked slow (one Blender process for all, about 20 s), so a local run leaves them
-out unless asked (``-m "slow or not slow"``), as CI asks. The
+marked slow (one Blender process for all, about 20 s), so a local run skips them
+unless asked (``MESHSEG_SLOW=1``), as CI asks. The
 module has no event loop: the modal run (progress in the status bar, Esc) is
 driven by events the driver makes, calling the operator's own invoke and
 modal methods, and its engine, :class:`meshseg.blender.job.Job`, is tested

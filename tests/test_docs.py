@@ -60,7 +60,7 @@ def test_config_reference_matches_the_code() -> None:
 def test_ci_runs_the_readme_test_command() -> None:
     ci = (ROOT / ".ci" / "run").read_text()
     assert any(block.strip() == TEST_COMMAND for block in code_blocks(README, "bash"))
-    assert re.search(rf"^{re.escape(TEST_COMMAND)}\b", ci, re.M)
+    assert re.search(rf"^{re.escape(TEST_COMMAND)}$", ci, re.M), "the very same command"
 
 
 def test_getting_started_gives_the_readme_quick_start() -> None:
