@@ -245,7 +245,7 @@ def table(name: str, runs: dict[str, list[dict]]) -> str:
                 names.append(row)
     lines = [
         f"{name}: {now[0]['faces']} faces, k = {base[0]['k']} (base), {now[0]['k']} (now)",
-        f"  {'':<12}{'base s':>9}{'now s':>9}{'ratio':>7}   "
+        f"  {'':<16}{'base s':>9}{'now s':>9}{'ratio':>7}   "
         f"{'base MB':>8}{'now MB':>8}{'ratio':>7}",
     ]
 
@@ -255,13 +255,13 @@ def table(name: str, runs: dict[str, list[dict]]) -> str:
         bs, ns = min(x[0] for x in b), min(x[0] for x in n)
         bm, nm = max(x[1] for x in b), max(x[1] for x in n)
         lines.append(
-            f"  {row:<12}{bs:9.2f}{ns:9.2f}{bs / max(ns, 1e-9):7.2f}   "
+            f"  {row:<16}{bs:9.2f}{ns:9.2f}{bs / max(ns, 1e-9):7.2f}   "
             f"{bm:8.0f}{nm:8.0f}{bm / max(nm, 1e-9):7.2f}"
         )
     bt, nt = min(r["total"] for r in base), min(r["total"] for r in now)
     bp, np_ = max(r["peak_mb"] for r in base), max(r["peak_mb"] for r in now)
     lines.append(
-        f"  {'total':<12}{bt:9.2f}{nt:9.2f}{bt / nt:7.2f}   {bp:8.0f}{np_:8.0f}{bp / np_:7.2f}"
+        f"  {'total':<16}{bt:9.2f}{nt:9.2f}{bt / nt:7.2f}   {bp:8.0f}{np_:8.0f}{bp / np_:7.2f}"
     )
     lines.append(
         "  totals, run by run (s): base "

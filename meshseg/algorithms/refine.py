@@ -752,7 +752,9 @@ def _merge_round(
     v = len(labels)
     same = labels[i] == labels[j]
     graph = sp.coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(v, v))
+    del same
     count, piece = csgraph.connected_components(graph, directed=False)
+    del graph  # a copy of most edges: freed before the per-edge arrays below
     piece = piece.astype(np.int64)
     comp_size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
     comp_label = np.empty(count, dtype=np.int64)
