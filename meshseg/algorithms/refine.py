@@ -577,24 +577,29 @@ def refine_boundaries(
         # cells are written before they are read: never filled, so never touched elsewhere
         scratch = np.empty(len(data.pairs), dtype=np.int64)
         total = 0
-        for a, b in boundary_pairs:
-            changed, touched = _refine_pair(
+
+        def cut_pair(a: int, b: int, band_radius: float, prior: float | None):
+            # the current boundary: re-read at each call
+            return _refine_pair(
                 labels,
                 counts,
-                int(a),
-                int(b),
+                a,
+                b,
                 prepared.distance_graph,
                 boundary,
                 data,
                 local,
                 angular,
-                radius,
+                band_radius,
                 eta,
                 mean_ang,
                 mean_len,
                 weight_by_length,
-                prior_scale,
+                prior,
             )
+
+        for a, b in boundary_pairs:
+            changed, touched = cut_pair(int(a), int(b), radius, prior_scale)
             total += changed
             if changed:
                 boundary = _update_boundary(boundary, data, labels, touched)
@@ -606,23 +611,7 @@ def refine_boundaries(
                 if cut <= crease_ratio * around:
                     break  # on a crease: it stays
                 passes += 1
-                changed, touched = _refine_pair(
-                    labels,
-                    counts,
-                    int(a),
-                    int(b),
-                    prepared.distance_graph,
-                    boundary,
-                    data,
-                    local,
-                    angular,
-                    radius * float(free_band),
-                    eta,
-                    mean_ang,
-                    mean_len,
-                    weight_by_length,
-                    None,
-                )
+                changed, touched = cut_pair(int(a), int(b), radius * float(free_band), None)
                 total += changed
                 if not changed:
                     break
