@@ -10,10 +10,11 @@ relative tolerance) overridden::
 
 Printed per point: 1-RI on fold A, fold B and all 152 (fold A holds the lower
 half of each category's ids, as in the benchmark's summary), the mean segment
-count, the segmentation's seconds per mesh and those of ``distance`` plus
-``embed`` (inside the workers, as the benchmark's per_mesh.csv records them),
-both as a ratio to the default point's, and the machine's 1-minute load at the
-run's start and end (the machine is shared: compare times within one load).
+count, how many meshes score differently from the default point, the
+segmentation's seconds per mesh and those of ``distance`` plus ``embed``
+(inside the workers, as the benchmark's per_mesh.csv records them), both as a
+ratio to the default point's, and the machine's 1-minute load at the run's
+start and end (the machine is shared: compare times within one load).
 
 Then 2-fold cross-validation: each fold in turn is the training fold; the rule
 picks the fastest point (segmentation seconds/mesh) whose training-fold 1-RI
@@ -179,10 +180,18 @@ def run_point(directory: Path, point: Point, data: Path, jobs: int) -> None:
     note("end")
 
 
-def choose(runs: list[Run], train: str, margin: float) -> Run:
-    """The fastest run within ``margin`` of the best 1-RI on the training fold."""
+def choose(
+    runs: list[Run], train: str, margin: float, speed: dict[Point, float] | None = None
+) -> Run:
+    """The fastest run within ``margin`` of the best 1-RI on the training fold.
+
+    Fastest by ``speed`` (the paired time ratios) when given, else by the runs'
+    own seconds per mesh.
+    """
     best = min(score(r, train) for r in runs)
     near = [r for r in runs if score(r, train) <= best + margin]
+    if speed is not None:
+        return min(near, key=lambda r: speed[r.point])
     return min(near, key=lambda r: column_mean(r, "seconds"))
 
 
@@ -190,30 +199,36 @@ def fmt_load(load: tuple[float | None, float | None]) -> str:
     return " / ".join("?" if v is None else f"{v:.1f}" for v in load)
 
 
-def report(shown: list[Run], margin: float) -> str:
+def report(shown: list[Run], margin: float, speed: dict[Point, float] | None = None) -> str:
     """The curve's table and the cross-validated choice, as Markdown."""
     runs = [r for r in shown if not r.repeat]
     default = next((r for r in runs if r.point == Point(DEFAULT_FACES, DEFAULT_TOL)), runs[0])
     base_seg = column_mean(default, "seconds")
     base_de = column_mean(default, "seconds_distance", "seconds_embed")
+    base_ri = {row["id"]: row["RI"] for row in default.rows}
     lines = [
         "| working faces | embed.tol | fold A 1-RI | fold B 1-RI | all 1-RI | segments "
-        "| s/mesh | x default | distance+embed s/mesh | x default | load start / end |",
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| meshes changed | s/mesh | x default | distance+embed s/mesh | x default "
+        "| load start / end |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in sorted(shown, key=lambda r: (r.point.faces, -r.point.tol, r.repeat)):
         seg = column_mean(r, "seconds")
+        changed = sum(row["RI"] != base_ri.get(row["id"]) for row in r.rows)
         de = column_mean(r, "seconds_distance", "seconds_embed")
         mark = " (default)" if r is default else " (repeat)" if r.repeat else ""
         lines.append(
             f"| {r.point.faces}{mark} | {r.point.tol:g} | {score(r, 'A'):.4f} "
             f"| {score(r, 'B'):.4f} | {score(r):.4f} | {column_mean(r, 'segments'):.2f} "
-            f"| {seg:.2f} | {seg / base_seg:.2f} | {de:.2f} | {de / base_de:.2f} "
+            f"| {changed} | {seg:.2f} | {seg / base_seg:.2f} "
+            f"| {de:.2f} | {de / base_de:.2f} "
             f"| {fmt_load(r.load)} |"
         )
     lines += [
         "",
-        f"Rule: on the training fold, the fastest point (s/mesh) within {margin} of the best 1-RI.",
+        f"Rule: on the training fold, the fastest point "
+        f"({'paired time ratio' if speed else 's/mesh of its run'}) within {margin} of "
+        "the best 1-RI.",
         "",
         "| training fold | best there | chosen | its training 1-RI | held-out fold "
         "| held-out 1-RI | default's held-out 1-RI |",
@@ -222,7 +237,7 @@ def report(shown: list[Run], margin: float) -> str:
     held = []
     for train, test in (("A", "B"), ("B", "A")):
         best = min(runs, key=lambda r: score(r, train))
-        pick = choose(runs, train, margin)
+        pick = choose(runs, train, margin, speed)
         held.append(score(pick, test))
         lines.append(
             f"| {train} | {best.point.name} | {pick.point.name} | {score(pick, train):.4f} "
@@ -236,8 +251,11 @@ def report(shown: list[Run], margin: float) -> str:
     return "\n".join(lines)
 
 
-def paired_ratios(data: Path, meshes: int, rounds: int) -> str:
-    """Each point's time over the default's, same mesh and round, in this process."""
+def paired_ratios(data: Path, meshes: int, rounds: int) -> tuple[str, dict[Point, float]]:
+    """Each point's time over the default's, same mesh and round, in this process.
+
+    Returns the Markdown table and each point's median segmentation ratio.
+    """
     from meshseg.api import segment
     from meshseg.evaluation.dataset import scan_dataset
     from meshseg.io.meshes import load_mesh
@@ -282,7 +300,7 @@ def paired_ratios(data: Path, meshes: int, rounds: int) -> str:
             f"| {point.faces} | {point.tol:g} | {statistics.median(seg[point]):.2f} "
             f"| {statistics.median(de[point]):.2f} |"
         )
-    return "\n".join(lines)
+    return "\n".join(lines), {p: statistics.median(seg[p]) for p in POINTS}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -320,10 +338,13 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    print(report(runs, args.margin))
-    if args.paired:
+    paired, speed = (
+        paired_ratios(Path(data), args.paired, args.rounds) if args.paired else ("", None)
+    )
+    print(report(runs, args.margin, speed))
+    if paired:
         print()
-        print(paired_ratios(Path(data), args.paired, args.rounds))
+        print(paired)
     return 0
 
 
