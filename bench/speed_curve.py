@@ -31,7 +31,9 @@ The runs' times share the machine with whatever else runs then. ``--paired M``
 adds times that do not: in this one process, M benchmark meshes (spread over
 the categories) are segmented at every point in turn, ``--rounds`` times in a
 rotating order, and each point's time is divided by the default's on the same
-mesh in the same round; printed are the medians of those ratios::
+mesh in the same round; printed are the medians of those ratios, saved as
+``DIR/paired.md`` (read back by later ``--from DIR``), and the CV rule then
+ranks speed by them::
 
     MESHSEG_DATA=/work/shared/data .venv/bin/python bench/speed_curve.py --from DIR --paired 8
 """
@@ -301,6 +303,14 @@ def paired_ratios(data: Path, meshes: int, rounds: int) -> tuple[str, dict[Point
             f"| {statistics.median(de[point]):.2f} |"
         )
     return "\n".join(lines), {p: statistics.median(seg[p]) for p in POINTS}
+
+
+def read_paired(text: str) -> dict[Point, float]:
+    """The segmentation ratios of a saved paired table (``DIR/paired.md``)."""
+    speed = {}
+    for match in re.finditer(r"^\| (\d+) \| ([\d.e+-]+) \| ([\d.]+) \|", text, re.M):
+        speed[Point(int(match.group(1)), float(match.group(2)))] = float(match.group(3))
+    return speed
 
 
 def main(argv: list[str] | None = None) -> int:
