@@ -10,10 +10,12 @@ relative tolerance) overridden::
 
 Printed per point: 1-RI on fold A, fold B and all 152 (fold A holds the lower
 half of each category's ids, as in the benchmark's summary), the mean segment
-count, how many meshes score differently from the default point, the
+count, the mean per-mesh difference to the default point with its standard
+error, how many meshes score differently from the default point, the
 segmentation's seconds per mesh and those of ``distance`` plus ``embed``
 (inside the workers, as the benchmark's per_mesh.csv records them), both as a
-ratio to the default point's, and the machine's 1-minute load at the run's
+ratio to the default point's (the mean of its run and of its repeat,
+``DIR/faces4000-tol1e-06-repeat``, when there is one), and the machine's 1-minute load at the run's
 start and end (the machine is shared: compare times within one load).
 
 Then 2-fold cross-validation: each fold in turn is the training fold; the rule
@@ -121,6 +123,15 @@ def column_mean(run: Run, *columns: str) -> float:
     return mean([sum(float(r[c] or 0.0) for c in columns) for r in run.rows])
 
 
+def paired_difference(run: Run, base: Run) -> tuple[float, float]:
+    """Mean per-mesh 1-RI difference ``run - base`` and its standard error."""
+    ri = {r["id"]: float(r["RI"]) for r in base.rows}
+    diffs = [float(r["RI"]) - ri[r["id"]] for r in run.rows if r["id"] in ri]
+    if len(diffs) < 2:
+        return mean(diffs), float("nan")
+    return mean(diffs), statistics.stdev(diffs) / len(diffs) ** 0.5
+
+
 def read_loads(directory: Path) -> dict[str, list[float]]:
     """The 1-minute load averages the runner logged for each point (start, end)."""
     loads: dict[str, list[float]] = {}
@@ -205,24 +216,28 @@ def report(shown: list[Run], margin: float, speed: dict[Point, float] | None = N
     """The curve's table and the cross-validated choice, as Markdown."""
     runs = [r for r in shown if not r.repeat]
     default = next((r for r in runs if r.point == Point(DEFAULT_FACES, DEFAULT_TOL)), runs[0])
-    base_seg = column_mean(default, "seconds")
-    base_de = column_mean(default, "seconds_distance", "seconds_embed")
+    # the default's time: the mean of its run and its repeat (when there is one)
+    bases = [r for r in shown if r.point == default.point]
+    base_seg = mean([column_mean(r, "seconds") for r in bases])
+    base_de = mean([column_mean(r, "seconds_distance", "seconds_embed") for r in bases])
     base_ri = {row["id"]: row["RI"] for row in default.rows}
     lines = [
         "| working faces | embed.tol | fold A 1-RI | fold B 1-RI | all 1-RI | segments "
-        "| meshes changed | s/mesh | x default | distance+embed s/mesh | x default "
-        "| load start / end |",
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| minus default (± s.e.) | meshes changed | s/mesh | x default "
+        "| distance+embed s/mesh | x default | load start / end |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: "
+        "| ---: |",
     ]
     for r in sorted(shown, key=lambda r: (r.point.faces, -r.point.tol, r.repeat)):
         seg = column_mean(r, "seconds")
         changed = sum(row["RI"] != base_ri.get(row["id"]) for row in r.rows)
+        delta, se = paired_difference(r, default)
         de = column_mean(r, "seconds_distance", "seconds_embed")
         mark = " (default)" if r is default else " (repeat)" if r.repeat else ""
         lines.append(
             f"| {r.point.faces}{mark} | {r.point.tol:g} | {score(r, 'A'):.4f} "
             f"| {score(r, 'B'):.4f} | {score(r):.4f} | {column_mean(r, 'segments'):.2f} "
-            f"| {changed} | {seg:.2f} | {seg / base_seg:.2f} "
+            f"| {delta:+.4f} ± {se:.4f} | {changed} | {seg:.2f} | {seg / base_seg:.2f} "
             f"| {de:.2f} | {de / base_de:.2f} "
             f"| {fmt_load(r.load)} |"
         )
