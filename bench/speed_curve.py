@@ -268,6 +268,12 @@ def report(shown: list[Run], margin: float, speed: dict[Point, float] | None = N
     return "\n".join(lines)
 
 
+def _load_average() -> str:
+    """The machine's 1-minute load average, as ``uptime`` prints it."""
+    uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout
+    return uptime.split("load average:")[-1].split(",")[0].strip()
+
+
 def paired_ratios(data: Path, meshes: int, rounds: int) -> tuple[str, dict[Point, float]]:
     """Each point's time over the default's, same mesh and round, in this process.
 
@@ -281,8 +287,10 @@ def paired_ratios(data: Path, meshes: int, rounds: int) -> tuple[str, dict[Point
     step = max(1, len(entries) // meshes)
     chosen = entries[step // 2 :: step][:meshes]
     default = Point(DEFAULT_FACES, DEFAULT_TOL)
-    seg: dict[Point, list[float]] = {p: [] for p in POINTS}
-    de: dict[Point, list[float]] = {p: [] for p in POINTS}
+    parts = ("segmentation", "distance+embed", "embed")
+    ratios: dict[str, dict[Point, list[float]]] = {k: {p: [] for p in POINTS} for k in parts}
+    seconds: dict[str, list[float]] = {k: [] for k in parts}  # the default's, for scale
+    load = _load_average()
     for entry in chosen:
         mesh = load_mesh(entry.off)
         for round_ in range(rounds):
@@ -294,30 +302,32 @@ def paired_ratios(data: Path, meshes: int, rounds: int) -> tuple[str, dict[Point
                     "embed.tol": point.tol,
                 }
                 report = segment(mesh.copy(), overrides=overrides).report
-                stages = sum(
-                    float(r["seconds"])
-                    for r in report["stages"]
-                    if r["stage"] in ("distance", "embed")
-                )
-                times[point] = (float(report["seconds"]), stages)
-            for point in POINTS:
-                seg[point].append(times[point][0] / times[default][0])
-                de[point].append(times[point][1] / times[default][1])
-    uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+                by_stage: dict[str, float] = {}
+                for record in report["stages"]:
+                    name = str(record["stage"])
+                    by_stage[name] = by_stage.get(name, 0.0) + float(record["seconds"])
+                times[point] = {
+                    "segmentation": float(report["seconds"]),
+                    "distance+embed": by_stage.get("distance", 0.0) + by_stage.get("embed", 0.0),
+                    "embed": by_stage.get("embed", 0.0),
+                }
+            for part in parts:
+                seconds[part].append(times[default][part])
+                for point in POINTS:
+                    ratios[part][point].append(times[point][part] / times[default][part])
     lines = [
         f"Paired in one process: {len(chosen)} meshes (ids "
-        f"{', '.join(str(e.id) for e in chosen)}) x {rounds} rounds; load at the end: "
-        f"{uptime.split('load average:')[-1].strip()}",
+        f"{', '.join(str(e.id) for e in chosen)}) x {rounds} rounds; 1-minute load "
+        f"{load} at the start, {_load_average()} at the end; the default's median "
+        + ", ".join(f"{k} {statistics.median(v):.2f} s" for k, v in seconds.items()),
         "",
-        "| working faces | embed.tol | s/mesh x default | distance+embed x default |",
-        "| ---: | ---: | ---: | ---: |",
+        "| working faces | embed.tol | " + " | ".join(f"{k} x default" for k in parts) + " |",
+        "| ---: | ---: | ---: | ---: | ---: |",
     ]
     for point in sorted(POINTS, key=lambda p: (p.faces, -p.tol)):
-        lines.append(
-            f"| {point.faces} | {point.tol:g} | {statistics.median(seg[point]):.2f} "
-            f"| {statistics.median(de[point]):.2f} |"
-        )
-    return "\n".join(lines), {p: statistics.median(seg[p]) for p in POINTS}
+        cells = " | ".join(f"{statistics.median(ratios[k][point]):.2f}" for k in parts)
+        lines.append(f"| {point.faces} | {point.tol:g} | {cells} |")
+    return "\n".join(lines), {p: statistics.median(ratios["segmentation"][p]) for p in POINTS}
 
 
 def read_paired(text: str) -> dict[Point, float]:
