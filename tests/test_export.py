@@ -35,6 +35,7 @@ from meshseg.io.segfile import read_seg
 from meshseg.mesh.polygons import file_faces
 from meshseg.render import segment_colors
 
+from cli_helpers import run_main
 from shapes import limbs_with_joints
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,6 +97,13 @@ def part_triangles(gltf: dict, binary: bytes, node: dict) -> np.ndarray:
 
 
 def run_cli(*argv: str, **kwargs) -> subprocess.CompletedProcess:
+    """``meshseg ARGV``: through ``main`` in this process, or a process of its own with ``kwargs``.
+
+    A Python process costs 0.55 s of start-up and imports; only a run that needs one
+    (a resource limit set in ``preexec_fn``) gets it.
+    """
+    if not kwargs:
+        return run_main(argv)
     return subprocess.run(
         [sys.executable, "-m", "meshseg.cli", *argv],
         capture_output=True,
