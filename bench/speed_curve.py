@@ -325,7 +325,7 @@ def paired_ratios(data: Path, meshes: int, rounds: int) -> tuple[str, dict[Point
         "| ---: | ---: | ---: | ---: | ---: |",
     ]
     for point in sorted(POINTS, key=lambda p: (p.faces, -p.tol)):
-        cells = " | ".join(f"{statistics.median(ratios[k][point]):.2f}" for k in parts)
+        cells = " | ".join(f"{statistics.median(ratios[k][point]):.3f}" for k in parts)
         lines.append(f"| {point.faces} | {point.tol:g} | {cells} |")
     return "\n".join(lines), {p: statistics.median(ratios["segmentation"][p]) for p in POINTS}
 
@@ -373,9 +373,16 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    paired, speed = (
-        paired_ratios(Path(data), args.paired, args.rounds) if args.paired else ("", None)
-    )
+    paired, speed = "", None
+    saved = directory / "paired.md"
+    if args.paired:
+        paired, speed = paired_ratios(Path(data), args.paired, args.rounds)
+        saved.write_text(paired + "\n")
+    elif saved.exists():
+        paired = saved.read_text().rstrip("\n")
+        speed = read_paired(paired)
+        if not all(r.point in speed for r in runs):
+            speed = None  # an older paired table: rank by the runs' own times
     print(report(runs, args.margin, speed))
     if paired:
         print()
