@@ -71,9 +71,7 @@ class Point:
 
     @property
     def overrides(self) -> list[str]:
-        # decimal notation: YAML reads "1e-4" as a string, "0.0001" as a number
-        tol = f"{self.tol:.12f}".rstrip("0")
-        return [f"simplify.target_faces={self.faces}", f"embed.tol={tol}"]
+        return [f"simplify.target_faces={self.faces}", f"embed.tol={self.tol:g}"]
 
 
 #: Sizes at the default tolerance, tolerances at the default size, and one mix.

@@ -18,7 +18,7 @@ import yaml
 from meshseg.errors import ConfigError, ConfigProblem, PluginError
 from meshseg.pipeline.params import suggest
 from meshseg.pipeline.registry import Registry, default_registry
-from meshseg.pipeline.yaml_reader import Marks
+from meshseg.pipeline.yaml_reader import Marks, parse_scalar
 
 #: The keys a config may have at its top level.
 TOP_LEVEL_KEYS = ("seed", "stages", "description")
@@ -61,7 +61,7 @@ def parse_override(text: str) -> tuple[str, Any]:
             ]
         )
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = parse_scalar(raw) if raw.strip() else None
     except yaml.YAMLError:
         value = raw
     return key.strip(), value

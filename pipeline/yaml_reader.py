@@ -10,6 +10,7 @@ traceback from inside PyYAML.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,27 @@ from meshseg.errors import ConfigError, ConfigProblem
 
 #: (source, line) of every YAML path, e.g. marks["stages[3].k"] = ("a.yaml", 12).
 Marks = dict[str, tuple[str, int | None]]
+
+
+class ConfigLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e-4`` as the number it means.
+
+    PyYAML follows YAML 1.1, where a float needs a dot (``1.0e-4``): ``1e-4``
+    would be the string ``"1e-4"``, which a float parameter then refuses. YAML
+    1.2 (and every user) reads it as a number, so this loader does too.
+    """
+
+
+ConfigLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def parse_scalar(text: str) -> Any:
+    """``text`` read as one YAML value by :class:`ConfigLoader` (``--set`` values)."""
+    return yaml.load(text, Loader=ConfigLoader)  # a SafeLoader subclass: safe
 
 
 #: Most values (mappings, lists and scalars) a config may expand to; YAML aliases can
@@ -65,7 +87,7 @@ def load_yaml(text: str, source: str) -> tuple[Any, Marks]:
     loader: yaml.SafeLoader | None = None
     try:
         # the reader refuses control characters and lone surrogates already here
-        loader = yaml.SafeLoader(text)
+        loader = ConfigLoader(text)
         root = loader.get_single_node()
         open_nodes: set[int] = set()
 

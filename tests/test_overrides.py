@@ -81,3 +81,23 @@ def test_bad_python_overrides_name_their_key() -> None:
         resolve_config("default", {"embed.k": "six"})
     problems = apply_overrides({"stages": []}, {}, {3: 1})
     assert problems and "override keys are 'stage.param' strings" in problems[0].message
+
+
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [("1e-4", 1e-4), ("2.5E-3", 2.5e-3), ("+3e-2", 0.03), (".5e-1", 0.05), ("0.1", 0.1)],
+)
+def test_exponent_floats_are_numbers_on_the_command_line_and_in_files(text, value, tmp_path):
+    """PyYAML's YAML 1.1 reads 1e-4 as a string; a config and --set read it as the number."""
+    assert override_items([f"embed.tol={text}"]) == [
+        ("embed.tol", value, f"--set embed.tol={text}")
+    ]
+    path = tmp_path / "tol.yaml"
+    stages = ["distance", "affinity", f"embed: {{k: 2, tol: {text}}}", "seed", "kmeans"]
+    path.write_text("stages:\n" + "".join(f"  - {entry}\n" for entry in stages))
+    from meshseg.pipeline.config import load_config
+
+    spec = load_config(path)
+    assert spec.stages[2].values["tol"] == value
+    # what is not a number stays text, and a float parameter names it
+    assert override_items(["embed.tol=1e-4x"])[0][1] == "1e-4x"
