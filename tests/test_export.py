@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from test_recurse import config as recurse_config
 
 from meshseg.api import EXAMPLE_MESH
 from meshseg.cli import main
@@ -47,19 +48,8 @@ VALIDATOR = Path(
 )
 TIMEOUT = 120
 
-SUB = ["distance", "affinity", {"embed": {"k": "auto", "k_min": 1}}, "seed", "kmeans"]
-#: a fast hierarchical config (that of tests/test_recurse.py): 5 parts, each limb split in two
-HIERARCHICAL = {
-    "seed": 0,
-    "stages": [
-        "distance",
-        "affinity",
-        {"embed": {"k": 5}},
-        "seed",
-        "kmeans",
-        {"recurse": {"max_depth": 2, "min_faces": 100, "stages": SUB}},
-    ],
-}
+#: a fast hierarchical config, that of tests/test_recurse.py: 5 parts, each limb split in two
+HIERARCHICAL = recurse_config()
 
 
 # --------------------------------------------------------------------------- helpers
