@@ -304,9 +304,18 @@ def test_kill_9_of_the_coordinator_loses_nothing_and_the_rerun_redoes_only_the_r
     after = rows(out)
     done = {r for r, row in after.items() if row["status"] == "done"}
     assert done >= done_at_kill and len(done) < 16
-    assert not list(out.glob(".*.tmp")), "half-written files left behind"
+    # A writer killed mid-write cannot remove its temporary file: the kernel kills the mesh's
+    # worker with its coordinator (PR_SET_PDEATHSIG, SIGKILL). Such a file is hidden, never an
+    # output, and belongs to a dead process (a later run removes it once it is old: see
+    # meshseg.io.atomic.STALE_TEMP_SECONDS); no process of the batch may still be writing.
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(_writer(t)) for t in out.glob(".*.tmp")):
+        time.sleep(0.05)
+    left = list(out.glob(".*.tmp"))
+    assert not [t for t in left if _alive(_writer(t))], "a batch process still writes after kill -9"
+    assert len({_writer(t) for t in left}) <= 1, "only the one set being written can be cut off"
     for rel in done:  # every recorded result has its complete outputs
-        assert (out / rel).with_suffix(".seg").is_file()
+        assert check_output_set(out, f"{Path(rel).stem}.json") == []
 
     rerun = subprocess.run([*cmd, "--jobs", "2"], capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
@@ -317,3 +326,18 @@ def test_kill_9_of_the_coordinator_loses_nothing_and_the_rerun_redoes_only_the_r
     assert redone == set(final) - done  # only the unfinished meshes were run again
     assert all(final[r]["attempts"] == 1 and final[r]["batch"] == 1 for r in done)
     assert f"{16 - len(done)} to run" in rerun.stderr
+    for rel in final:  # the cut-off set too is complete now
+        assert check_output_set(out, f"{Path(rel).stem}.json") == []
+
+
+def _writer(tmp: Path) -> int:
+    """The process id in a temporary file's name, ``.<name>.<pid>.<random>.tmp``."""
+    return int(tmp.name.split(".")[-3])
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
