@@ -381,7 +381,7 @@ def _cut_and_band_costs(
     eta: float,
     angular: np.ndarray,
     mean_ang: float,
-    scratch: np.ndarray | None = None,
+    scratch: np.ndarray,
 ) -> tuple[float, float]:
     """Cost per length of the ``a``-``b`` cut, and the median cost of the band's edges.
 
@@ -391,7 +391,7 @@ def _cut_and_band_costs(
     labels, ``band_edges`` (r,) the dual edges at the last band's faces
     (repeats allowed). With no ``a``-``b`` edge left the cut counts as on a
     crease (cost 0). ``scratch`` (m,) int64, any content, is overwritten at
-    the band's edges (it spares a sort to find them once each).
+    the band's edges (:func:`_each_once`).
     """
     ends = data.pairs[boundary]
     la, lb = labels[ends[:, 0]], labels[ends[:, 1]]
@@ -400,7 +400,7 @@ def _cut_and_band_costs(
         return 0.0, 1.0
     length = data.edge_length[on]
     cut = 1.0 / (1.0 + _cached_angular(data, eta, on, angular) / mean_ang)
-    band = _each_once(band_edges, scratch) if scratch is not None else np.unique(band_edges)
+    band = _each_once(band_edges, scratch)
     around = 1.0 / (1.0 + _cached_angular(data, eta, band, angular) / mean_ang)
     return float((cut * length).sum() / max(float(length.sum()), 1e-300)), float(np.median(around))
 
@@ -408,11 +408,11 @@ def _cut_and_band_costs(
 def _each_once(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     """Each of ``values`` (r,) once, in no particular order, without a sort.
 
-    ``scratch`` (m,) int64 has a cell for every value; its content does not
-    matter and is overwritten at ``values``. Each position is written at its
-    value and the last write stays: one position per distinct value.
+    ``scratch`` (m,) int64 or float64 has a cell for every value; its content
+    does not matter and is overwritten at ``values``. Each position is written
+    at its value and the last write stays: one position per distinct value.
     """
-    position = np.arange(len(values), dtype=np.int64)
+    position = np.arange(len(values), dtype=scratch.dtype)
     scratch[values] = position
     return values[scratch[values] == position]
 
@@ -427,13 +427,9 @@ def _cached_angular(data: DualGraph, eta: float, edge: np.ndarray, cache: np.nda
     values = cache[edge]
     missing = np.isnan(values)
     if missing.any():
-        todo = edge[missing]
-        # one copy of each edge, without a sort: each position is written at its
-        # edge and one write per edge stays; the distances are found edge by edge,
-        # so their order does not matter
-        position = np.arange(len(todo), dtype=np.float64)
-        cache[todo] = position
-        todo = todo[cache[todo] == position]
+        # one copy of each edge, the cache as scratch (overwritten next); the
+        # distances are found edge by edge, so their order does not matter
+        todo = _each_once(edge[missing], cache)
         cache[todo] = data.angular(eta, todo)
         values = cache[edge]
     return values
