@@ -5,19 +5,26 @@ a stage asks for a value by name (``state.full_mesh_data(name, compute)``,
 ``state.working_mesh_data(name, compute)``), the first ask computes it, and a
 stage that declared it (:meth:`~meshseg.pipeline.stage.Stage.full_mesh_needs`,
 :meth:`~meshseg.pipeline.stage.Stage.working_mesh_needs`) may have it computed
-early, while other work runs. The face adjacency of the checked mesh is not
-kept here: the mesh carries it (:func:`meshseg.mesh.geometry.adjacency_of`).
+early, while other work runs. The first of these values is the full mesh's
+face adjacency (:attr:`FullMeshMemo.adjacency`), which the runner takes from
+the input check, so that no stage sorts the mesh's edges again.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
 import trimesh
 
+from meshseg.mesh.geometry import MeshAdjacency, mesh_adjacency
+
 #: ``compute(working_mesh, memo)`` of a working-mesh value (:meth:`FullMeshMemo.get_with_working`)
 WorkingCompute = Callable[[trimesh.Trimesh, "FullMeshMemo"], Any]
+#: ``compute(full_mesh, memo)`` of a full-mesh value (:meth:`FullMeshMemo.get`);
+#: ``compute(full_mesh)`` is taken too
+FullCompute = Callable[..., Any]
 
 #: Inputs of at least this many faces get their working-mesh values computed in a thread
 #: (:meth:`FullMeshMemo.start_with_working`); below it they are small work, computed when asked.
@@ -44,23 +51,45 @@ class FullMeshMemo:
     computes it in a thread while the stages in between run; the stage gets it
     with :meth:`get_with_working` (``state.working_mesh_data(name, compute)``).
 
+    A value's ``compute`` is called as ``compute(full_mesh, memo)`` when it
+    requires two arguments, so it can build on what the memo holds
+    (:attr:`adjacency`, for one), else as ``compute(full_mesh)``.
+
     Parameters
     ----------
     mesh : trimesh.Trimesh
         The full mesh every value is computed from.
+    adjacency : MeshAdjacency, optional
+        Its face adjacency, when known (the input check's); else computed on
+        the first ask of :attr:`adjacency`.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = None) -> None:
+        if adjacency is not None and adjacency.n_faces != len(mesh.faces):
+            raise ValueError(
+                f"the adjacency given is of a mesh of {adjacency.n_faces} faces, "
+                f"not of this mesh's {len(mesh.faces)}"
+            )
         self.mesh = mesh
+        self._adjacency = adjacency
         self._values: dict[str, Any] = {}
         self._wanted: dict[str, Callable[[trimesh.Trimesh], Any]] = {}
         self._with_working: dict[str, WorkingCompute] = {}
         self._started: dict[str, tuple[trimesh.Trimesh, Callable[[], Any]]] = {}
 
-    def get(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> Any:
-        """The value ``name``, computed as ``compute(self.mesh)`` on the first ask."""
+    @property
+    def adjacency(self) -> MeshAdjacency:
+        """Face adjacency and components of :attr:`mesh`: the check's, or computed once now."""
+        if self._adjacency is None:
+            self._adjacency = mesh_adjacency(self.mesh)
+        return self._adjacency
+
+    def get(self, name: str, compute: FullCompute) -> Any:
+        """The value ``name``, computed as ``compute(self.mesh, self)`` on the first ask."""
         if name not in self._values:
-            self._values[name] = compute(self.mesh)
+            self._values[name] = (
+                compute(self.mesh, self) if _takes_memo(compute) else compute(self.mesh)
+            )
             self._wanted.pop(name, None)
         return self._values[name]
 
@@ -68,7 +97,7 @@ class FullMeshMemo:
         """The value ``name`` if it was computed, else None (computes nothing)."""
         return self._values.get(name)
 
-    def want(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> None:
+    def want(self, name: str, compute: FullCompute) -> None:
         """Register ``name`` as needed later, so :meth:`prefetch` may compute it early."""
         if name not in self._values:
             self._wanted.setdefault(name, compute)
@@ -119,9 +148,27 @@ class FullMeshMemo:
         (their threads end unobserved).
         """
         self._values.clear()
+        self._adjacency = None
         self._wanted.clear()
         self._with_working.clear()
         self._started.clear()
 
     def __contains__(self, name: object) -> bool:
         return name in self._values
+
+
+def _takes_memo(compute: Callable[..., Any]) -> bool:
+    """Whether ``compute`` requires a second positional argument (the memo).
+
+    A compute with one required argument and optional ones after it
+    (``prepare_refinement(mesh, graph=None)``) gets the mesh alone.
+    """
+    try:
+        parameters = list(inspect.signature(compute).parameters.values())
+    except (TypeError, ValueError):  # a builtin without a signature: the one-argument form
+        return False
+    if any(p.kind is p.VAR_POSITIONAL for p in parameters):
+        return True
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    required = [p for p in parameters if p.kind in positional and p.default is p.empty]
+    return len(required) >= 2

@@ -29,7 +29,7 @@ from meshseg.errors import (
 from meshseg.io.stl import READ_REPAIRS_KEY
 from meshseg.labels import renumber
 from meshseg.mesh.check import CheckedMesh, check_mesh, restore_labels
-from meshseg.mesh.geometry import detach_adjacency, face_components
+from meshseg.mesh.geometry import face_components
 from meshseg.mesh.polygons import file_face_labels, file_faces, polygon_unifier
 from meshseg.pipeline.config import (
     PipelineSpec,
@@ -39,7 +39,7 @@ from meshseg.pipeline.config import (
     origin_text,
     whose_bug,
 )
-from meshseg.pipeline.memo import BACKGROUND_FULL_FACES
+from meshseg.pipeline.memo import BACKGROUND_FULL_FACES, FullMeshMemo
 from meshseg.pipeline.overrides import Overrides
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
@@ -403,7 +403,12 @@ class Pipeline:
                 f"{source}: {target} segments asked for, but the mesh has {len(mesh.faces)} "
                 f"faces{aside}; give --k {usable} or fewer"
             )
-        state = State(mesh=work, full_mesh=work, rng=stage_rng(self.seed, (*seed_key, 0)))
+        state = State(
+            mesh=work,
+            full_mesh=work,
+            rng=stage_rng(self.seed, (*seed_key, 0)),
+            full_mesh_memo=FullMeshMemo(work, checked.adjacency),  # the check's, handed on
+        )
         for stage in self.stages:  # full-mesh data an earlier stage may compute while it waits
             for name, compute in stage.full_mesh_needs().items():
                 state.full_mesh_memo.want(name, compute)
@@ -440,7 +445,6 @@ class Pipeline:
             tree = MergeTree(pieces, state.tree.merges, state.tree.scores)
         outputs = _restore_outputs(mesh, checked, state.outputs, unify)
         state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
-        detach_adjacency(work)  # and the check's adjacency (work may be the caller's mesh)
         report = {
             "seed": self.seed,
             "n_faces": len(mesh.faces),
@@ -593,7 +597,7 @@ class Pipeline:
         seed_key: Sequence[int],
     ) -> State:
         mesh = state.mesh
-        comp = face_components(mesh)
+        comp = face_components(mesh, state.adjacency_of(mesh))
         count = int(comp.max()) + 1 if len(comp) else 0
         areas = np.bincount(comp, weights=mesh.area_faces, minlength=count)
         total_area = areas.sum()

@@ -27,8 +27,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import trimesh
-
 from meshseg.errors import ConfigError, ConfigProblem
 from meshseg.pipeline.memo import WorkingCompute
 from meshseg.pipeline.params import Param, check_params
@@ -249,12 +247,14 @@ class Stage:
         """
         return StageCost(faces)
 
-    def full_mesh_needs(self) -> Mapping[str, Callable[[trimesh.Trimesh], Any]]:
+    def full_mesh_needs(self) -> Mapping[str, Callable[..., Any]]:
         """Full-mesh data this stage will ask for, by name, with the function computing it.
 
         The stage gets it with ``state.full_mesh_data(name, compute)``
-        (:class:`~meshseg.pipeline.memo.FullMeshMemo`). Declared here, the
-        runner registers it before the first stage runs, so an earlier stage
+        (:class:`~meshseg.pipeline.memo.FullMeshMemo`): ``compute(full_mesh)``,
+        or ``compute(full_mesh, memo)`` to build on what the memo holds (the
+        mesh's face adjacency, :attr:`~meshseg.pipeline.memo.FullMeshMemo.adjacency`).
+        Declared here, the runner registers it before the first stage runs, so an earlier stage
         that waits (``simplify``, while its decimator runs in another process)
         computes it meanwhile; it is computed once either way. Default: none.
         """

@@ -14,7 +14,6 @@ output set.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -22,7 +21,8 @@ import numpy as np
 import trimesh
 
 from meshseg.algorithms.parts import MergeTree
-from meshseg.pipeline.memo import FullMeshMemo, WorkingCompute
+from meshseg.mesh.geometry import MeshAdjacency
+from meshseg.pipeline.memo import FullCompute, FullMeshMemo, WorkingCompute
 
 #: State fields a stage may name in ``requires`` / ``provides``.
 STATE_FIELDS = (
@@ -220,8 +220,26 @@ class State:
         if self.full_mesh_memo is None:
             self.full_mesh_memo = FullMeshMemo(self.full_mesh)
 
-    def full_mesh_data(self, name: str, compute: Callable[[trimesh.Trimesh], Any]) -> Any:
-        """``compute(full_mesh)``, computed once per full mesh and shared (:class:`FullMeshMemo`).
+    def adjacency_of(self, mesh: trimesh.Trimesh) -> MeshAdjacency | None:
+        """The face adjacency of ``mesh`` if the run knows it, else None.
+
+        The run knows it for :attr:`full_mesh` (the input check found it, and
+        the runner keeps it in :attr:`full_mesh_memo`), and so for a working
+        mesh that is the full mesh (no ``simplify``). Pass it on to
+        :func:`~meshseg.mesh.geometry.dual_graph` and
+        :func:`~meshseg.mesh.geometry.face_components`: they compute it
+        themselves when given None::
+
+            graph = dual_graph(state.mesh, state.adjacency_of(state.mesh))
+        """
+        if mesh is not self.full_mesh:
+            return None
+        return self._memo().adjacency
+
+    def full_mesh_data(self, name: str, compute: FullCompute) -> Any:
+        """``compute(full_mesh[, memo])``, computed once per full mesh and shared.
+
+        See :class:`FullMeshMemo`.
 
         A memo made for another mesh object is replaced by a fresh one first.
         """

@@ -116,6 +116,7 @@ class DistanceStage(Stage):
             n_jobs=n_jobs,
             thickness=self.thickness,
             rng=state.rng,
+            adjacency=state.adjacency_of(state.mesh),
         )
         state.notes["mean_distance"] = round(float(state.distances.mean(dtype=np.float64)), 6)
         return state

@@ -201,7 +201,7 @@ class EmbedStage(Stage):
             state.eigenvalues = np.ones(1)
             state.notes["k"] = 1
             return state
-        dual = dual_graph(mesh)
+        dual = dual_graph(mesh, state.adjacency_of(mesh))
         graph = undirected_graph(dual.adjacency(dual.katz_tal_weights(delta, eta)))
         wanted = min(k if k is not None else self.k_max, landmarks)
         result = nystrom_embedding(

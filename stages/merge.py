@@ -107,7 +107,7 @@ class MergeStage(Stage):
 
     def run(self, state: State) -> State:
         mesh = state.mesh
-        graph = dual_graph(mesh)
+        graph = dual_graph(mesh, state.adjacency_of(mesh))
         thickness = None
         if self.thickness > 0:
             thickness = shape_diameter(mesh, self.rays, self.cone, rng=state.rng)

@@ -10,7 +10,6 @@ whole parts above the chosen count.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import numpy as np
 import trimesh
@@ -24,7 +23,8 @@ from meshseg.algorithms.projection import (
     same_mesh,
 )
 from meshseg.algorithms.refine import PreparedMesh, prepare_refinement, refine_boundaries
-from meshseg.pipeline.memo import FullMeshMemo, WorkingCompute
+from meshseg.mesh.geometry import dual_graph
+from meshseg.pipeline.memo import FullCompute, FullMeshMemo, WorkingCompute
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
 from meshseg.pipeline.state import State
@@ -32,6 +32,13 @@ from meshseg.pipeline.state import State
 #: Name of :func:`~meshseg.algorithms.refine.prepare_refinement` of the full mesh in
 #: the full-mesh memo (:meth:`~meshseg.pipeline.state.State.full_mesh_data`).
 REFINEMENT_DATA = "refinement"
+
+
+def _refinement_of_memo(full: trimesh.Trimesh, memo: FullMeshMemo) -> PreparedMesh:
+    """:func:`prepare_refinement` of the full mesh, on the adjacency the memo holds."""
+    return prepare_refinement(full, dual_graph(full, memo.adjacency))
+
+
 #: Name of :func:`nearest_working_faces` in the memo's working-mesh data
 #: (:meth:`~meshseg.pipeline.state.State.working_mesh_data`).
 NEAREST_DATA = "nearest-faces"
@@ -100,9 +107,9 @@ class ProjectStage(Stage):
         ),
     }
 
-    def full_mesh_needs(self) -> dict[str, Callable[[trimesh.Trimesh], PreparedMesh]]:
+    def full_mesh_needs(self) -> dict[str, FullCompute]:
         # declared, so simplify computes it while its decimator runs
-        return {REFINEMENT_DATA: prepare_refinement} if self.refine == "mincut" else {}
+        return {REFINEMENT_DATA: _refinement_of_memo} if self.refine == "mincut" else {}
 
     def working_mesh_needs(self) -> dict[str, WorkingCompute]:
         # declared, so on a large input it runs beside the stages after simplify
@@ -113,7 +120,7 @@ class ProjectStage(Stage):
         simplified = not same_mesh(working, full)
         refine = simplified and self.refine == "mincut"
         if refine:
-            prepared = state.full_mesh_data(REFINEMENT_DATA, prepare_refinement)
+            prepared = state.full_mesh_data(REFINEMENT_DATA, _refinement_of_memo)
         else:
             memo = state.full_mesh_memo
             prepared = memo.peek(REFINEMENT_DATA) if memo and memo.mesh is full else None

@@ -95,7 +95,7 @@ class RecurseStage(Stage):
         def split(work):
             return _segment_nodes(mesh, self.sub_pipeline, self.sub_spec, base_seed, work, jobs)
 
-        tree = grow_tree(mesh, renumber(state.labels), split, rules)
+        tree = grow_tree(mesh, renumber(state.labels), split, rules, state.adjacency_of(mesh))
         # one labelling per level down to max_depth; below a leaf the leaf itself
         levels = [
             level_labels(tree.leaf_of_face, tree.nodes, d) for d in range(1, self.max_depth + 1)

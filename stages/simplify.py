@@ -83,6 +83,7 @@ class SimplifyStage(Stage):
             prestep=prestep,
             prestep_backend=self.prestep_backend,
             prestep_sloppy=self.prestep_sloppy,
+            adjacency=state.adjacency_of(state.mesh),
         )
         state.notes["prestep"] = prestep
         state.notes["faces_out"] = len(state.mesh.faces)

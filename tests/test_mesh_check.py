@@ -457,39 +457,76 @@ def test_the_check_keeps_the_adjacency_and_components_of_the_mesh_it_returns():
     joined = trimesh.util.concatenate([trimesh.Trimesh(sphere.vertices, faces), box, dust])
     for mesh in (sphere, joined, trimesh.Trimesh(joined.vertices, np.r_[joined.faces, faces[:3]])):
         checked = check_mesh(mesh)
-        known = geometry.adjacency_of(checked.mesh)
-        assert known is not None
+        known = checked.adjacency
+        assert known is not None and known.n_faces == len(checked.mesh.faces)
         pairs, edges = geometry.face_adjacency(checked.mesh.faces)
         assert np.array_equal(known.pairs, pairs) and np.array_equal(known.edges, edges)
         components = geometry.pair_components(len(checked.mesh.faces), pairs)
         assert np.array_equal(known.components, components)
-        geometry.detach_adjacency(checked.mesh)
-        assert geometry.adjacency_of(checked.mesh) is None
+        graph = geometry.dual_graph(checked.mesh, known)
+        again = geometry.dual_graph(checked.mesh)
+        assert np.array_equal(graph.katz_tal_weights(0.8, 0.2), again.katz_tal_weights(0.8, 0.2))
 
 
-def test_the_adjacency_a_mesh_carries_is_ignored_once_its_faces_change():
+def test_an_adjacency_of_another_mesh_is_refused():
     from meshseg.mesh import geometry
-    from meshseg.mesh.check import check_mesh
+    from meshseg.pipeline.memo import FullMeshMemo
 
-    mesh = trimesh.creation.icosphere(2, radius=0.5)  # diagonal in [1, 2): not scaled
-    checked = check_mesh(mesh)
-    assert checked.mesh is mesh and geometry.adjacency_of(mesh) is not None
-    assert geometry.adjacency_of(mesh.copy()) is None  # a copy computes its own
-    mesh.faces = mesh.faces[::-1].copy()  # same faces, other order: other pairs
-    assert geometry.adjacency_of(mesh) is None
-    pairs, _ = geometry.face_adjacency(mesh.faces)
-    assert np.array_equal(geometry.dual_graph(mesh).pairs, pairs)
+    small, large = trimesh.creation.icosphere(1), trimesh.creation.icosphere(2)
+    other = geometry.mesh_adjacency(small)
+    for call in (
+        lambda: geometry.dual_graph(large, other),
+        lambda: geometry.face_components(large, other),
+        lambda: FullMeshMemo(large, other),
+    ):
+        with pytest.raises(ValueError, match=f"{len(small.faces)} faces, not of this mesh's"):
+            call()
 
 
-def test_a_run_leaves_no_adjacency_on_the_callers_mesh():
+def test_the_run_hands_the_checks_adjacency_to_the_stages(monkeypatch):
+    # the edges of the mesh are sorted once, by the check: every stage that needs the
+    # dual graph or the components of the full mesh (here the working mesh too) is
+    # handed the check's adjacency through State.adjacency_of
     from meshseg.api import resolve_config
-    from meshseg.mesh import geometry
+    from meshseg.mesh import check, geometry
+    from meshseg.pipeline.runner import Pipeline
+    from meshseg.pipeline.state import State
+
+    sorts = []
+    for module in (check, geometry):
+        real = module.edge_structure
+        monkeypatch.setattr(
+            module, "edge_structure", lambda f, real=real: sorts.append(1) or real(f)
+        )
+    seen = []
+    real_of = State.adjacency_of
+
+    def spy(self, mesh):
+        known = real_of(self, mesh)
+        seen.append((mesh is self.full_mesh, known is not None))
+        return known
+
+    monkeypatch.setattr(State, "adjacency_of", spy)
+    mesh = trimesh.creation.icosphere(3, radius=0.5)  # 1280 faces: the stages see it as it is
+    labels = Pipeline.from_spec(resolve_config("default")).run(mesh).labels
+    assert len(labels) == len(mesh.faces)
+    assert len(sorts) == 1  # the check's, and no stage's
+    assert seen and all(known for _, known in seen)  # distance, embed, merge, ... asked
+    monkeypatch.setattr(State, "adjacency_of", lambda self, mesh: None)
+    sorts.clear()
+    assert np.array_equal(Pipeline.from_spec(resolve_config("default")).run(mesh).labels, labels)
+    assert len(sorts) > 1  # without it the stages sort the edges again: same labels
+
+
+def test_a_run_leaves_the_callers_mesh_as_it_was():
+    from meshseg.api import resolve_config
     from meshseg.pipeline.runner import Pipeline
 
     mesh = trimesh.creation.icosphere(2, radius=0.5)  # checked as it is: the stages see it
+    before = set(vars(mesh))
     result = Pipeline.from_spec(resolve_config("fixed-k")).run(mesh)
     assert result.state.full_mesh is mesh
-    assert geometry.ADJACENCY_ATTRIBUTE not in vars(mesh)
+    assert set(vars(mesh)) == before  # the check and the stages attach nothing to it
 
 
 def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypatch) -> None:
@@ -497,7 +534,7 @@ def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypat
     # tests and used when no face is set aside; the result must be the serial one
     import threading
 
-    from meshseg.mesh import check, geometry
+    from meshseg.mesh import check
 
     sphere = trimesh.creation.icosphere(3)
     faces = sphere.faces.copy()
@@ -519,7 +556,7 @@ def test_the_edges_sorted_in_a_thread_give_the_check_its_serial_result(monkeypat
             monkeypatch.setattr(check, "THREADED_EDGES_FACES", threshold)
             threads.clear()
             checked = check.check_mesh(mesh)
-            known = geometry.adjacency_of(checked.mesh)
+            known = checked.adjacency
             arrays = (known.pairs, known.edges, known.components, known.slots)
             results.append((checked, [np.asarray(a).copy() for a in arrays], list(threads)))
         (serial, serial_known, serial_threads), (threaded, threaded_known, used) = results

@@ -43,7 +43,7 @@ import numpy as np
 import trimesh
 
 from meshseg.errors import StageError
-from meshseg.mesh.geometry import face_components
+from meshseg.mesh.geometry import MeshAdjacency, face_components
 from meshseg.mesh.repair import clean_faces, component_problems, drop_debris, problem_summary
 from meshseg.parallel import in_thread, stop_process, worker_setup
 
@@ -463,6 +463,7 @@ def simplify_mesh(
     prestep: float | None = None,
     prestep_backend: str | None = None,
     prestep_sloppy: float | None = None,
+    adjacency: MeshAdjacency | None = None,
 ) -> trimesh.Trimesh:
     """Decimate ``mesh`` to about ``target_faces`` faces, keeping its components intact.
 
@@ -511,6 +512,9 @@ def simplify_mesh(
         about that many faces, and the prestep's edge collapses start from
         there. At 3.2M faces to 200k this takes about 0.6 s, against 7-8 s
         for the collapses from the input (docs/performance.md).
+    adjacency : MeshAdjacency, optional
+        The input's face adjacency, when known (its components are read
+        from it instead of sorting its edges again).
 
     Returns
     -------
@@ -564,13 +568,13 @@ def simplify_mesh(
 
         def work() -> None:
             nonlocal comp_in
-            comp_in = face_components(mesh)
+            comp_in = face_components(mesh, adjacency)
             if beside is not None:
                 beside()
 
         raw = _simplify_beside(unit, faces, first_target, first[1], work, first[0], sloppy)
     if comp_in is None:
-        comp_in = face_components(mesh)
+        comp_in = face_components(mesh, adjacency)
     tags = np.zeros(len(vertices), dtype=np.int64)
     tags[faces.reshape(-1)] = np.repeat(comp_in, 3)
     frame = (center, scale)

@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 
 from meshseg.labels import renumber
-from meshseg.mesh.geometry import dual_graph
+from meshseg.mesh.geometry import MeshAdjacency, dual_graph
 
 log = logging.getLogger("meshseg")
 
@@ -185,7 +185,13 @@ class Tree:
         return max(n.depth for n in self.nodes)
 
 
-def grow_tree(mesh: trimesh.Trimesh, top: np.ndarray, split: SplitLevel, rules: StopRules) -> Tree:
+def grow_tree(
+    mesh: trimesh.Trimesh,
+    top: np.ndarray,
+    split: SplitLevel,
+    rules: StopRules,
+    adjacency: MeshAdjacency | None = None,
+) -> Tree:
     """Build the segment tree of ``mesh`` from its first segmentation ``top``.
 
     Parameters
@@ -199,6 +205,9 @@ def grow_tree(mesh: trimesh.Trimesh, top: np.ndarray, split: SplitLevel, rules: 
         run them in parallel); each node's result must depend on its path
         and faces only.
     rules : StopRules
+    adjacency : MeshAdjacency, optional
+        The mesh's face adjacency, when known (see
+        :func:`~meshseg.mesh.geometry.dual_graph`).
 
     Returns
     -------
@@ -210,7 +219,7 @@ def grow_tree(mesh: trimesh.Trimesh, top: np.ndarray, split: SplitLevel, rules: 
     nodes = [root]
     leaf_of_face = np.zeros(len(mesh.faces), dtype=np.int64)
     root.k = int(top.max()) + 1
-    graph = dual_graph(mesh)  # once: node contrasts are measured on the whole mesh
+    graph = dual_graph(mesh, adjacency)  # once: node contrasts are measured on the whole mesh
     pairs, angular = graph.pairs, graph.angular(rules.eta)
     cut = top[pairs[:, 0]] != top[pairs[:, 1]]
     root.contrast = round(cut_contrast(angular, cut), 4) if root.k > 1 else None

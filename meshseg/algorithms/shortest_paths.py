@@ -59,7 +59,7 @@ from meshseg import parallel
 from meshseg.algorithms.katz_tal import DELTA, ETA
 from meshseg.algorithms.thickness import shape_diameter, smoothed_log_thickness
 from meshseg.errors import InternalError, StageError
-from meshseg.mesh.geometry import dual_graph
+from meshseg.mesh.geometry import MeshAdjacency, dual_graph
 
 logger = logging.getLogger(__name__)
 
@@ -95,6 +95,7 @@ def face_distance_matrix(
     out: np.ndarray | None = None,
     thickness: float = 0.0,
     rng: np.random.Generator | None = None,
+    adjacency: MeshAdjacency | None = None,
 ) -> np.ndarray:
     """Katz & Tal distance between every two faces of a connected mesh.
 
@@ -119,6 +120,9 @@ def face_distance_matrix(
         without a crease still lie far from it.
     rng : numpy.random.Generator, optional
         Draws the thickness rays.
+    adjacency : MeshAdjacency, optional
+        The mesh's face adjacency, when known (see
+        :func:`~meshseg.mesh.geometry.dual_graph`).
 
     Returns
     -------
@@ -136,7 +140,7 @@ def face_distance_matrix(
         raise StageError(f"eta={eta!r} must be in (0, 1]")
     if thickness < 0:
         raise StageError(f"thickness={thickness!r} must not be negative")
-    dual = dual_graph(mesh)
+    dual = dual_graph(mesh, adjacency)
     weights = dual.katz_tal_weights(delta, eta)
     if thickness > 0 and len(dual.pairs):
         log_t = smoothed_log_thickness(dual.pairs, shape_diameter(mesh, rng=rng))

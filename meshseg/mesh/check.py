@@ -37,7 +37,7 @@ from scipy.spatial import cKDTree
 from meshseg.errors import MeshError
 from meshseg.mesh.geometry import (
     EdgeStructure,
-    attach_adjacency,
+    MeshAdjacency,
     cross_rows,
     edge_structure,
     face_centroids,
@@ -72,10 +72,8 @@ class CheckedMesh:
     ----------
     mesh : trimesh.Trimesh
         The faces the stages run on, consistently oriented. The input mesh
-        itself when nothing was set aside or flipped. It carries its face
-        adjacency and components (:func:`meshseg.mesh.geometry.adjacency_of`),
-        which :func:`~meshseg.mesh.geometry.dual_graph` and
-        :func:`~meshseg.mesh.geometry.face_components` reuse.
+        itself when nothing was set aside or flipped (and then left as it
+        was: the check adds nothing to it).
     core : (m,) int64 or None
         Indices of those faces in the input mesh; None when all are kept.
     shift : int
@@ -90,6 +88,12 @@ class CheckedMesh:
         ``flipped_faces``, ``inverted_components``,
         ``non_orientable_components``, ``boundary_edges``,
         ``non_manifold_edges``) and ``repairs``, one sentence per repair.
+    adjacency : MeshAdjacency or None
+        Face adjacency and components of :attr:`mesh`, found on the way
+        (:class:`meshseg.mesh.geometry.MeshAdjacency`); the runner hands them
+        to the stages, so that :func:`~meshseg.mesh.geometry.dual_graph` and
+        :func:`~meshseg.mesh.geometry.face_components` need not sort its edges
+        again.
     """
 
     mesh: trimesh.Trimesh
@@ -97,6 +101,7 @@ class CheckedMesh:
     n_faces: int
     report: dict[str, Any] = field(default_factory=dict)
     shift: int = 0
+    adjacency: MeshAdjacency | None = None
 
 
 def unit_shift(vertices: np.ndarray, source: str = "<mesh>") -> int:
@@ -377,8 +382,8 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     if len(usable) == n and not flip.any():
         if shift:
             mesh = trimesh.Trimesh(vertices, faces, process=False, validate=False)
-        attach_adjacency(mesh, structure.pairs, structure.edges, component, structure.slots)
-        return CheckedMesh(mesh, None, n, report, shift)
+        adjacency = MeshAdjacency(structure.pairs, structure.edges, component, structure.slots)
+        return CheckedMesh(mesh, None, n, report, shift, adjacency)
     oriented = np.where(flip[:, None], kept[:, [0, 2, 1]], kept)
     used, compact = np.unique(oriented, return_inverse=True)
     working = trimesh.Trimesh(vertices[used], compact.reshape(-1, 3), process=False, validate=False)
@@ -387,10 +392,11 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     # (a reversed face's cells move, but stay distinct: slots remain valid)
     renumber = np.zeros(len(vertices), dtype=np.int64)
     renumber[used] = np.arange(len(used))
-    attach_adjacency(
-        working, structure.pairs, renumber[structure.edges], component, structure.slots
+    adjacency = MeshAdjacency(
+        structure.pairs, renumber[structure.edges], component, structure.slots
     )
-    return CheckedMesh(working, None if len(usable) == n else usable, n, report, shift)
+    core = None if len(usable) == n else usable
+    return CheckedMesh(working, core, n, report, shift, adjacency)
 
 
 def _repairs(report: dict[str, Any], aside: int) -> list[str]:

@@ -776,7 +776,7 @@ def _off_edge(faces: np.ndarray, which: np.ndarray, edges: np.ndarray) -> np.nda
     return np.where(off.sum(axis=1) == 1, (tri * off).sum(axis=1), -1)
 
 
-def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
+def dual_graph(mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = None) -> DualGraph:
     """Build the dual graph of ``mesh``; its per-edge geometry is computed on first use.
 
     Only edges shared by exactly two faces become dual edges (as
@@ -788,6 +788,10 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     ----------
     mesh : trimesh.Trimesh
         Triangle mesh with merged vertices.
+    adjacency : MeshAdjacency, optional
+        The face adjacency of this very mesh, when the caller has it (the
+        input check's, :meth:`meshseg.pipeline.state.State.adjacency_of`):
+        it spares a sort of all the mesh's edges.
 
     Returns
     -------
@@ -795,9 +799,9 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     """
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    known = adjacency_of(mesh)
-    if known is not None:
-        pairs, edges, slots = known.pairs, known.edges, known.slots
+    if adjacency is not None:
+        _check_adjacency(adjacency, len(faces))
+        pairs, edges, slots = adjacency.pairs, adjacency.edges, adjacency.slots
     else:
         structure = edge_structure(faces)
         pairs, edges, slots = structure.pairs, structure.edges, structure.slots
@@ -806,21 +810,17 @@ def dual_graph(mesh: trimesh.Trimesh) -> DualGraph:
     )
 
 
-#: Attribute of a checked mesh that holds its :class:`MeshAdjacency`.
-ADJACENCY_ATTRIBUTE = "meshseg_adjacency"
-
-
 @dataclass(frozen=True)
 class MeshAdjacency:
-    """Face adjacency and components of one mesh, carried by the mesh itself.
+    """Face adjacency and components of one mesh, computed once and handed on.
 
     The input check (:func:`meshseg.mesh.check.check_mesh`) computes them for
-    the mesh the stages see and attaches them to it (:func:`attach_adjacency`);
-    :func:`dual_graph` and :func:`face_components` on that mesh object then
-    reuse them instead of sorting its edges again (one of the costliest passes
-    on a large mesh). They go wherever the mesh goes (the state, the full-mesh
-    memo, a stage's worker), are freed with it, and are ignored once its faces
-    change (trimesh's hash of them).
+    the mesh the stages see (:attr:`~meshseg.mesh.check.CheckedMesh.adjacency`);
+    the runner keeps them in the run's full-mesh memo
+    (:attr:`meshseg.pipeline.memo.FullMeshMemo.adjacency`), and stages pass
+    them to :func:`dual_graph` and :func:`face_components` for that mesh
+    (:meth:`meshseg.pipeline.state.State.adjacency_of`) instead of sorting its
+    edges again, one of the costliest passes on a large mesh.
 
     Attributes
     ----------
@@ -832,46 +832,33 @@ class MeshAdjacency:
         Connected component of every face, as :func:`pair_components`.
     slots : (m, 2) int64 or None
         Cells distinct among each face's pairs (:attr:`EdgeStructure.slots`).
-    faces_hash : int
-        ``hash(mesh.faces)`` when they were attached.
     """
 
     pairs: np.ndarray
     edges: np.ndarray
     components: np.ndarray
-    slots: np.ndarray | None
-    faces_hash: int
+    slots: np.ndarray | None = None
+
+    @property
+    def n_faces(self) -> int:
+        """Number of faces of the mesh these belong to."""
+        return len(self.components)
 
 
-def attach_adjacency(
-    mesh: trimesh.Trimesh,
-    pairs: np.ndarray,
-    edges: np.ndarray,
-    components: np.ndarray,
-    slots: np.ndarray | None = None,
-) -> MeshAdjacency:
-    """Let ``mesh`` carry its face adjacency and components (see :class:`MeshAdjacency`).
-
-    They must be what :func:`face_adjacency` and :func:`pair_components` give
-    for its faces. Returns what was attached.
-    """
-    adjacency = MeshAdjacency(pairs, edges, components, slots, hash(mesh.faces))
-    setattr(mesh, ADJACENCY_ATTRIBUTE, adjacency)
-    return adjacency
+def mesh_adjacency(mesh: trimesh.Trimesh) -> MeshAdjacency:
+    """The :class:`MeshAdjacency` of ``mesh``, computed from its faces (one edge sort)."""
+    structure = edge_structure(np.asarray(mesh.faces, dtype=np.int64))
+    components = pair_components(len(mesh.faces), structure.pairs)
+    return MeshAdjacency(structure.pairs, structure.edges, components, structure.slots)
 
 
-def detach_adjacency(mesh: trimesh.Trimesh) -> None:
-    """Drop what :func:`attach_adjacency` attached to ``mesh`` (frees its memory)."""
-    if ADJACENCY_ATTRIBUTE in vars(mesh):
-        delattr(mesh, ADJACENCY_ATTRIBUTE)
-
-
-def adjacency_of(mesh: trimesh.Trimesh) -> MeshAdjacency | None:
-    """The :class:`MeshAdjacency` ``mesh`` carries, or None (none, or its faces changed since)."""
-    adjacency = vars(mesh).get(ADJACENCY_ATTRIBUTE)
-    if adjacency is None or adjacency.faces_hash != hash(mesh.faces):
-        return None
-    return adjacency
+def _check_adjacency(adjacency: MeshAdjacency, n_faces: int) -> None:
+    """Refuse an adjacency computed for a mesh of another face count (a caller's bug)."""
+    if adjacency.n_faces != n_faces:
+        raise ValueError(
+            f"the adjacency given is of a mesh of {adjacency.n_faces} faces, not of this "
+            f"mesh's {n_faces}: pass the adjacency of this mesh, or none"
+        )
 
 
 def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -928,14 +915,15 @@ def pair_components(n: int, pairs: np.ndarray) -> np.ndarray:
     return rank[raw]
 
 
-def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
+def face_components(mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = None) -> np.ndarray:
     """Connected component of every face over the dual graph, shape (n,) int64.
 
     Components are numbered by their smallest face index, so the numbering
-    does not depend on anything but the mesh.
+    does not depend on anything but the mesh. ``adjacency``, the mesh's own
+    (see :func:`dual_graph`), spares the edge sort.
     """
-    known = adjacency_of(mesh)
-    if known is not None:
-        return known.components.copy()
+    if adjacency is not None:
+        _check_adjacency(adjacency, len(mesh.faces))
+        return adjacency.components.copy()
     pairs, _ = face_adjacency(mesh.faces)
     return pair_components(len(mesh.faces), pairs)
