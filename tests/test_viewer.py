@@ -58,6 +58,17 @@ def _payload(page: str, spec: dict) -> np.ndarray:
 # ------------------------------------------------------------------ no browser
 
 
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> dict[str, Path]:
+    """A flat and a hierarchical run of the shipped example, each with its --html page."""
+    root = tmp_path_factory.mktemp("viewer")
+    flat, hier = root / "flat", root / "hier"
+    assert main(["segment", "--example", "-o", str(flat), "-q", "--html"]) == 0
+    hierarchical = ["-c", "hierarchical", "-o", str(hier), "-q", "--html"]
+    assert main(["segment", "--example", *hierarchical]) == 0
+    return {"flat": flat, "hier": hier, "root": root}
+
+
 def test_segment_table_has_area_shares_neighbours_and_boundary_lengths() -> None:
     cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
     labels = (cube.triangles_center[:, 0] > 0.4).astype(np.int64)  # the +x side is segment 1
@@ -111,13 +122,12 @@ def test_page_is_self_contained_with_full_mesh_numbers_when_decimated() -> None:
     )
 
 
-def test_view_command_writes_pages_and_refuses_bad_input(tmp_path: Path, capsys) -> None:
-    assert main(["segment", "--example", "-o", str(tmp_path / "run"), "-q"]) == 0
-    report = tmp_path / "run" / "example.json"
+def test_view_command_writes_pages_and_refuses_bad_input(runs, tmp_path: Path, capsys) -> None:
+    report = runs["flat"] / "example.json"
     assert main(["view", str(report), "-o", str(tmp_path / "a.html")]) == 0
     meta = _meta((tmp_path / "a.html").read_text())
     assert meta["labellings"][0]["k"] == json.loads(report.read_text())["k"]
-    seg = tmp_path / "run" / "example.seg"
+    seg = runs["flat"] / "example.seg"
     out = tmp_path / "b.html"
     assert main(["view", str(EXAMPLE_MESH), str(seg), str(seg), "-o", str(out)]) == 0
     assert len(_meta(out.read_text())["panes"]) == 2
@@ -133,6 +143,39 @@ def test_view_command_writes_pages_and_refuses_bad_input(tmp_path: Path, capsys)
 # ------------------------------------------------------------------ in the browser
 
 
+#: Milliseconds one pointer move of a click or drag takes. Selenium's default, 250 ms a move,
+#: made each six-move drag take 1.5 s and each click 0.25 s; the viewer reacts to the
+#: events, not to how long they take.
+POINTER_MOVE_MS = 10
+
+
+class QuickPointerBrowser(chromium.Browser):
+    """:class:`meshseg.viewer.browser.Browser` whose clicks and drags move the pointer in
+    :data:`POINTER_MOVE_MS` instead of Selenium's 250 ms a move: the same real pointer
+    events, in the same steps."""
+
+    def _actions(self):
+        from selenium.webdriver.common.actions.action_builder import ActionBuilder
+
+        return ActionBuilder(self.driver, duration=POINTER_MOVE_MS)
+
+    def click(self, x: float, y: float) -> None:
+        builder = self._actions()
+        builder.pointer_action.move_to_location(round(x), round(y))
+        builder.pointer_action.click()
+        builder.perform()
+
+    def drag(self, x: float, y: float, dx: float, dy: float) -> None:
+        builder = self._actions()
+        pointer = builder.pointer_action
+        pointer.move_to_location(int(x), int(y))
+        pointer.pointer_down()
+        for step in range(1, 6):
+            pointer.move_to_location(int(x + dx * step / 5), int(y + dy * step / 5))
+        pointer.pointer_up()
+        builder.perform()
+
+
 @pytest.fixture(scope="module")
 def browser():
     why = chromium.available()
@@ -140,31 +183,32 @@ def browser():
         if os.environ.get("MESHSEG_REQUIRE_BROWSER") == "1":
             pytest.fail(f"MESHSEG_REQUIRE_BROWSER=1 but the browser cannot start: {why}")
         pytest.skip(why)
-    session = chromium.Browser()
+    session = QuickPointerBrowser()
     yield session
     session.close()
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> dict[str, Path]:
-    """A flat and a hierarchical run of the shipped example, each with its --html page."""
-    root = tmp_path_factory.mktemp("viewer")
-    flat, hier = root / "flat", root / "hier"
-    assert main(["segment", "--example", "-o", str(flat), "-q", "--html"]) == 0
-    hierarchical = ["-c", "hierarchical", "-o", str(hier), "-q", "--html"]
-    assert main(["segment", "--example", *hierarchical]) == 0
-    return {"flat": flat, "hier": hier, "root": root}
+def _pixel_colors(pixels: np.ndarray) -> tuple[list[tuple[int, int, int]], np.ndarray]:
+    """The distinct colors of ``pixels`` (n, 3) uint8, and how many pixels have each.
+
+    Each color is packed into one integer first: ``np.unique(axis=0)`` on the rows
+    of a screenshot takes 0.3 s, the packed integers 2 ms.
+    """
+    rgb = pixels.reshape(-1, 3).astype(np.uint32)
+    packed, counts = np.unique(rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2], return_counts=True)
+    colors = [(int(c >> 16), int(c >> 8 & 255), int(c & 255)) for c in packed]
+    return colors, counts
 
 
 def _colors(png: bytes, min_pixels: int = 12) -> dict[tuple[int, int, int], int]:
+    """The colors of at least ``min_pixels`` pixels of a screenshot, but white, and their counts."""
     from PIL import Image
 
-    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).reshape(-1, 3)
-    colors, counts = np.unique(image, axis=0, return_counts=True)
+    colors, counts = _pixel_colors(np.asarray(Image.open(io.BytesIO(png)).convert("RGB")))
     return {
-        tuple(int(v) for v in c): int(n)
+        c: int(n)
         for c, n in zip(colors, counts, strict=True)
-        if n >= min_pixels and tuple(c) != (255, 255, 255)
+        if n >= min_pixels and c != (255, 255, 255)
     }
 
 
@@ -267,7 +311,7 @@ def test_compare_view_shows_both_meshes_with_matched_colors_and_one_camera(
         assert (left_mask ^ right_mask).sum() < 0.01 * left_mask.sum()
         # the body (segment 0 in both) has one color in both panes
         body = tuple(int(v) for v in segment_colors([0])[0])
-        lc, rc = set(map(tuple, left[left_mask])), set(map(tuple, right[right_mask]))
+        lc, rc = set(_pixel_colors(left[left_mask])[0]), set(_pixel_colors(right[right_mask])[0])
         assert body in lc and body in rc
         assert len(rc) == 2 and len(lc) == len(np.unique(ours))
         if turn == 0:  # orbit with the mouse in the left pane; the right one follows
@@ -279,9 +323,13 @@ def test_compare_view_shows_both_meshes_with_matched_colors_and_one_camera(
 
 @pytest.fixture(scope="module")
 def benchmark_run(tmp_path_factory) -> Path:
-    """``meshseg benchmark --html`` on a two-mesh Princeton-style folder made here."""
+    """``meshseg benchmark --html`` on a two-mesh Princeton-style folder made here.
+
+    The meshes are a 1,500-face body with four limbs: the pages and their scores are the
+    point, not the size (the 5,842-face example took three times as long).
+    """
     root = tmp_path_factory.mktemp("psb")
-    mesh = load_mesh(EXAMPLE_MESH)
+    mesh, _ = body_with_limbs(4, 1500)
     centers = mesh.triangles_center
     humans = [
         (centers[:, 1] > 0).astype(np.int64),  # two halves
@@ -340,7 +388,7 @@ def test_hover_wireframe_and_boundary_toggles(browser, runs) -> None:
     pixel = browser.js("return window.meshsegViewer.findPixel(0, 1)")
     from selenium.webdriver.common.actions.action_builder import ActionBuilder
 
-    builder = ActionBuilder(browser.driver)
+    builder = ActionBuilder(browser.driver, duration=POINTER_MOVE_MS)
     builder.pointer_action.move_to_location(pixel["x"], pixel["y"])
     builder.perform()
     for _ in range(50):  # the hover is answered after a short pause
