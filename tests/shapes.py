@@ -30,6 +30,7 @@ Shapes (defaults)
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -548,8 +549,26 @@ def smooth_limb(
     edges to cut along). ``noise`` moves every vertex along its normal by a
     normal random amount with that standard deviation (ball radius 1).
 
+    The clean surface is made once per ``target_faces`` (0.5 s: the fine
+    surface has 460,000 faces) and each call gets a mesh of its own copy.
+
     Returns ``(mesh, neck_z)``: the mesh and the height of the thinnest
     circle between ball and limb.
+    """
+    vertices, faces, neck_z = _smooth_limb_surface(target_faces)
+    mesh = trimesh.Trimesh(vertices.copy(), faces.copy(), process=False)
+    if noise:
+        rng = np.random.default_rng(seed)
+        offset = rng.normal(0.0, noise, (len(mesh.vertices), 1))
+        mesh = trimesh.Trimesh(mesh.vertices + mesh.vertex_normals * offset, mesh.faces)
+    return mesh, neck_z
+
+
+@functools.cache
+def _smooth_limb_surface(target_faces: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """The clean surface of :func:`smooth_limb`: vertices (n, 3), faces (m, 3), neck height.
+
+    The arrays are read-only: :func:`smooth_limb` hands out copies.
     """
     import fast_simplification
 
@@ -576,8 +595,6 @@ def smooth_limb(
         np.asarray(fine.vertices, np.float32), np.asarray(fine.faces, np.int64), ratio
     )
     mesh = trimesh.Trimesh(np.asarray(v, np.float64), f, process=True)
-    if noise:
-        rng = np.random.default_rng(seed)
-        offset = rng.normal(0.0, noise, (len(mesh.vertices), 1))
-        mesh = trimesh.Trimesh(mesh.vertices + mesh.vertex_normals * offset, mesh.faces)
-    return mesh, neck_z
+    vertices, faces = np.array(mesh.vertices), np.array(mesh.faces)
+    vertices.flags.writeable = faces.flags.writeable = False
+    return vertices, faces, neck_z
