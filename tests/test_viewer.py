@@ -149,10 +149,20 @@ def test_view_command_writes_pages_and_refuses_bad_input(runs, tmp_path: Path, c
 POINTER_MOVE_MS = 10
 
 
-class QuickPointerBrowser(chromium.Browser):
-    """:class:`meshseg.viewer.browser.Browser` whose clicks and drags move the pointer in
-    :data:`POINTER_MOVE_MS` instead of Selenium's 250 ms a move: the same real pointer
-    events, in the same steps."""
+class Chromium(chromium.Browser):
+    """:class:`meshseg.viewer.browser.Browser` as the tests use it.
+
+    - It starts on ``about:blank``: Chromium opens on its new-tab page, whose requests
+      (``chrome://``) went on into the log of the first page opened right after the start,
+      and failed its no-requests check.
+    - Its clicks and drags move the pointer in :data:`POINTER_MOVE_MS` instead of
+      Selenium's 250 ms a move: the same real pointer events, in the same steps.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.driver.get("about:blank")
+        self.logs()
 
     def _actions(self):
         from selenium.webdriver.common.actions.action_builder import ActionBuilder
@@ -183,7 +193,7 @@ def browser():
         if os.environ.get("MESHSEG_REQUIRE_BROWSER") == "1":
             pytest.fail(f"MESHSEG_REQUIRE_BROWSER=1 but the browser cannot start: {why}")
         pytest.skip(why)
-    session = QuickPointerBrowser()
+    session = Chromium()
     yield session
     session.close()
 
