@@ -37,7 +37,7 @@ from meshseg.mesh.polygons import file_faces
 from meshseg.render import segment_colors
 
 from cli_helpers import run_main
-from shapes import limbs_with_joints
+from shapes import body_with_limbs, limbs_with_joints
 
 ROOT = Path(__file__).resolve().parents[1]
 VALIDATE_SCRIPT = ROOT / "tests" / "gltf_validate.mjs"
@@ -50,6 +50,10 @@ TIMEOUT = 120
 
 #: a fast hierarchical config, that of tests/test_recurse.py: 5 parts, each limb split in two
 HIERARCHICAL = recurse_config()
+
+#: A mesh for the tests whose point is the files around a run, not its segments: a body with
+#: four limbs in 1,500 faces segments in a quarter of the time of the 5,842-face example.
+SMALL_MESH = body_with_limbs(4, 1500)[0]
 
 
 # --------------------------------------------------------------------------- helpers
@@ -466,7 +470,7 @@ def test_export_errors_are_one_line(flat: Path, tmp_path: Path) -> None:
 
 def test_a_moved_or_changed_mesh_is_named(tmp_path: Path) -> None:
     mesh = tmp_path / "cow.ply"
-    shutil.copy(EXAMPLE_MESH, mesh)
+    mesh.write_bytes(SMALL_MESH.export(file_type="ply"))
     out = tmp_path / "out"
     assert main(["segment", str(mesh), "-o", str(out), "-q"]) == 0
     run = str(out / "cow.json")
@@ -529,7 +533,7 @@ def test_a_failed_export_leaves_no_half_written_file(tmp_path: Path) -> None:
 def test_batch_exports_every_mesh(tmp_path: Path) -> None:
     inputs = tmp_path / "in"
     inputs.mkdir()
-    shutil.copy(EXAMPLE_MESH, inputs / "a.ply")
+    (inputs / "a.ply").write_bytes(SMALL_MESH.export(file_type="ply"))
     out = tmp_path / "out"
     argv = ["batch", str(inputs), "-o", str(out), "--jobs", "1", "-q"]
     assert main([*argv, "--export", "glb,parts", "--parts-format", "obj"]) == 0
