@@ -181,14 +181,18 @@ def test_render_command(capsys, mesh_file: Path, tmp_path: Path) -> None:
 def test_outputs_get_normal_permissions(capsys, tmp_path: Path) -> None:
     import os
 
+    mesh, _ = limbs_off_file(tmp_path, 4, 1500)  # the files' modes are the point, not the mesh
+    out = tmp_path / "out"
     mask = os.umask(0o022)
     try:
-        assert main(["segment", "--example", "-o", str(tmp_path), "-q"]) == 0
+        assert main(["segment", str(mesh), "-o", str(out), "-q"]) == 0
     finally:
         os.umask(mask)
-    for path in tmp_path.iterdir():
+    written = {path.name for path in out.iterdir()}
+    assert {"limbs.json", "limbs.ply", "limbs.seg"} <= written, written
+    for path in out.iterdir():
         assert path.stat().st_mode & 0o777 == 0o644, path.name
-    assert not list(tmp_path.glob(".*.tmp"))
+    assert not list(out.glob(".*.tmp"))
 
 
 def test_an_output_folder_under_a_file_stops_before_any_work(capsys, tmp_path: Path) -> None:
