@@ -13,7 +13,7 @@ deleted and repeated chunks, inserted garbage and hostile tokens, and numbers re
 huge, negative or non-finite ones. Hypothesis shrinks a failure to a minimal input.
 
 The fuzz runs for a fixed time: ``MESHSEG_FUZZ_SECONDS`` split among the parsers (default
-3, a quick local run: about 1,000 inputs on a busy 2-core machine, 2 to 6 rounds a parser;
+2, a quick local run: at least one round a parser, more on a fast machine;
 ``.ci/run`` sets 20), in rounds of :data:`ROUND_EXAMPLES` inputs; round ``r`` always draws
 the same inputs (``@seed(r)``), so a faster machine, or a longer budget, only runs more
 rounds. Hostile inputs that must always be tried are plain parametrized tests below.
@@ -50,7 +50,7 @@ from meshseg.pipeline.yaml_reader import load_yaml
 from mesh_files import write_glb_nodes, write_obj_relative, write_off, write_ply
 
 #: Total fuzz time in seconds, shared by the parsers in the proportions of SHARES.
-BUDGET = float(os.environ.get("MESHSEG_FUZZ_SECONDS", "3"))
+BUDGET = float(os.environ.get("MESHSEG_FUZZ_SECONDS", "2"))
 SHARES = {"seg": 0.2, "config": 0.2, "config-data": 0.1, "mesh": 0.4, "mesh-scale": 0.1}
 ROUND_EXAMPLES = 60
 #: Longest one parse of a fuzz input (a few kilobytes) may take.

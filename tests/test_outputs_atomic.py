@@ -383,6 +383,11 @@ sys.exit(code)
 """
 
 SIGNALS = [signal.SIGINT, signal.SIGTERM]
+#: The same two, SIGTERM run only with the slow tests (CI): both end in the one handler
+#: (``Terminated`` and ``KeyboardInterrupt`` take the same way out of ``main``), and the
+#: newcomer's run keeps SIGTERM wherever its exit code or words are checked on their own
+#: (while staging, in the commit phase, after the commit).
+SIGINT_THEN_SIGTERM_SLOW = [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]
 
 
 def loud_argv(mesh_file: Path, out: Path) -> list[str]:
@@ -411,7 +416,7 @@ def run_program(spec: dict) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.parametrize("signum", SIGNALS)
+@pytest.mark.parametrize("signum", SIGINT_THEN_SIGTERM_SLOW)
 def test_a_signal_as_the_success_line_is_written_changes_nothing(signum, mesh_file, out) -> None:
     spec = {"argv": loud_argv(mesh_file, out), "on_stderr": "; wrote ", "signal": int(signum)}
     done = run_program(spec)
@@ -459,7 +464,7 @@ def test_a_signal_after_the_commit_before_the_success_line(signum, mesh_file, ou
     assert_one_complete_set(out)
 
 
-@pytest.mark.parametrize("signum", SIGNALS)
+@pytest.mark.parametrize("signum", SIGINT_THEN_SIGTERM_SLOW)
 def test_a_signal_in_the_commit_phase_gives_one_message(signum, mesh_file, out) -> None:
     spec = {"argv": loud_argv(mesh_file, out), "signal_after_rename": 1, "signal": int(signum)}
     done = run_driver(spec)
@@ -469,7 +474,7 @@ def test_a_signal_in_the_commit_phase_gives_one_message(signum, mesh_file, out) 
     assert_one_complete_set(out)
 
 
-@pytest.mark.parametrize("signum", SIGNALS)
+@pytest.mark.parametrize("signum", SIGINT_THEN_SIGTERM_SLOW)
 def test_a_second_signal_during_the_interrupt_message_adds_nothing(signum, mesh_file, out):
     spec = {
         "argv": loud_argv(mesh_file, out),

@@ -143,49 +143,6 @@ def test_view_command_writes_pages_and_refuses_bad_input(runs, tmp_path: Path, c
 # ------------------------------------------------------------------ in the browser
 
 
-#: Milliseconds one pointer move of a click or drag takes. Selenium's default, 250 ms a move,
-#: made each six-move drag take 1.5 s and each click 0.25 s; the viewer reacts to the
-#: events, not to how long they take.
-POINTER_MOVE_MS = 10
-
-
-class Chromium(chromium.Browser):
-    """:class:`meshseg.viewer.browser.Browser` as the tests use it.
-
-    - It starts on ``about:blank``: Chromium opens on its new-tab page, whose requests
-      (``chrome://``) went on into the log of the first page opened right after the start,
-      and failed its no-requests check.
-    - Its clicks and drags move the pointer in :data:`POINTER_MOVE_MS` instead of
-      Selenium's 250 ms a move: the same real pointer events, in the same steps.
-    """
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.driver.get("about:blank")
-        self.logs()
-
-    def _actions(self):
-        from selenium.webdriver.common.actions.action_builder import ActionBuilder
-
-        return ActionBuilder(self.driver, duration=POINTER_MOVE_MS)
-
-    def click(self, x: float, y: float) -> None:
-        builder = self._actions()
-        builder.pointer_action.move_to_location(round(x), round(y))
-        builder.pointer_action.click()
-        builder.perform()
-
-    def drag(self, x: float, y: float, dx: float, dy: float) -> None:
-        builder = self._actions()
-        pointer = builder.pointer_action
-        pointer.move_to_location(int(x), int(y))
-        pointer.pointer_down()
-        for step in range(1, 6):
-            pointer.move_to_location(int(x + dx * step / 5), int(y + dy * step / 5))
-        pointer.pointer_up()
-        builder.perform()
-
-
 @pytest.fixture(scope="module")
 def browser():
     why = chromium.available()
@@ -193,7 +150,7 @@ def browser():
         if os.environ.get("MESHSEG_REQUIRE_BROWSER") == "1":
             pytest.fail(f"MESHSEG_REQUIRE_BROWSER=1 but the browser cannot start: {why}")
         pytest.skip(why)
-    session = Chromium()
+    session = chromium.Browser()
     yield session
     session.close()
 
@@ -398,7 +355,7 @@ def test_hover_wireframe_and_boundary_toggles(browser, runs) -> None:
     pixel = browser.js("return window.meshsegViewer.findPixel(0, 1)")
     from selenium.webdriver.common.actions.action_builder import ActionBuilder
 
-    builder = ActionBuilder(browser.driver, duration=POINTER_MOVE_MS)
+    builder = ActionBuilder(browser.driver, duration=chromium.POINTER_MOVE_MS)
     builder.pointer_action.move_to_location(pixel["x"], pixel["y"])
     builder.perform()
     for _ in range(50):  # the hover is answered after a short pause

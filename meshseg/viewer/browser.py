@@ -52,6 +52,11 @@ def available() -> str | None:
     return None
 
 
+#: Milliseconds each pointer move of :meth:`Browser.click` and :meth:`Browser.drag` takes
+#: (Selenium's default is 250): the same pointer events, in the same steps, sooner.
+POINTER_MOVE_MS = 10
+
+
 class Browser:
     """One headless Chromium session (a fresh, empty profile), driven by Selenium."""
 
@@ -71,6 +76,10 @@ class Browser:
             "Network.emulateNetworkConditions",
             {"offline": True, "latency": 0, "downloadThroughput": -1, "uploadThroughput": -1},
         )
+        # Chromium opens on its new-tab page, whose chrome:// requests would go on into the
+        # log of the first page opened: start blank, and drop what was logged so far
+        self.driver.get("about:blank")
+        self.logs()
 
     def open(self, path: str | os.PathLike[str], query: str = "", timeout: float = 60.0) -> float:
         """Load a page from ``file://`` and wait until the viewer is ready; returns seconds.
@@ -111,7 +120,7 @@ class Browser:
         """A real mouse click at viewport pixel (x, y)."""
         from selenium.webdriver.common.actions.action_builder import ActionBuilder
 
-        builder = ActionBuilder(self.driver)
+        builder = ActionBuilder(self.driver, duration=POINTER_MOVE_MS)
         builder.pointer_action.move_to_location(round(x), round(y))
         builder.pointer_action.click()
         builder.perform()
@@ -120,7 +129,7 @@ class Browser:
         """Press at (x, y), move by (dx, dy) in steps, release: an orbit with OrbitControls."""
         from selenium.webdriver.common.actions.action_builder import ActionBuilder
 
-        builder = ActionBuilder(self.driver)
+        builder = ActionBuilder(self.driver, duration=POINTER_MOVE_MS)
         pointer = builder.pointer_action
         pointer.move_to_location(int(x), int(y))
         pointer.pointer_down()
