@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import meshseg
 from meshseg.blender import build, job, nesting
 from meshseg.cli import main as meshseg_main
 from meshseg.io.meshes import load_mesh
@@ -191,7 +192,7 @@ def test_a_python_without_meshseg_is_one_line(tmp_path: Path) -> None:
     )
     if not base.is_file() or probe.returncode == 0:
         pytest.skip(f"no Python without meshseg at {base}")
-    _, arrays = _limbs(tmp_path)
+    path, arrays = _limbs(tmp_path)
     with pytest.raises(job.JobError) as missing:
         job.Job(*arrays, config="default", python=str(base)).wait()
     message = str(missing.value)
@@ -204,7 +205,8 @@ def test_a_python_without_meshseg_is_one_line(tmp_path: Path) -> None:
     packages = site.getsitepackages()[0]
     assert job.find_meshseg(str(base), packages).startswith("meshseg ")
     outcome = job.Job(*arrays, config="default", python=str(base), site_packages=packages).wait()
-    assert np.array_equal(outcome.labels, job.Job(*arrays, config="default").wait().labels)
+    # the job's labels are the command line's (test_job_reports_progress_...), and so the API's
+    assert np.array_equal(outcome.labels, meshseg.segment(path, "default").labels)
 
 
 def test_a_blender_without_its_python_says_to_set_one(monkeypatch) -> None:

@@ -71,7 +71,12 @@ def limb_boundary(mesh: trimesh.Trimesh, labels: np.ndarray) -> tuple[float, int
     return float(length[cut].sum()), loops, simple
 
 
-@pytest.mark.parametrize(("noise", "seed"), [(0.0, 0), (0.002, 0), (0.002, 2), (0.01, 2)])
+@pytest.mark.parametrize(
+    ("noise", "seed"),
+    # the second seed of noise 0.002 runs with the slow tests (CI); the newcomer's run keeps
+    # one of each noise level
+    [(0.0, 0), pytest.param(0.002, 0, marks=pytest.mark.slow), (0.002, 2), (0.01, 2)],
+)
 def test_limb_without_crease_is_cut_by_one_short_loop(noise: float, seed: int) -> None:
     mesh, neck_z = smooth_limb(noise=noise, seed=seed)
     result = meshseg.segment(mesh)
