@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from meshseg.algorithms.parts import FORCED, merge_tree
+from meshseg.algorithms.parts import FORCED, automatic_threshold, merge_tree
 from meshseg.algorithms.thickness import DEFAULT_CONE, DEFAULT_RAYS, shape_diameter
 from meshseg.mesh.geometry import dual_graph
 from meshseg.pipeline.params import Param
@@ -45,6 +45,21 @@ class MergeStage(Stage):
             "automatic k: merging stops before removing a boundary this salient (see "
             "meshseg.algorithms.parts: concavity over the mesh's mean, thickness ratio and cut "
             "terms, scaled down for small pieces)",
+            low=0.0,
+        ),
+        "relative": Param(
+            float,
+            0.0,
+            "automatic k: merging also goes on through boundaries less salient than this "
+            "fraction of the mesh's most salient one (a mesh of sharp parts keeps only "
+            "boundaries that stand out), up to threshold_max; 0 turns it off",
+            low=0.0,
+            high=1.0,
+        ),
+        "threshold_max": Param(
+            float,
+            8.0,
+            "automatic k: the most the relative rule raises the threshold to",
             low=0.0,
         ),
         "thickness": Param(
@@ -125,7 +140,9 @@ class MergeStage(Stage):
             size_count_after=self.threshold,
         )
         if self.k == "auto":
-            count = tree.count_at(self.threshold, self.k_min, self.k_max)
+            threshold = automatic_threshold(tree, self.threshold, self.relative, self.threshold_max)
+            state.notes["threshold"] = round(threshold, 4)
+            count = tree.count_at(threshold, self.k_min, self.k_max)
         else:
             count = int(self.k)
         state.labels = tree.labels(count)

@@ -108,3 +108,33 @@ def test_merge_tree_checks_its_inputs() -> None:
         merge_tree(graph, mesh.area_faces, truth[:-1])
     with pytest.raises(StageError, match="thickness"):
         merge_tree(graph, mesh.area_faces, truth, thickness_weight=1.0)
+
+
+def test_automatic_threshold_rises_with_the_most_salient_boundary_within_its_bounds() -> None:
+    from meshseg.algorithms.parts import MergeTree, automatic_threshold
+
+    def tree(scores):
+        merges = np.array([[0, i + 1] for i in range(len(scores))])
+        return MergeTree(np.arange(len(scores) + 1), merges, np.array(scores, dtype=float))
+
+    sharp = tree([FORCED, 1.0, 5.0, 30.0])  # a mesh whose parts meet at sharp creases
+    assert automatic_threshold(sharp, 4.0) == 4.0  # relative 0: the threshold alone
+    assert automatic_threshold(sharp, 4.0, 0.25, 8.0) == 7.5  # a quarter of 30
+    assert automatic_threshold(sharp, 4.0, 0.5, 8.0) == 8.0  # no higher than threshold_max
+    soft = tree([FORCED, 1.0, 5.0, 6.0])
+    assert automatic_threshold(soft, 4.0, 0.25, 8.0) == 4.0  # never below the threshold
+    assert automatic_threshold(tree([FORCED]), 4.0, 0.25, 8.0) == 4.0  # forced merges only
+    # the count follows: on the sharp mesh the boundary of salience 5 is merged too
+    assert sharp.count_at(4.0) == 3 and sharp.count_at(7.5) == 2
+
+
+def test_the_merge_stage_reports_the_threshold_it_used() -> None:
+    from meshseg.testing import run_stage
+
+    mesh, _ = body_with_limbs(4, 3000)
+    plain = run_stage("merge", mesh)
+    raised = run_stage("merge", mesh, relative=1.0, threshold_max=1000.0)
+    assert plain.notes["threshold"] == 4.0
+    top = max(s for s in plain.notes["salience"] if s is not None)
+    assert raised.notes["threshold"] == pytest.approx(top, abs=1e-3)
+    assert raised.k == 1 < plain.k  # with the threshold at the top salience no boundary stays

@@ -129,6 +129,39 @@ class MergeTree:
         return int(np.clip(count, self.min_count, self.n_pieces))
 
 
+def automatic_threshold(
+    tree: MergeTree, threshold: float, relative: float = 0.0, threshold_max: float = np.inf
+) -> float:
+    """The salience at which the automatic count stops merging, for one tree.
+
+    ``threshold`` itself, raised to ``relative`` times the tree's most salient
+    boundary (forced merges aside) when that is higher, but not above
+    ``threshold_max`` (nor below ``threshold``): on a mesh whose parts meet at
+    sharp creases (salience 30 and more), a boundary of salience 5 is a soft
+    one beside them and is merged, while on a mesh of soft parts the threshold
+    stays where it is.
+
+    Parameters
+    ----------
+    tree : MergeTree
+    threshold : float
+        The fixed threshold (``merge.threshold``).
+    relative : float
+        Fraction of the most salient boundary; 0 gives ``threshold``.
+    threshold_max : float
+        Upper bound of the raised threshold.
+
+    Returns
+    -------
+    float
+    """
+    scores = tree.scores[np.isfinite(tree.scores)]
+    if relative <= 0 or not len(scores):
+        return float(threshold)
+    raised = relative * float(scores.max())
+    return float(max(threshold, min(raised, threshold_max)))
+
+
 def connected_pieces(pairs: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Split every label into its connected pieces over the face adjacency.
 
