@@ -2,8 +2,9 @@
 
 Every case runs the command line and pins the exit code (2), a piece of the
 message and that no traceback is shown; the cases with code to import (plugins,
-``module:Class`` references) run ``python -m meshseg.cli`` in a subprocess, the
-others ``main`` in this process:
+``module:Class`` references) run in a Python process with that code on its path (the
+installed plugin's cases share one, :func:`plugin_runs`), the others ``main`` in this
+process:
 
 - YAML syntax errors name ``file:LINE:COL``; sub-pipeline files must be UTF-8
   like the config itself; aliases that contain themselves, alias bombs and
@@ -21,6 +22,7 @@ others ``main`` in this process:
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -142,6 +144,67 @@ def site(tmp_path_factory) -> Path:
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fakeplug\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text(ENTRY_POINTS)
     return root
+
+
+#: Runs several command lines in one process with the plugin folder on its path, each
+#: through ``main`` as :func:`cli_helpers.run_main` does, and prints their outcomes as JSON.
+PLUGIN_DRIVER = """
+import json, sys
+from cli_helpers import run_main
+out = {}
+for name, argv in json.loads(sys.argv[1]).items():
+    done = run_main(argv)
+    out[name] = [done.returncode, done.stdout, done.stderr]
+print(json.dumps(out))
+"""
+
+
+def nested_boom_config() -> str:
+    """BASE with a recurse stage whose sub-pipeline ends in the plugin stage ``boom``."""
+    return (
+        BASE
+        + "  - recurse:\n      min_faces: 20\n      min_contrast: 0\n      stages:\n"
+        + "".join(f"        - {s}\n" for s in ("distance", "affinity", "embed: {k: 2}"))
+        + "        - seed\n        - kmeans\n        - boom\n"
+    )
+
+
+@pytest.fixture(scope="module")
+def plugin_runs(site: Path, mesh_file: Path, tmp_path_factory) -> dict[str, tuple]:
+    """The plugin cases' command lines, run in one Python process with ``site`` on its path.
+
+    A process of its own per case would cost 0.5 s of start-up and imports each; what is
+    checked (exit code, the one line on stderr, nothing written) is each command's own.
+    Returns ``{case: (config, out, CompletedProcess)}``.
+    """
+    root = tmp_path_factory.mktemp("plugin-runs")
+    configs = {
+        "broken": BASE + "  - broken: {}\n",
+        **{stage: BASE + f"  - {stage}\n" for stage in ("boom", "nostate", "forgetful")},
+        "nested": nested_boom_config(),
+        "installed": BASE + "  - fine\n  - fakeplug:Fine\n",
+    }
+    cases, argvs = {}, {}
+    for name, text in configs.items():
+        config, out = root / f"{name}.yaml", root / f"{name}-out"
+        config.write_text(text)
+        cases[name] = (config, out)
+        argvs[name] = ["segment", str(mesh_file), "-c", str(config), "-o", str(out), "-q"]
+    argvs["broken"].remove("-q")
+    argvs["nested"].remove("-q")
+    argvs["installed"] = ["validate", str(cases["installed"][0])]
+    tests = Path(__file__).resolve().parent
+    environ = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(tests)]))
+    proc = subprocess.run(
+        [sys.executable, "-c", PLUGIN_DRIVER, json.dumps(argvs)],
+        capture_output=True, text=True, timeout=TIMEOUT, env=environ,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    outcomes = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {
+        name: (*cases[name], subprocess.CompletedProcess(argvs[name], *outcomes[name]))
+        for name in argvs
+    }
 
 
 def meshseg(*argv: str, path: Path | None = None, cwd: Path | None = None, **env: str):
@@ -388,11 +451,11 @@ def test_python_api_needs_allow_code_too(tmp_path: Path, mesh_file: Path) -> Non
     assert "segments:" in proc.stdout and (markers / "ran").exists()
 
 
-def test_registered_and_installed_stages_need_no_permission(tmp_path: Path, site: Path) -> None:
+def test_registered_and_installed_stages_need_no_permission(
+    tmp_path: Path, plugin_runs: dict
+) -> None:
     # an installed entry-point plugin, by name and by its own module:Class target
-    config = tmp_path / "plugin.yaml"
-    config.write_text(BASE + "  - fine\n  - fakeplug:Fine\n")
-    proc = meshseg("validate", str(config), path=site)
+    _, _, proc = plugin_runs["installed"]
     assert proc.returncode == 0, proc.stderr
     # a stage registered in code, from a script that then runs the command line
     (tmp_path / "mine.py").write_text(
@@ -417,11 +480,9 @@ def test_registered_and_installed_stages_need_no_permission(tmp_path: Path, site
 # --------------------------------------------------------------------------- plugins
 
 
-def test_plugin_that_fails_to_import(tmp_path: Path, site: Path, mesh_file: Path) -> None:
-    config = tmp_path / "run.yaml"
-    config.write_text(BASE + "  - broken: {}\n")
+def test_plugin_that_fails_to_import(plugin_runs: dict) -> None:
+    config, _, proc = plugin_runs["broken"]
     line = line_of(config, "broken")
-    proc = meshseg("segment", str(mesh_file), "-c", str(config), "-o", str(tmp_path), path=site)
     failed(
         proc,
         f"{config}:{line}: stages[5]:",
@@ -440,13 +501,10 @@ def test_plugin_that_fails_to_import(tmp_path: Path, site: Path, mesh_file: Path
     ],
 )
 def test_plugin_bug_in_run_is_one_line_naming_the_plugin(
-    tmp_path: Path, site: Path, mesh_file: Path, stage: str, what: str
+    plugin_runs: dict, stage: str, what: str
 ) -> None:
-    config = tmp_path / "run.yaml"
-    config.write_text(BASE + f"  - {stage}\n")
+    config, out, proc = plugin_runs[stage]
     line = line_of(config, f"- {stage}")
-    out = tmp_path / "out"
-    proc = meshseg("segment", str(mesh_file), "-c", str(config), "-o", str(out), "-q", path=site)
     message = failed(
         proc,
         f"{config}:{line}: stages[5]: stage '{stage}' (package fakeplug, fakeplug:",
@@ -461,6 +519,7 @@ def test_plugin_bug_in_run_is_one_line_naming_the_plugin(
 def test_verbose_logs_the_traceback_of_a_plugin_bug(
     tmp_path: Path, site: Path, mesh_file: Path
 ) -> None:
+    # a process of its own: -v sets up the process's logging, which is the point here
     config = tmp_path / "run.yaml"
     config.write_text(BASE + "  - boom\n")
     out = tmp_path / "out"
@@ -472,20 +531,9 @@ def test_verbose_logs_the_traceback_of_a_plugin_bug(
     assert "this is a bug in the plugin fakeplug" in proc.stderr.splitlines()[-1]
 
 
-def test_plugin_bug_inside_a_sub_pipeline_names_its_own_line(
-    tmp_path: Path, site: Path, mesh_file: Path
-) -> None:
-    config = tmp_path / "nested.yaml"
-    config.write_text(
-        BASE
-        + "  - recurse:\n      min_faces: 20\n      min_contrast: 0\n      stages:\n"
-        + "".join(f"        - {s}\n" for s in ("distance", "affinity", "embed: {k: 2}"))
-        + "        - seed\n        - kmeans\n        - boom\n"
-    )
+def test_plugin_bug_inside_a_sub_pipeline_names_its_own_line(plugin_runs: dict) -> None:
+    config, _, proc = plugin_runs["nested"]
     outer, inner = line_of(config, "- recurse"), line_of(config, "- boom")
-    proc = meshseg(
-        "segment", str(mesh_file), "-c", str(config), "-o", str(tmp_path / "o"), path=site
-    )
     failed(
         proc,
         f"{config}:{outer}: stages[5] (recurse): ",
