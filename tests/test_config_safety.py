@@ -27,6 +27,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -378,11 +379,15 @@ def test_module_reference_imports_nothing_without_allow_code(
 ) -> None:
     code, markers, config = _marker_setup(tmp_path)
     line = line_of(config, "touch_stage:Touch")
-    for argv in (
+    commands = (
         ["validate", str(config)],
         ["segment", str(mesh_file), "-c", str(config), "-o", str(tmp_path / "out"), "-q"],
-    ):
-        proc = meshseg(*argv, path=code, MARKER_DIR=str(markers))
+    )
+    with ThreadPoolExecutor(len(commands)) as pool:  # two processes side by side
+        procs = list(
+            pool.map(lambda argv: meshseg(*argv, path=code, MARKER_DIR=str(markers)), commands)
+        )
+    for proc in procs:
         failed(
             proc,
             f"{config}:{line}: stages[5]:",
