@@ -18,7 +18,7 @@ from typing import Any
 
 import trimesh
 
-from meshseg.mesh.geometry import MeshAdjacency, mesh_adjacency
+from meshseg.mesh.geometry import MeshAdjacency, check_adjacency, mesh_adjacency
 
 #: ``compute(working_mesh, memo)`` of a working-mesh value (:meth:`FullMeshMemo.get_with_working`)
 WorkingCompute = Callable[[trimesh.Trimesh, "FullMeshMemo"], Any]
@@ -65,15 +65,12 @@ class FullMeshMemo:
     """
 
     def __init__(self, mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = None) -> None:
-        if adjacency is not None and adjacency.n_faces != len(mesh.faces):
-            raise ValueError(
-                f"the adjacency given is of a mesh of {adjacency.n_faces} faces, "
-                f"not of this mesh's {len(mesh.faces)}"
-            )
+        if adjacency is not None:
+            check_adjacency(adjacency, len(mesh.faces))
         self.mesh = mesh
         self._adjacency = adjacency
         self._values: dict[str, Any] = {}
-        self._wanted: dict[str, Callable[[trimesh.Trimesh], Any]] = {}
+        self._wanted: dict[str, FullCompute] = {}
         self._with_working: dict[str, WorkingCompute] = {}
         self._started: dict[str, tuple[trimesh.Trimesh, Callable[[], Any]]] = {}
 

@@ -254,8 +254,8 @@ class Stage:
         (:class:`~meshseg.pipeline.memo.FullMeshMemo`): ``compute(full_mesh)``,
         or ``compute(full_mesh, memo)`` to build on what the memo holds (the
         mesh's face adjacency, :attr:`~meshseg.pipeline.memo.FullMeshMemo.adjacency`).
-        Declared here, the runner registers it before the first stage runs, so an earlier stage
-        that waits (``simplify``, while its decimator runs in another process)
+        Declared here, the runner registers it before the first stage runs, so
+        an earlier stage that waits (``simplify``, while its decimator runs in another process)
         computes it meanwhile; it is computed once either way. Default: none.
         """
         return {}

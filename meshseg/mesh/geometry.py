@@ -800,7 +800,7 @@ def dual_graph(mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = None) ->
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if adjacency is not None:
-        _check_adjacency(adjacency, len(faces))
+        check_adjacency(adjacency, len(faces))
         pairs, edges, slots = adjacency.pairs, adjacency.edges, adjacency.slots
     else:
         structure = edge_structure(faces)
@@ -852,7 +852,7 @@ def mesh_adjacency(mesh: trimesh.Trimesh) -> MeshAdjacency:
     return MeshAdjacency(structure.pairs, structure.edges, components, structure.slots)
 
 
-def _check_adjacency(adjacency: MeshAdjacency, n_faces: int) -> None:
+def check_adjacency(adjacency: MeshAdjacency, n_faces: int) -> None:
     """Refuse an adjacency computed for a mesh of another face count (a caller's bug)."""
     if adjacency.n_faces != n_faces:
         raise ValueError(
@@ -923,7 +923,7 @@ def face_components(mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = Non
     (see :func:`dual_graph`), spares the edge sort.
     """
     if adjacency is not None:
-        _check_adjacency(adjacency, len(mesh.faces))
+        check_adjacency(adjacency, len(mesh.faces))
         return adjacency.components.copy()
     pairs, _ = face_adjacency(mesh.faces)
     return pair_components(len(mesh.faces), pairs)
