@@ -781,6 +781,29 @@ def test_the_by_face_layout_from_slots_equals_the_sorted_one() -> None:
     assert np.array_equal(graph.edge_id, resorted.edge_id)
 
 
+def test_the_by_face_layout_is_32_bit_and_equals_the_64_bit_one(monkeypatch) -> None:
+    import meshseg.mesh.geometry as geometry
+
+    mesh = trimesh.creation.annulus(0.5, 1.0, 0.3, sections=40)  # open: faces of 2 neighbours
+    mesh.merge_vertices()
+    small = geometry.dual_graph(mesh)
+    assert small.slots is not None
+    layout = [small.indptr, small.neighbour, small.edge_id]
+    assert [a.dtype for a in layout] == [np.dtype(np.int32)] * 3
+    assert geometry.index_dtype(2**31 - 2) is np.int32 and geometry.index_dtype(2**31) is np.int64
+    # a layout too large for 32 bits: the same entries, in 64 bits, by both routes
+    monkeypatch.setattr(geometry, "index_dtype", lambda largest: np.int64)
+    monkeypatch.setattr(geometry, "_GATHER_CHUNK", 7)  # the gather in many chunks
+    for graph in (
+        geometry.dual_graph(mesh),
+        geometry.DualGraph(small.n_faces, small.pairs, small.edges, small.vertices, small.faces),
+    ):
+        wide = [graph.indptr, graph.neighbour, graph.edge_id]
+        assert [a.dtype for a in wide] == [np.dtype(np.int64)] * 3
+        for a, b in zip(layout, wide, strict=True):
+            assert np.array_equal(a, b)
+
+
 def test_row_norms_equal_numpys_norm_bit_for_bit() -> None:
     from meshseg.mesh.geometry import row_norms
 

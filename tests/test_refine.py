@@ -532,6 +532,58 @@ def test_merge_islands_equals_merging_on_the_faces_every_round(seed):
     )
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_merge_islands_on_the_by_face_layout_equals_the_edge_graph(seed, monkeypatch):
+    """The first round's pieces from the dual graph's 32-bit layout: the same labels."""
+    import meshseg.algorithms.refine as refine_module
+
+    rng = np.random.default_rng(seed)
+    parts = [
+        trimesh.creation.icosphere(3),
+        trimesh.creation.annulus(0.5, 1.0, 0.3, sections=30),  # open: boundary edges
+        trimesh.creation.box().subdivide().subdivide(),
+    ]
+    for k, part in enumerate(parts):
+        part.apply_translation([3.0 * k, 0.0, 0.0])
+    mesh = trimesh.util.concatenate(parts)  # three components
+    mesh.merge_vertices()
+    data = dual_graph(mesh)
+    assert data.neighbour.dtype == np.int32
+    labels = (mesh.triangles_center[:, 1] > 0).astype(np.int64) + 2 * (
+        mesh.triangles_center[:, 0] > 1.5
+    )
+    noisy = labels.copy()
+    flip = rng.random(len(labels)) < 0.3
+    noisy[flip] = rng.integers(0, 5, flip.sum())
+    edges = sp.coo_matrix(
+        (data.edge_length, (data.pairs[:, 0], data.pairs[:, 1])), shape=(len(labels),) * 2
+    )
+    calls = []
+    real = refine_module._pieces_by_face
+
+    def spy(indptr, neighbour, labels):
+        calls.append(len(labels))
+        return real(indptr, neighbour, labels)
+
+    monkeypatch.setattr(refine_module, "_pieces_by_face", spy)
+    monkeypatch.setattr(refine_module, "_MERGE_CHUNK", 50)  # the full-mesh passes in chunks
+    expected = merge_islands(edges, noisy)
+    assert calls == []
+    assert (expected != noisy).sum() > 50
+    for given in (noisy, noisy.astype(np.int32)):
+        assert np.array_equal(merge_islands(data, given), expected)
+    assert calls == [len(labels)] * 2  # the first round only, on the faces
+    assert np.array_equal(expected, _reference_merge_islands(data.pairs, data.edge_length, noisy))
+
+
+def test_first_of_groups_equals_the_group_min_of_the_indices():
+    from meshseg.algorithms.refine import _first_of_groups, _group_min
+
+    group = np.random.default_rng(3).integers(0, 40, 1000)
+    assert np.array_equal(_first_of_groups(group, 41), _group_min(group, np.arange(1000), 41))
+    assert _first_of_groups(group, 41)[40] == np.iinfo(np.int64).max  # an empty group
+
+
 def test_preparing_in_two_threads_gives_the_same_arrays(monkeypatch: pytest.MonkeyPatch):
     import meshseg.algorithms.refine as refine_module
 

@@ -681,21 +681,30 @@ def merge_islands(
     # Each round works on the pieces of the round before as nodes, joined by the
     # edges between pieces only (in their input order, so every sum is the same):
     # a piece keeps one label, so the faces' pieces are unions of the last ones.
-    node = np.arange(n)  # piece of every face
-    size = np.ones(n, dtype=np.int64)
-    first = np.arange(n)
+    # The first round, on the faces themselves, finds its pieces on the dual
+    # graph's by-face layout when there is one (no copy of the edges), and
+    # its nodes' sizes (one face) and first faces (their own) are implicit.
+    by_face = None
+    if isinstance(mesh_or_adjacency, DualGraph):
+        by_face = (mesh_or_adjacency.indptr, mesh_or_adjacency.neighbour)
+    node = None  # piece of every face; None: each face its own
+    size = first = None
     i, j, w = pairs[:, 0], pairs[:, 1], np.asarray(weights, dtype=np.float64)
     for _ in range(n):
-        piece, count, new = _merge_round(i, j, w, labels, size, first)
+        piece, count, new, cut = _merge_round(i, j, w, labels, size, first, by_face)
+        by_face = None
         if new is None:
             break
-        node = piece[node]
-        cut = piece[i] != piece[j]
+        node = piece if node is None else piece[node]
         i, j, w = piece[i[cut]], piece[j[cut]], w[cut]
-        size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
-        first = _group_min(piece, first, count)
+        if size is None:
+            size = np.bincount(piece, minlength=count).astype(np.int64)
+            first = _first_of_groups(piece, count)
+        else:
+            size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
+            first = _group_min(piece, first, count)
         labels = new
-    return labels[node]
+    return labels if node is None else labels[node]
 
 
 def _group_min(group: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
@@ -708,22 +717,101 @@ def _group_min(group: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
     return out
 
 
+def _first_of_groups(group: np.ndarray, count: int) -> np.ndarray:
+    """Smallest index ``r`` with ``group[r] == g`` for each of ``count`` groups, (count,) int64.
+
+    :func:`_group_min` of ``np.arange(len(group))``, without that array: the
+    last write of each cell stays, so writing in descending order leaves the
+    smallest index.
+    """
+    out = np.full(count, np.iinfo(np.int64).max, dtype=np.int64)
+    out[group[::-1]] = np.arange(len(group) - 1, -1, -1, dtype=np.int64)
+    return out
+
+
+#: rows (faces or edges) per chunk of the first island-merging round's full-mesh passes
+_MERGE_CHUNK = 1 << 20
+
+
+def _cross_edges(i: np.ndarray, j: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Edges (c,) ascending whose ends have different labels, a chunk of edges at a time."""
+    found = []
+    for start in range(0, len(i), _MERGE_CHUNK):
+        stop = start + _MERGE_CHUNK
+        differ = labels[i[start:stop]] != labels[j[start:stop]]
+        found.append(np.flatnonzero(differ) + start)
+    return np.concatenate(found) if found else np.zeros(0, dtype=np.int64)
+
+
+def _pieces_by_face(
+    indptr: np.ndarray, neighbour: np.ndarray, labels: np.ndarray
+) -> tuple[int, np.ndarray]:
+    """Same-label connected pieces of the faces, from a dual graph's by-face layout.
+
+    ``indptr`` (n + 1,) and ``neighbour`` (2 m,) are :attr:`DualGraph.indptr`
+    and :attr:`DualGraph.neighbour`, each edge once from each face; the
+    entries joining two faces of one label are copied into a CSR graph with
+    32-bit indices (64-bit above 2**31 entries) and no stored weights, a
+    million faces at a time. That graph is symmetric, so its strongly
+    connected components (scipy's, which read no transposed copy) are the
+    pieces; their numbering differs from that of an undirected search, and
+    nothing that uses them depends on it.
+
+    Returns
+    -------
+    count : int
+        Number of pieces.
+    piece : (n,) int
+        Piece of every face.
+    """
+    n = len(labels)
+    width = np.int32 if max(n, len(neighbour)) < 2**31 - 1 else np.int64
+    indices = np.empty(len(neighbour), dtype=width)
+    row_end = np.zeros(n + 1, dtype=width)
+    kept = 0
+    for start in range(0, n, _MERGE_CHUNK):
+        stop = min(n, start + _MERGE_CHUNK)
+        lo, hi = int(indptr[start]), int(indptr[stop])
+        ends = indptr[start + 1 : stop + 1] - lo
+        nbr = neighbour[lo:hi]
+        same = labels[nbr] == np.repeat(labels[start:stop], np.diff(indptr[start : stop + 1]))
+        kept_here = np.zeros(hi - lo + 1, dtype=np.int64)
+        np.cumsum(same, out=kept_here[1:])
+        row_end[start + 1 : stop + 1] = kept + kept_here[ends]
+        total = int(kept_here[-1])
+        indices[kept : kept + total] = nbr[same]
+        kept += total
+    graph = sp.csr_matrix(
+        (np.broadcast_to(np.float64(1.0), (kept,)), indices[:kept], row_end), shape=(n, n)
+    )
+    count, piece = csgraph.connected_components(graph, directed=True, connection="strong")
+    return int(count), piece
+
+
 def _merge_round(
     i: np.ndarray,
     j: np.ndarray,
     weights: np.ndarray,
     labels: np.ndarray,
-    size: np.ndarray,
-    first: np.ndarray,
-) -> tuple[np.ndarray, int, np.ndarray | None]:
+    size: np.ndarray | None,
+    first: np.ndarray | None,
+    by_face: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, int, np.ndarray | None, np.ndarray]:
     """One round of :func:`merge_islands` on a graph of nodes.
 
     Parameters
     ----------
     i, j : (m,) int
         Edges between nodes; ``weights`` (m,) their shared boundary.
-    labels, size, first : (v,) int
-        Label, face count and smallest face index of every node.
+    labels : (v,) int
+        Label of every node.
+    size, first : (v,) int or None
+        Face count and smallest face index of every node; None when every
+        node is one face (its count 1, its face its own index).
+    by_face : (indptr, neighbour), optional
+        The edges ``i``-``j`` by node (:attr:`DualGraph.indptr`,
+        :attr:`DualGraph.neighbour`), to find the pieces without a copy
+        of the edges (:func:`_pieces_by_face`).
 
     Returns
     -------
@@ -733,18 +821,29 @@ def _merge_round(
         Number of pieces.
     new : (count,) int64 or None
         Label of each piece after the round; None when nothing is merged.
+    cut : (c,) int64
+        The edges (ascending) between different pieces: those whose ends
+        have different labels, as a same-label edge lies in one piece.
     """
     v = len(labels)
-    same = labels[i] == labels[j]
-    graph = sp.coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(v, v))
-    del same
-    count, piece = csgraph.connected_components(graph, directed=False)
-    del graph  # a copy of most edges: freed before the per-edge arrays below
-    piece = piece.astype(np.int64)
-    comp_size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
+    if by_face is not None:
+        count, piece = _pieces_by_face(by_face[0], by_face[1], labels)
+        cut = _cross_edges(i, j, labels)
+    else:
+        same = labels[i] == labels[j]
+        graph = sp.coo_matrix((np.ones(int(same.sum())), (i[same], j[same])), shape=(v, v))
+        cut = np.flatnonzero(~same)
+        del same
+        count, piece = csgraph.connected_components(graph, directed=False)
+        del graph  # a copy of most edges: freed before the per-edge arrays below
+    if size is None:
+        comp_size = np.bincount(piece, minlength=count).astype(np.int64)
+        comp_first = _first_of_groups(piece, count)
+    else:
+        comp_size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
+        comp_first = _group_min(piece, first, count)
     comp_label = np.empty(count, dtype=np.int64)
     comp_label[piece] = labels
-    comp_first = _group_min(piece, first, count)
     # the main piece of each label: largest, then smallest first face
     order = np.lexsort((comp_first, -comp_size, comp_label))
     lab_sorted = comp_label[order]
@@ -752,12 +851,11 @@ def _merge_round(
     stray = np.ones(count, dtype=bool)
     stray[order[is_head]] = False
     if not stray.any():
-        return piece, count, None
+        return piece, count, None, cut
     # boundary between stray pieces and neighbouring labels
-    ci, cj = piece[i], piece[j]
-    cut = ci != cj
-    src = np.concatenate([ci[cut], cj[cut]])
-    dst = np.concatenate([cj[cut], ci[cut]])
+    ci, cj = piece[i[cut]], piece[j[cut]]
+    src = np.concatenate([ci, cj])
+    dst = np.concatenate([cj, ci])
     w = np.concatenate([weights[cut], weights[cut]])
     # stray pieces touching a smaller stray piece wait for a later round
     rank = np.lexsort((comp_first, comp_size))  # rank by (size, first face)
@@ -769,7 +867,7 @@ def _merge_round(
     active = stray & ~blocked
     sel = active[src]
     if not sel.any():
-        return piece, count, None  # only isolated strays remain
+        return piece, count, None, cut  # only isolated strays remain
     key_c = src[sel]
     key_l = comp_label[dst[sel]]
     # sum shared boundary per (piece, neighbour label)
@@ -780,4 +878,4 @@ def _merge_round(
     head = np.r_[True, uniq[best[1:], 0] != uniq[best[:-1], 0]]
     target = np.full(count, -1, dtype=np.int64)
     target[uniq[best[head], 0]] = uniq[best[head], 1]
-    return piece, count, np.where(target >= 0, target, comp_label)
+    return piece, count, np.where(target >= 0, target, comp_label), cut

@@ -73,6 +73,19 @@ def edge_convexity(
     return projection < CONVEX_TOLERANCE
 
 
+def index_dtype(largest: int) -> type[np.signedinteger]:
+    """``np.int32`` when indices up to ``largest`` fit in it, else ``np.int64``.
+
+    A mesh below 2**31 faces and dual-graph entries keeps its by-face layout
+    in 32 bits, half the memory; every index read from it is the same.
+    """
+    return np.int32 if largest < np.iinfo(np.int32).max else np.int64
+
+
+#: entries per chunk of the by-face layout's gather of neighbours
+_GATHER_CHUNK = 1 << 22
+
+
 def _by_face_from_slots(
     n: int, pairs: np.ndarray, slots: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -81,17 +94,20 @@ def _by_face_from_slots(
     Each pair end goes into its face's cell ``slots``; a cell holds ``e`` for
     the pair's first face and ``m + e`` for its second. Sorting each row of
     three then gives the stable sort's order by face (first faces by edge,
-    then second faces by edge), in a few passes over the faces.
+    then second faces by edge), in a few passes over the faces. The arrays
+    are 32-bit when the entries allow (:func:`index_dtype`).
     """
     m = len(pairs)
+    width = index_dtype(max(6 * m + 3, n))  # the sum of a row's three cells fits too
     empty = 2 * m  # above every key
-    table = np.full(3 * n, empty, dtype=np.int64)
-    ids = np.arange(m, dtype=np.int64)
+    table = np.full(3 * n, empty, dtype=width)
+    ids = np.arange(m, dtype=width)
     table[3 * pairs[:, 0] + slots[:, 0]] = ids
     ids += m
     table[3 * pairs[:, 1] + slots[:, 1]] = ids
+    del ids
     a, b, c = table[0::3], table[1::3], table[2::3]
-    rows = np.empty((n, 3), dtype=np.int64)
+    rows = np.empty((n, 3), dtype=width)
     low, mid, high = rows[:, 0], rows[:, 1], rows[:, 2]
     np.minimum(a, b, out=low)
     np.minimum(low, c, out=low)
@@ -102,12 +118,12 @@ def _by_face_from_slots(
     mid -= low
     mid -= high
     keys = rows.reshape(-1)
-    indptr = np.zeros(n + 1, dtype=np.int64)
+    indptr = np.zeros(n + 1, dtype=width)
     full = n > 0 and bool((high < empty).all())
     if full:  # every face has three neighbours: the usual closed mesh
-        np.cumsum(np.full(n, 3, dtype=np.int64), out=indptr[1:])
+        np.cumsum(np.full(n, 3, dtype=width), out=indptr[1:])
     else:
-        np.cumsum((a < empty).astype(np.int64) + (b < empty) + (c < empty), out=indptr[1:])
+        np.cumsum((a < empty).astype(width) + (b < empty) + (c < empty), out=indptr[1:])
         keys = keys[keys < empty]
     del table, a, b, c, low, mid, high, rows
     # the edge ids are written over the keys, the neighbours' positions computed in one
@@ -120,7 +136,12 @@ def _by_face_from_slots(
     where += 1
     where -= second
     del second
-    neighbour = np.take(pairs.reshape(-1), where)
+    # gathered over the positions, a chunk at a time: no 64-bit copy of the layout
+    neighbour = where
+    flat = pairs.reshape(-1)
+    for start in range(0, len(where), _GATHER_CHUNK):
+        chunk = where[start : start + _GATHER_CHUNK]
+        chunk[:] = flat[chunk]
     return indptr, neighbour, edge_id
 
 
@@ -163,6 +184,7 @@ class DualGraph:
         The dual edges by face, CSR layout: the edges of face ``f`` are
         ``edge_id[indptr[f]:indptr[f + 1]]``, leading to faces ``neighbour[...]``;
         those where ``f`` is ``pairs[e, 0]`` come first, each group by edge.
+        int32 below 2**31 entries (:func:`index_dtype`), else int64.
     slots : (m, 2) int8, optional
         A cell 0-2 for each pair at each of its faces, distinct among a
         face's pairs (:attr:`EdgeStructure.slots`). With it the by-face
@@ -258,9 +280,10 @@ class DualGraph:
         # stable: each face's neighbours in pair order, the same on every CPU
         # (the default sort's ties depend on numpy's build); int32 sorts faster
         order = np.argsort(rows.astype(np.int32), kind="stable")
-        neighbour = np.concatenate([pairs[:, 1], pairs[:, 0]])[order]
-        edge_id = np.concatenate([ids, ids])[order]
-        indptr = np.zeros(self.n_faces + 1, dtype=np.int64)
+        width = index_dtype(max(2 * len(pairs) + 1, self.n_faces))
+        neighbour = np.concatenate([pairs[:, 1], pairs[:, 0]])[order].astype(width)
+        edge_id = np.concatenate([ids, ids])[order].astype(width)
+        indptr = np.zeros(self.n_faces + 1, dtype=width)
         np.cumsum(np.bincount(rows, minlength=self.n_faces), out=indptr[1:])
         return indptr, neighbour, edge_id
 
