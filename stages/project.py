@@ -129,6 +129,7 @@ class ProjectStage(Stage):
             nearest = state.working_mesh_data(NEAREST_DATA, _nearest_of_memo)
         labels = nearest_face_labels(working, state.labels, full, nearest=nearest)
         if refine:
+            prepared.release_centroids()  # the nearest faces were their last reader
             tick = time.perf_counter()
             projected = labels
             labels = refine_boundaries(

@@ -67,6 +67,7 @@ from meshseg.mesh.geometry import (
     distances_between,
     dual_graph,
     face_adjacency,
+    index_dtype,
 )
 from meshseg.parallel import available_cpus, in_thread
 
@@ -186,14 +187,11 @@ class PreparedMesh:
         The mesh it was built from.
     area : float
         Surface area.
-    centroids : (n, 3) float64
-        Face centroids.
     data : DualGraph
         Dual edges with their by-face layout, normals and the mesh arrays.
-    weight : (m,) float64
-        Centroid-to-centroid length of each dual edge.
     distance_graph : (n, n) sparse
-        The dual graph with ``weight`` on its edges, for band distances.
+        The dual graph with :attr:`weight` on its edges, for band distances;
+        its index arrays are ``data``'s by-face layout itself.
     sample_cos, sample_convex : (s,) float64, (s,) bool
         Dihedral cosine and convexity of the regular edge sample the mean
         angular distance is taken over.
@@ -204,13 +202,31 @@ class PreparedMesh:
 
     mesh: trimesh.Trimesh
     area: float
-    centroids: np.ndarray
     data: DualGraph
-    weight: np.ndarray
     distance_graph: sp.csr_matrix
     sample_cos: np.ndarray
     sample_convex: np.ndarray
     mean_edge_length: float
+
+    @property
+    def centroids(self) -> np.ndarray:
+        """Face centroids, (n, 3) float64 (``data``'s; see :meth:`release_centroids`)."""
+        return self.data.centroids
+
+    def release_centroids(self) -> None:
+        """Forget the centroids, which refinement does not read (computed again if asked)."""
+        self.data.release_centroids()
+
+    @property
+    def weight(self) -> np.ndarray:
+        """Centroid-to-centroid length of each dual edge, (m,) float64.
+
+        Read back from :attr:`distance_graph`, which holds each edge twice
+        (once from each face), so no third copy is kept.
+        """
+        weight = np.empty(len(self.data.pairs))
+        weight[self.data.edge_id] = self.distance_graph.data
+        return weight
 
     def mean_angular(self, eta: float) -> float:
         """Mean angular distance over the mesh (over a regular subsample on large meshes)."""
@@ -252,18 +268,18 @@ def prepare_refinement(mesh: trimesh.Trimesh, graph: DualGraph | None = None) ->
     finally:
         if by_face is not None:
             by_face()
+    # the 32-bit layout serves as the graph's own index arrays (no copy)
     distance_graph = sp.csr_matrix(
         (weight[data.edge_id], data.neighbour, data.indptr), shape=(n, n)
     )
+    del weight
     m = len(data.pairs)
     sample_cos, sample_convex = data.cos_convex(np.arange(0, m, max(1, m // _MEAN_SAMPLE)))
     mean_len = float(data.edge_length.mean()) if m else 0.0
     return PreparedMesh(
         mesh,
         float(area),
-        centroids,
         data,
-        weight,
         distance_graph,
         sample_cos,
         sample_convex,
@@ -321,7 +337,7 @@ def _refine_pair(
     ``graph`` (n, n) is the centroid-distance dual graph and ``boundary`` (e,)
     the dual edges that join different labels now. ``counts`` (number of
     faces per label) is updated too. ``local`` (n,)
-    int64 is scratch space holding -1 everywhere, and is left so;
+    int32 or int64 is scratch space holding -1 everywhere, and is left so;
     ``angular`` (m,) the angular distances found so far (NaN: not yet). Returns
     the number of faces changed and the dual edges (r,) at the band faces,
     whose labels may differ now.
@@ -390,7 +406,7 @@ def _cut_and_band_costs(
     concave crease. ``boundary`` (e,) holds the dual edges joining different
     labels, ``band_edges`` (r,) the dual edges at the last band's faces
     (repeats allowed). With no ``a``-``b`` edge left the cut counts as on a
-    crease (cost 0). ``scratch`` (m,) int64, any content, is overwritten at
+    crease (cost 0). ``scratch`` (m,) int32 or int64, any content, is overwritten at
     the band's edges (:func:`_each_once`).
     """
     ends = data.pairs[boundary]
@@ -408,7 +424,7 @@ def _cut_and_band_costs(
 def _each_once(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     """Each of ``values`` (r,) once, in no particular order, without a sort.
 
-    ``scratch`` (m,) int64 or float64 has a cell for every value; its content
+    ``scratch`` (m,) int32, int64 or float64 has a cell for every value; its content
     does not matter and is overwritten at ``values``. Each position is written
     at its value and the last write stays: one position per distinct value.
     """
@@ -568,10 +584,11 @@ def refine_boundaries(
         counts = np.bincount(labels)
         mean_ang = prepared.mean_angular(eta)
         mean_len = prepared.mean_edge_length
-        local = np.full(data.n_faces, -1, dtype=np.int64)
+        # 32-bit below 2**31 faces and edges: a band's positions and a pass's edges fit
+        local = np.full(data.n_faces, -1, dtype=index_dtype(data.n_faces))
         angular = np.full(len(data.pairs), np.nan)
         # cells are written before they are read: never filled, so never touched elsewhere
-        scratch = np.empty(len(data.pairs), dtype=np.int64)
+        scratch = np.empty(len(data.pairs), dtype=index_dtype(len(data.pairs)))
         total = 0
 
         def cut_pair(a: int, b: int, band_radius: float, prior: float | None):

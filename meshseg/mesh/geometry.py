@@ -215,8 +215,22 @@ class DualGraph:
 
     @property
     def centroids(self) -> np.ndarray:
-        """Face centroids, (n, 3) float64 (:func:`face_centroids`; found with the normals)."""
-        return self._geometry[2]
+        """Face centroids, (n, 3) float64 (:func:`face_centroids`; found with the normals).
+
+        After :meth:`release_centroids`, computed again on the next ask (the
+        same values).
+        """
+        normals, area, centroids = self._geometry
+        if centroids is None:
+            centroids = face_centroids(self.vertices, self.faces)
+            self.__dict__["_geometry"] = (normals, area, centroids)
+        return centroids
+
+    def release_centroids(self) -> None:
+        """Forget the centroids (n, 3), keeping the normals: memory for later work."""
+        if "_geometry" in self.__dict__:
+            normals, area, _ = self._geometry
+            self.__dict__["_geometry"] = (normals, area, None)
 
     @cached_property
     def cos_angle(self) -> np.ndarray:
