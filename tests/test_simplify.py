@@ -467,3 +467,60 @@ def test_the_grid_keeps_two_nearly_touching_spheres_apart() -> None:
     assert _n_components(out) == 2
     sides = out.triangles_center[:, 0] > 1.00005
     assert 400 <= int(sides.sum()) <= 600  # each sphere keeps its share
+
+
+def _with_spares(mesh: trimesh.Trimesh, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Float32 points of ``mesh`` with unused vertices mixed in, and its faces renumbered.
+
+    The spares: copies of used vertices' positions (some as -0 where the used one
+    is 0), points inside the box, and points on the box's faces.
+    """
+    points = np.asarray(mesh.vertices, dtype=np.float32)
+    points[::50, 0] = 0.0  # zeros, so that a spare at -0 shares a position
+    twins = points[rng.choice(len(points), 40, replace=False)].copy()
+    twins[twins == 0] = -0.0
+    inside = rng.uniform(points.min(0) * 0.5, points.max(0) * 0.5, (200, 3)).astype(np.float32)
+    on_box = inside[:6].copy()
+    for axis in range(3):
+        on_box[2 * axis, axis] = points[:, axis].min()
+        on_box[2 * axis + 1, axis] = points[:, axis].max()
+    spares = np.vstack([twins, inside, on_box])
+    order = rng.permutation(len(points) + len(spares))
+    everything = np.vstack([points, spares])[order]
+    where = np.empty(len(order), dtype=np.int64)
+    where[order] = np.arange(len(order))
+    return everything, where[np.asarray(mesh.faces)]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_meshoptimizer_on_the_vertices_it_reads_gives_the_same_faces(monkeypatch, seed) -> None:
+    """The collapse on the kept vertices alone equals the collapse on all of them."""
+    rng = np.random.default_rng(seed)
+    mesh = body_with_limbs(4, target_faces=40000)[0]
+    points, faces = _with_spares(mesh, rng)
+    x = points[faces].mean(axis=1)[:, 0]
+    part = x < np.quantile(x, 0.4)  # the faces of a part: most vertices unused
+    indices = faces[part].astype(np.uint32).reshape(-1)
+    kept = simplify_module.meshopt_vertices(indices, points)
+    assert kept is not None
+    used = np.unique(indices)
+    assert np.isin(used, kept).all() and len(kept) < len(points)
+    # every unused vertex sharing a position with a used one is kept, -0 as 0
+    first = {tuple(p): i for i, p in zip(used, points[used].tolist(), strict=True)}
+    shared = [i for i, p in enumerate(points.tolist()) if tuple(p) in first]
+    assert len(shared) > len(used) and np.isin(shared, kept).all()
+    for axis in range(3):  # and every vertex on the box's faces
+        column = points[:, axis]
+        assert np.isin(np.flatnonzero(column == column.min()), kept).all()
+        assert np.isin(np.flatnonzero(column == column.max()), kept).all()
+    triangles = indices.reshape(-1, 3).astype(np.int64)
+    compact = simplify_module._meshopt_raw(points, triangles, 3000)
+    monkeypatch.setattr(simplify_module, "meshopt_vertices", lambda indices, points: None)
+    full = simplify_module._meshopt_raw(points, triangles, 3000)
+    assert len(full) <= 3000 and np.array_equal(compact, full)
+
+
+def test_meshopt_vertices_leaves_a_mesh_that_uses_most_of_its_vertices() -> None:
+    points = np.random.default_rng(2).random((30, 3)).astype(np.float32)
+    assert simplify_module.meshopt_vertices(np.arange(30, dtype=np.uint32), points) is None
+    assert simplify_module.meshopt_vertices(np.arange(6, dtype=np.uint32), points) is not None

@@ -128,7 +128,17 @@ def _meshopt_raw(
             target_index_count=3 * int(sloppy * target),
             target_error=MESHOPT_MAX_ERROR,
         )
-        indices = grid[:count]
+        indices = grid[:count].copy()  # the clustered faces alone: both full buffers freed
+        del grid
+    kept = meshopt_vertices(indices, points)
+    if kept is not None:
+        # the collapses on the vertices they can read alone: meshoptimizer's own
+        # arrays (about 90 bytes a vertex) then scale with the clustered mesh
+        compact = np.empty(len(points), dtype=np.uint32)
+        compact[kept] = np.arange(len(kept), dtype=np.uint32)
+        indices = compact[indices]
+        del compact
+        points = points[kept]
     out = np.empty_like(indices)
     count = meshoptimizer.simplify(
         out,
@@ -137,7 +147,53 @@ def _meshopt_raw(
         target_index_count=3 * int(target),
         target_error=MESHOPT_MAX_ERROR,
     )
-    return out[:count].reshape(-1, 3)
+    out = out[:count]
+    if kept is not None:
+        out = kept.astype(np.uint32)[out]
+    return out.reshape(-1, 3)
+
+
+#: vertices per chunk of :func:`meshopt_vertices`' hashes
+_HASH_CHUNK = 1 << 20
+
+
+def meshopt_vertices(indices: np.ndarray, points: np.ndarray) -> np.ndarray | None:
+    """The vertices (k,) ascending that meshoptimizer's edge collapse of ``indices`` depends on.
+
+    The collapse (``meshopt_simplify``) gives the same faces on these
+    vertices alone, renumbered in order, as on all of ``points`` (v, 3)
+    float32: a vertex no face uses has no edge and no quadric and is never
+    collapsed; it counts only where it bounds the box the library scales
+    positions by (so every vertex on a face of that box is kept), or where
+    it shares a position with a used vertex (the library joins vertices of
+    one position into wedges, so those are kept too). The index order, which
+    the library's tie-breaks read, is unchanged by an order-keeping
+    renumbering. Returns None when the faces use more than half the
+    vertices (nothing worth saving).
+    """
+    v = len(points)
+    used = np.zeros(v, dtype=bool)
+    used[indices] = True
+    n_used = int(used.sum())
+    if n_used == 0 or 2 * n_used > v:
+        return None
+    for axis in range(3):
+        column = points[:, axis]
+        used |= column == column.min()
+        used |= column == column.max()
+    # an unused vertex at a used vertex's position: candidates by a hash of the
+    # float32 bits (-0 as 0, as the library's equality), kept when the hash meets
+    hashes = np.empty(v, dtype=np.uint64)
+    for start in range(0, v, _HASH_CHUNK):
+        bits = points[start : start + _HASH_CHUNK].view(np.uint32).astype(np.uint64)
+        bits[bits == 0x80000000] = 0
+        bits *= np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9], np.uint64)
+        hashes[start : start + _HASH_CHUNK] = bits[:, 0] ^ bits[:, 1] ^ bits[:, 2]
+    known = np.sort(hashes[used])
+    unused = np.flatnonzero(~used)
+    spot = np.minimum(np.searchsorted(known, hashes[unused]), len(known) - 1)
+    used[unused[known[spot] == hashes[unused]]] = True
+    return np.flatnonzero(used)
 
 
 def _meshopt_carry(
