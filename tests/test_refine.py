@@ -584,6 +584,25 @@ def test_first_of_groups_equals_the_group_min_of_the_indices():
     assert _first_of_groups(group, 41)[40] == np.iinfo(np.int64).max  # an empty group
 
 
+def test_prepared_weights_and_released_centroids_are_the_same_values():
+    from meshseg.algorithms.refine import prepare_refinement
+    from meshseg.mesh.geometry import distances_between, face_centroids
+
+    mesh = body_with_limbs(4, target_faces=3000)[0]
+    prepared = prepare_refinement(mesh)
+    data = prepared.data
+    centroids = prepared.centroids.copy()
+    assert np.array_equal(centroids, face_centroids(data.vertices, data.faces))
+    direct = distances_between(centroids, data.pairs[:, 0], data.pairs[:, 1])
+    assert np.array_equal(prepared.weight, direct)
+    graph = prepared.distance_graph  # its index arrays are the by-face layout's
+    assert np.shares_memory(graph.indices, data.neighbour)
+    assert np.array_equal(graph.toarray()[data.pairs[:, 0], data.pairs[:, 1]], direct)
+    prepared.release_centroids()
+    assert data._geometry[2] is None and data._geometry[0] is not None
+    assert np.array_equal(prepared.centroids, centroids)  # computed again
+
+
 def test_preparing_in_two_threads_gives_the_same_arrays(monkeypatch: pytest.MonkeyPatch):
     import meshseg.algorithms.refine as refine_module
 
