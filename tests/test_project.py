@@ -144,3 +144,20 @@ def test_the_stage_finds_the_same_labels_with_the_nearest_faces_found_beside(
     assert threads == ["MainThread", "meshseg-nearest-faces"]
     np.testing.assert_array_equal(beside.labels, plain.labels)
     assert len(np.unique(plain.labels)) == 5
+
+
+def test_the_nearest_faces_found_a_chunk_at_a_time_are_the_ones_found_at_once(
+    labelled: Labelled, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from scipy.spatial import cKDTree
+
+    import meshseg.algorithms.projection as projection
+    from meshseg.mesh.geometry import face_centroids
+
+    full, _, working = labelled
+    tree = cKDTree(face_centroids(working.vertices, working.faces))
+    _, at_once = tree.query(face_centroids(full.vertices, full.faces))
+    monkeypatch.setattr(projection, "QUERY_CHUNK", 777)  # many chunks, the last one short
+    found = projection.nearest_working_faces(working, full)
+    assert found.dtype == np.int64 and len(found) == len(full.faces)
+    assert np.array_equal(found, at_once)

@@ -105,6 +105,10 @@ def nearest_face_labels(
     return labels[nearest]
 
 
+#: full faces per KD-tree query of :func:`nearest_working_faces`
+QUERY_CHUNK = 1 << 20
+
+
 def nearest_working_faces(
     working_mesh: trimesh.Trimesh,
     full_mesh: trimesh.Trimesh,
@@ -144,10 +148,15 @@ def nearest_working_faces(
         if points.shape != (n_full, 3):
             raise StageError(f"got centroids of shape {points.shape} for {n_full} full faces")
     k = min(int(candidates), n_work)
+    nearest = np.empty(n_full, dtype=np.int64)
     if k == 1:
-        _, nearest = tree.query(points, workers=-1)
+        # a chunk of points at a time: their distances are not kept (each point's
+        # nearest centroid is found alone, so the chunks give the same answer)
+        for lo in range(0, n_full, QUERY_CHUNK):
+            _, nearest[lo : lo + QUERY_CHUNK] = tree.query(
+                points[lo : lo + QUERY_CHUNK], workers=-1
+            )
     else:
-        nearest = np.empty(n_full, dtype=np.int64)
         triangles = np.asarray(working_mesh.triangles)
         for lo in range(0, n_full, chunk):
             nearest[lo : lo + chunk] = _closest_candidate(
