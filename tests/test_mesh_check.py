@@ -804,6 +804,25 @@ def test_the_by_face_layout_is_32_bit_and_equals_the_64_bit_one(monkeypatch) -> 
             assert np.array_equal(a, b)
 
 
+def test_the_edge_structure_is_32_bit_and_equals_the_64_bit_one(monkeypatch) -> None:
+    import meshseg.mesh.geometry as geometry
+
+    mesh = trimesh.creation.icosphere(3)
+    faces = np.r_[mesh.faces, mesh.faces[:5]]  # twins: non-manifold edges too
+    small = geometry.edge_structure(faces)
+    assert small.pairs.dtype == np.int32 and small.edges.dtype == np.int32
+    assert np.array_equal(geometry.edge_structure(mesh.faces).pairs, mesh.face_adjacency)
+    flipped = faces.copy()
+    flipped[::9] = flipped[::9, ::-1]  # the check turns these round: its adjacency stays 32-bit
+    checked = check_mesh(trimesh.Trimesh(mesh.vertices, flipped, process=False))
+    assert checked.adjacency.edges.dtype == np.int32
+    monkeypatch.setattr(geometry, "index_dtype", lambda largest: np.int64)
+    wide = geometry.edge_structure(faces)
+    assert wide.pairs.dtype == np.int64 and wide.edges.dtype == np.int64
+    for name in ("pairs", "edges", "agree", "slots", "boundary_edges", "non_manifold_edges"):
+        assert np.array_equal(getattr(small, name), getattr(wide, name)), name
+
+
 def test_row_norms_equal_numpys_norm_bit_for_bit() -> None:
     from meshseg.mesh.geometry import row_norms
 

@@ -393,7 +393,10 @@ def check_mesh(mesh: trimesh.Trimesh, source: str = "<mesh>") -> CheckedMesh:
     renumber = np.zeros(len(vertices), dtype=np.int64)
     renumber[used] = np.arange(len(used))
     adjacency = MeshAdjacency(
-        structure.pairs, renumber[structure.edges], component, structure.slots
+        structure.pairs,
+        renumber[structure.edges].astype(structure.edges.dtype),
+        component,
+        structure.slots,
     )
     core = None if len(usable) == n else usable
     return CheckedMesh(working, core, n, report, shift, adjacency)

@@ -159,9 +159,10 @@ class DualGraph:
     ----------
     n_faces : int
         Number of faces (dual-graph nodes).
-    pairs : (m, 2) int64
-        Indices of the two faces on each interior edge, ``pairs[:, 0] < pairs[:, 1]``.
-    edges : (m, 2) int64
+    pairs : (m, 2) int32 or int64
+        Indices of the two faces on each interior edge, ``pairs[:, 0] < pairs[:, 1]``
+        (32-bit below about 700 million faces, :func:`edge_structure`).
+    edges : (m, 2) int32 or int64
         The two vertex indices of the shared mesh edge.
     vertices : (v, 3) float64
     faces : (n, 3) int64
@@ -418,10 +419,11 @@ class EdgeStructure:
 
     Attributes
     ----------
-    pairs : (m, 2) int64
+    pairs : (m, 2) int32 or int64
         Faces sharing a manifold edge, ``pairs[:, 0] < pairs[:, 1]``
-        (:func:`face_adjacency`).
-    edges : (m, 2) int64
+        (:func:`face_adjacency`); int32 when three times the faces and every
+        vertex index fit in it (:func:`index_dtype`), else int64.
+    edges : (m, 2) int32 or int64
         The shared edge of each pair, ``edges[:, 0] < edges[:, 1]``.
     agree : (m,) bool
         True where the two faces run along their edge in opposite
@@ -497,10 +499,13 @@ def edge_structure(faces: np.ndarray) -> EdgeStructure:
     f0, f1 = first // 3, second // 3
     keep = f0 != f1
     first, second, f0, f1, shared = first[keep], second[keep], f0[keep], f1[keep], shared[keep]
-    pairs = np.empty((len(f0), 2), dtype=np.int64)
+    # 32-bit when every face and vertex index fits with room to spare (three
+    # corners a face, twice the faces): on a large mesh, half the memory
+    width = index_dtype(max(3 * len(faces) + 3, base))
+    pairs = np.empty((len(f0), 2), dtype=width)
     np.minimum(f0, f1, out=pairs[:, 0])
     np.maximum(f0, f1, out=pairs[:, 1])
-    edges = np.empty((len(first), 2), dtype=np.int64)
+    edges = np.empty((len(first), 2), dtype=width)
     np.floor_divide(shared, base, out=edges[:, 1])
     np.remainder(shared, base, out=edges[:, 0])
     del shared
@@ -586,9 +591,10 @@ def face_adjacency(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    pairs : (m, 2) int64
-        Adjacent faces, ``pairs[:, 0] < pairs[:, 1]``.
-    edges : (m, 2) int64
+    pairs : (m, 2) int32 or int64
+        Adjacent faces, ``pairs[:, 0] < pairs[:, 1]`` (int32 below about 700
+        million faces, :attr:`EdgeStructure.pairs`).
+    edges : (m, 2) int32 or int64
         The shared mesh edge of each pair, ``edges[:, 0] < edges[:, 1]``.
     """
     structure = edge_structure(faces)
@@ -861,9 +867,9 @@ class MeshAdjacency:
 
     Attributes
     ----------
-    pairs : (m, 2) int64
+    pairs : (m, 2) int32 or int64
         Adjacent faces, as :func:`face_adjacency`.
-    edges : (m, 2) int64
+    edges : (m, 2) int32 or int64
         Their shared edge.
     components : (n,) int64
         Connected component of every face, as :func:`pair_components`.
