@@ -112,8 +112,17 @@ class Registry:
         if self._sources is None:
             self._sources = {}
             if self._use_entry_points:
+                # a distribution's name is read from its metadata file: once per distribution,
+                # not once per stage it announces (parsing it took about 1 ms each time)
+                names: dict[int, str] = {}
                 for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-                    package = ep.dist.name if ep.dist is not None else "<unknown>"
+                    dist = ep.dist
+                    if dist is None:
+                        package = "<unknown>"
+                    elif id(dist) in names:
+                        package = names[id(dist)]
+                    else:
+                        package = names[id(dist)] = dist.name
                     source = StageSource(ep.name, ep.value, package)
                     if ep.name in self._sources and self._sources[ep.name].target != ep.value:
                         self._conflicts.setdefault(ep.name, [self._sources[ep.name]]).append(source)
