@@ -20,11 +20,27 @@ by the simplify stage, written as an OFF file, so ``simplify`` and ``project``
 have nothing to do; ``meshseg segment --example`` (the same decimation inside
 the run) is timed too. The machine may be shared: every time is the best of
 ``--repeat`` runs, and the load average is printed before and after.
+
+With ``--base WORKTREE`` (a git worktree of an earlier commit) the command of
+that code is timed too, in turns with this one (``--now WORKTREE`` for another
+worktree instead of the installed checkout), with the floor beside both and
+the labels compared: the whole process base and now, each as is and with
+compiled bytecode cached. "As is" is the process as this environment starts
+it: with ``PYTHONDONTWRITEBYTECODE`` set (as on the development machine) an
+editable checkout's modules are compiled from source in every process, while
+the libraries' were compiled when pip installed them. "Cached" runs every
+process, the floor's too, with ``PYTHONPYCACHEPREFIX`` set to a folder filled
+by a first run, as any process of a regular install (or one that may write
+its ``__pycache__``) starts.
+
+    git worktree add /tmp/meshseg-base <commit>
+    .venv/bin/python bench/bench_startup.py --base /tmp/meshseg-base --repeat 7
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -32,6 +48,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 #: The processes run outside the repository, so ``python -m meshseg.cli`` imports the
 #: installed meshseg (or the one on PYTHONPATH), not the checkout it is started from.
@@ -137,14 +155,94 @@ def working_mesh(folder: Path) -> Path:
     return path
 
 
+def process_env(pythonpath: Path | None, pycache: Path | None) -> dict[str, str]:
+    """The environment of a timed process: ``pythonpath`` first on its path, bytecode cached
+    in ``pycache`` (None: as this environment has it)."""
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
+    if pycache is not None:
+        env["PYTHONPYCACHEPREFIX"] = str(pycache)
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def timed_runs(cmd: list[str], env: dict[str, str]) -> float:
+    """Wall seconds of one run of ``cmd`` in ``env``."""
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=RUN_DIR)
+    return time.perf_counter() - start
+
+
+def compare(base: Path, now: Path | None, mesh: Path, repeat: int) -> None:
+    """Whole-process seconds of base and now in turns, as is and with bytecode cached."""
+    from bench_huge import import_folder
+
+    python = sys.executable
+    floor_code = FLOOR_IMPORTS["the same + trimesh"]
+    with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
+        folder = Path(tmp)
+        paths = {
+            "base": import_folder(base.resolve(), folder / "base"),
+            "now": import_folder(now.resolve(), folder / "now") if now else None,
+        }
+
+        def segment(mesh_out: Path) -> list[str]:
+            return [python, "-m", "meshseg.cli", "segment", str(mesh), "-o", str(mesh_out), "-q"]
+
+        seg: dict[str, str] = {}
+        for label, path in paths.items():
+            out = folder / f"out-{label}"
+            timed_runs(segment(out), process_env(path, None))
+            seg[label] = hashlib.md5((out / f"{mesh.stem}.seg").read_bytes()).hexdigest()
+        rows: dict[str, list[float]] = {}
+        for mode in ("as is", "cached"):
+            pycache = folder / "pycache" if mode == "cached" else None
+            if pycache is not None:  # fill the cache: one run of each
+                timed_runs([python, "-c", floor_code], process_env(None, pycache))
+                for path in paths.values():
+                    timed_runs(segment(folder / "warm-up"), process_env(path, pycache))
+            for _ in range(repeat):  # in turns, so a change of load falls on all alike
+                for label, path in [("floor", None), *paths.items()]:
+                    cmd = [python, "-c", floor_code]
+                    if label != "floor":
+                        cmd = segment(folder / f"out-{label}")
+                    wall = timed_runs(cmd, process_env(path, pycache))
+                    rows.setdefault(f"{label} ({mode})", []).append(wall)
+    print(f"\nbase {base} against now {now or 'this checkout'}, best of {repeat}, in turns")
+    print(f"{'':22} {'floor':>8} {'base':>8} {'now':>8} {'base-floor':>11} {'now-floor':>10}")
+    for mode in ("as is", "cached"):
+        f, b, n = (min(rows[f"{x} ({mode})"]) for x in ("floor", "base", "now"))
+        print(f"{mode:22} {f:7.3f}s {b:7.3f}s {n:7.3f}s {b - f:10.3f}s {n - f:9.3f}s")
+    for name, walls in rows.items():
+        print(f"  {name}: " + " ".join(f"{w:.3f}" for w in walls))
+    same = seg["base"] == seg["now"]
+    print("labels: the same .seg" if same else "labels: DIFFER between base and now")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mesh", type=Path, help="a ~4000-face mesh (default: the example)")
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--base", type=Path, help="git worktree of earlier code to time beside")
+    parser.add_argument(
+        "--now", type=Path, help="git worktree of the code to time (default: this checkout)"
+    )
     parser.add_argument("--baseline-worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.baseline_worker:
         baseline(args.baseline_worker)
+        return
+    for option, folder in (("--base", args.base), ("--now", args.now)):
+        if folder is not None and not (folder / "meshseg" / "__init__.py").is_file():
+            raise SystemExit(f"{option} must be a git worktree of meshseg (git worktree add ...)")
+    if args.base is not None:
+        print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+        with tempfile.TemporaryDirectory() as tmp:
+            mesh = args.mesh.resolve() if args.mesh else working_mesh(Path(tmp))
+            compare(args.base, args.now, mesh, args.repeat)
+        print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
         return
     python = sys.executable
     print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
