@@ -223,3 +223,29 @@ def test_python_keyword_arguments_are_checked_like_yaml() -> None:
         "<python>: Dummy.colour: unknown parameter (valid: rounds)",
     ]
     assert Dummy(rounds=3).rounds == 3
+
+
+def test_a_distribution_name_is_read_once_for_all_its_stages(
+    monkeypatch: pytest.MonkeyPatch, plugin_module: str
+) -> None:
+    class CountingDist:
+        reads = 0
+
+        def __init__(self, name: str) -> None:
+            self._name = name
+
+        @property
+        def name(self) -> str:  # importlib.metadata parses the METADATA file here
+            CountingDist.reads += 1
+            return self._name
+
+    first, second = CountingDist("first-plugin"), CountingDist("second-plugin")
+    eps = []
+    for name, dist in (("a", first), ("b", first), ("c", first), ("d", second)):
+        ep = metadata.EntryPoint(name, f"{plugin_module}:Dummy", registry_module.ENTRY_POINT_GROUP)
+        object.__setattr__(ep, "dist", dist)
+        eps.append(ep)
+    monkeypatch.setattr(registry_module.metadata, "entry_points", lambda group: eps)
+    reg = Registry()
+    assert [reg.source(n).package for n in "abcd"] == ["first-plugin"] * 3 + ["second-plugin"]
+    assert CountingDist.reads == 2
