@@ -49,7 +49,12 @@ from meshseg.outputs import format_tree, package_versions, tree_from_record, wri
 from meshseg.parallel import Terminated, sigterm_raises, stop_children
 from meshseg.pipeline.registry import default_registry
 from meshseg.pipeline.runner import Pipeline, RunHooks
-from meshseg.runtime import keep_freed_memory, prefer_small_pages, run_blas_threads
+from meshseg.runtime import (
+    keep_freed_memory,
+    prefer_small_pages,
+    run_blas_threads,
+    skip_exit_collections,
+)
 
 log = logging.getLogger("meshseg")
 
@@ -549,6 +554,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     prefer_small_pages()  # see meshseg.runtime: less system time on large meshes
+    if argv is None:  # the program itself: the process ends with the command
+        skip_exit_collections()  # see meshseg.runtime: a faster exit
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

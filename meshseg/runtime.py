@@ -13,16 +13,20 @@ and the command line give the same labels on every machine.
 * :func:`keep_freed_memory`: glibc's ``mallopt``, for one mesh per process;
 * :func:`prefer_small_pages`: numpy's transparent huge pages off;
 * :func:`set_parent_death_signal`: Linux's ``prctl(PR_SET_PDEATHSIG)``, which
-  :func:`meshseg.parallel.worker_setup` arms in every worker.
+  :func:`meshseg.parallel.worker_setup` arms in every worker;
+* :func:`skip_exit_collections`: the garbage collector's passes at the
+  interpreter's exit, for the command line's process.
 
 Worker supervision (starting, stopping, signals) is :mod:`meshseg.parallel`.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import functools
+import gc
 import os
 import sys
 from collections.abc import Iterator, Mapping
@@ -134,6 +138,30 @@ def keep_freed_memory() -> bool:
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
     return mallopt(_M_MMAP_MAX, 0) == 1 and mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1
+
+
+_exit_freeze_registered = False
+
+
+def skip_exit_collections() -> None:
+    """At the interpreter's exit, keep the garbage collector off the objects alive then.
+
+    The interpreter's shutdown runs full garbage collections while it tears
+    its modules down; with numpy, scipy and trimesh loaded each pass walks
+    every object they made, about 70 ms of a 4000-face ``meshseg segment``
+    process (docs/performance.md). Here :func:`gc.freeze` is registered to
+    run first among the exit handlers, so those passes skip the objects that
+    exist by then. Every other part of the exit is unchanged: the exit
+    handlers, thread joins and the freeing of every module and object; only
+    objects caught in reference cycles at exit may keep their finalizers
+    unrun, which Python does not promise to run at exit anyway. For a
+    process that ends after its command (``meshseg.cli.main`` run as the
+    program), never for a caller that lives on. Registered once.
+    """
+    global _exit_freeze_registered
+    if not _exit_freeze_registered:
+        atexit.register(gc.freeze)
+        _exit_freeze_registered = True
 
 
 # --------------------------------------------------------------------------- BLAS threads

@@ -90,3 +90,30 @@ def test_the_users_thread_count_is_left_alone(monkeypatch, tmp_path: Path, probe
     finally:
         runtime.set_blas_threads(previous)
     assert SEEN and set(SEEN[0].values()) == {2}
+
+
+def test_the_exit_collections_skip_what_lives_at_exit_once_registered(monkeypatch) -> None:
+    import subprocess
+    import sys
+
+    # in a process of its own: a handler registered before runs after, and sees the freeze
+    code = (
+        "import atexit, gc\n"
+        "atexit.register(lambda: print('frozen', gc.get_freeze_count() > 0))\n"
+        "from meshseg import runtime\n"
+        "keep = [[i] for i in range(1000)]\n"
+        "runtime.skip_exit_collections(); runtime.skip_exit_collections()\n"
+        "print('alive', gc.get_freeze_count())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.split() == ["alive", "0", "frozen", "True"]
+    # the command line registers it only as the program, not when called from Python
+    calls: list[int] = []
+    monkeypatch.setattr("meshseg.cli.skip_exit_collections", lambda: calls.append(1))
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert calls == []
+    monkeypatch.setattr("sys.argv", ["meshseg", "--version"])
+    with pytest.raises(SystemExit):
+        main()
+    assert calls == [1]
