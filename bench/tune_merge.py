@@ -23,6 +23,12 @@ mean segment count is within 25 % of the humans' mean there, is scored on the
 other fold; the same for k from the model (each mesh's most common human
 count). The script prints both folds' held-in and held-out scores and every
 combination's score on the whole set.
+
+``--ceilings`` instead scores each person's count (the tree cut at each
+person's number of parts) for the shipped merge order beside two oracles
+that read the human segmentations: the merge order people agree on, and the
+pieces' best labels. They bound what a better salience could reach with the
+same pieces.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ import numpy as np
 import trimesh
 
 from meshseg.algorithms.decimation import simplify_mesh
-from meshseg.algorithms.parts import merge_tree
+from meshseg.algorithms.parts import MergeTree, connected_pieces, merge_tree
 from meshseg.algorithms.projection import nearest_face_labels
 from meshseg.algorithms.thickness import shape_diameter
 from meshseg.evaluation.dataset import category_of, fold_of, scan_dataset
@@ -208,6 +214,102 @@ def order_table(pool, meshes: list[Prepared], fold: dict[int, str]) -> None:
             )
 
 
+def consensus_tree(mesh: Prepared) -> MergeTree:
+    """The merge order people agree on: an oracle, not a method.
+
+    Greedy, like :func:`merge_tree`, but the pair merged next is the adjacent
+    pair of pieces that the most people keep together (both pieces' largest
+    share of faces falls in the same one of that person's segments); ties go
+    to the longer boundary. It bounds what any salience could reach with the
+    same pieces and a single merge order for everyone.
+    """
+    graph = dual_graph(mesh.working)
+    pieces = connected_pieces(graph.pairs, mesh.over[30])
+    m = int(pieces.max()) + 1
+    a, b = pieces[graph.pairs[:, 0]], pieces[graph.pairs[:, 1]]
+    cross = a != b
+    lo, hi = np.minimum(a, b)[cross], np.maximum(a, b)[cross]
+    keys, inverse = np.unique(lo * m + hi, return_inverse=True)
+    length = np.bincount(inverse, graph.edge_length[cross], len(keys))
+    border: list[dict[int, float]] = [{} for _ in range(m)]
+    for key, blen in zip(keys.tolist(), length.tolist(), strict=True):
+        i, j = divmod(key, m)
+        border[i][j] = border[j][i] = blen
+    full = pieces[mesh.face_map]
+    shares = []
+    for human in mesh.humans:
+        table = np.zeros((m, int(human.max()) + 1))
+        np.add.at(table, (full, human), 1)
+        shares.append(table)
+    merges = []
+    while True:
+        best = None
+        for i in range(m):
+            for j, blen in border[i].items():
+                if i < j:
+                    kept = sum(int(t[i].argmax() == t[j].argmax()) for t in shares)
+                    key = (-kept, -blen, i, j)
+                    if best is None or key < best:
+                        best = key
+        if best is None:
+            break
+        _, _, i, j = best
+        for x, blen in list(border[j].items()):
+            if x != i:
+                border[i][x] = border[x][i] = border[i].get(x, 0.0) + blen
+            del border[x][j]
+        border[j] = {}
+        for t in shares:
+            t[i] += t[j]
+        merges.append((i, j))
+    order = np.asarray(merges, dtype=np.int64).reshape(-1, 2)
+    return MergeTree(pieces, order, np.zeros(len(order)))
+
+
+def ceiling_scores(mesh: Prepared) -> tuple[int, float, float, float]:
+    """(id, each person's count for the shipped tree, the consensus order, and the pieces).
+
+    The pieces' figure gives every piece the segment holding most of its faces,
+    for each person: the best any merge of these pieces could do.
+    """
+    params = {k: v[0] for k, v in SHIPPED.items()}
+    shipped = merge_tree(
+        dual_graph(mesh.working),
+        mesh.working.area_faces,
+        mesh.over[30],
+        mesh.thickness,
+        **params,
+        size_count=0.8,
+        size_count_after=4.0,
+    )
+    oracle = consensus_tree(mesh)
+    top = oracle.labels(oracle.n_pieces)[mesh.face_map]
+    own, order, best = [], [], []
+    for human in mesh.humans:
+        count = int(human.max()) + 1
+        for tree, out in ((shipped, own), (oracle, order)):
+            cut = tree.labels(min(max(count, tree.min_count), tree.n_pieces))[mesh.face_map]
+            out.append(rand_index_error(cut, human))
+        table = np.zeros((int(top.max()) + 1, count))
+        np.add.at(table, (top, human), 1)
+        best.append(rand_index_error(table.argmax(axis=1)[top], human))
+    return mesh.id, float(np.mean(own)), float(np.mean(order)), float(np.mean(best))
+
+
+def ceiling_table(pool, meshes: list[Prepared], fold: dict[int, str]) -> None:
+    """Each person's count: the shipped order against the two oracles, by fold."""
+    rows = list(pool.map(ceiling_scores, meshes))
+    print("| each person's count | fold A | fold B | all |")
+    print("|---|---:|---:|---:|")
+    names = ("shipped merge order", "the order people agree on (oracle)", "the pieces (oracle)")
+    for col, name in enumerate(names, start=1):
+        cells = [
+            np.mean([r[col] for r in rows if f is None or fold[r[0]] == f])
+            for f in ("A", "B", None)
+        ]
+        print(f"| {name} | " + " | ".join(f"{x:.4f}" for x in cells) + " |")
+
+
 def auto_count(saliences: np.ndarray, n_pieces: int, threshold: float) -> int:
     above = np.flatnonzero(saliences > threshold)
     return n_pieces - (int(above[0]) if len(above) else len(saliences))
@@ -230,6 +332,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="only the count-aware order below the automatic count (merge.size_count) at the "
         "shipped parameters, scored at the model's k and each person's count, by fold",
+    )
+    parser.add_argument(
+        "--ceilings",
+        action="store_true",
+        help="each person's count for the shipped merge order beside two oracles: the order "
+        "people agree on, and the pieces' best labels",
     )
     parser.add_argument(
         "--grid",
@@ -272,12 +380,12 @@ def main(argv: list[str] | None = None) -> int:
                 with open(cache, "wb") as handle:
                     pickle.dump(meshes, handle)
         humans_k = {m.id: model_k([int(h.max()) + 1 for h in m.humans]) for m in meshes}
-        if args.order:
+        if args.order or args.ceilings:
             by_cat: dict[str, list[int]] = {}
             for m in meshes:
                 by_cat.setdefault(category_of(m.id), []).append(m.id)
             folds_of = {i: fold_of(i, ids) for ids in by_cat.values() for i in ids}
-            order_table(pool, meshes, folds_of)
+            (ceiling_table if args.ceilings else order_table)(pool, meshes, folds_of)
             return 0
         table = {}
         for k, params in itertools.product(ks, combos):
