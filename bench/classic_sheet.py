@@ -1,0 +1,85 @@
+"""The classic test meshes segmented by a config, one labelled row of views each.
+
+    MESHSEG_DATA=../shared/data python bench/classic_sheet.py -o docs/classic-meshes.png
+
+Each row is one mesh of ``$MESHSEG_DATA/meshes`` (cow, horse, hand,
+armadillo, bunny by default) with the config's parts, seen from the front,
+at an angle and from the back, captioned with the number of parts. It is
+the picture of the default that the quality docs describe.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from meshseg.api import segment
+from meshseg.io.meshes import load_mesh
+from meshseg.render import render_mesh_labels
+from meshseg.render.sheet import contact_sheet, save_png
+
+#: The classic meshes of the shared data, in the order of the sheet.
+CLASSIC = ("cow.obj", "horse.off", "hand.off", "armadillo.obj", "stanford-bunny.obj")
+
+
+def classic_sheet(
+    paths: Sequence[Path], config: str = "default", size: int = 400
+) -> tuple[np.ndarray, list[int]]:
+    """Segment every mesh and lay out its views, one captioned row per mesh.
+
+    Parameters
+    ----------
+    paths : sequence of path
+        Mesh files.
+    config : str
+        Shipped config name or YAML file.
+    size : int
+        Pixels of each square view.
+
+    Returns
+    -------
+    image : (H, W, 3) uint8
+    counts : list of int
+        Number of parts of each mesh, in the order of ``paths``.
+    """
+    rows, captions, counts = [], [], []
+    for path in paths:
+        mesh = load_mesh(path)
+        result = segment(mesh, config)
+        counts.append(result.k)
+        rows.append([render_mesh_labels(mesh, result.labels, size=size)])
+        captions.append(f"{Path(path).stem}: {result.k} parts ({len(mesh.faces)} faces)")
+    return contact_sheet(rows, captions), counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("-o", "--out", required=True, help="PNG to write")
+    parser.add_argument("-c", "--config", default="default")
+    parser.add_argument("--size", type=int, default=400, help="pixels of each view")
+    parser.add_argument("meshes", nargs="*", help="mesh files (default: the classic five)")
+    args = parser.parse_args(argv)
+    paths = [Path(p) for p in args.meshes]
+    if not paths:
+        data = os.environ.get("MESHSEG_DATA")
+        if not data:
+            sys.exit("set MESHSEG_DATA to the shared data folder, or name the meshes")
+        paths = [Path(data) / "meshes" / name for name in CLASSIC]
+        missing = [str(p) for p in paths if not p.is_file()]
+        if missing:
+            sys.exit(f"MESHSEG_DATA is set but these meshes are missing: {', '.join(missing)}")
+    image, counts = classic_sheet(paths, args.config, args.size)
+    save_png(args.out, image)
+    for path, count in zip(paths, counts, strict=True):
+        print(f"{path.stem}: {count} parts")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,55 @@
+"""bench/classic_sheet.py: one captioned row per mesh, with the config's parts."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from meshseg.api import segment
+
+SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "classic_sheet.py"
+
+
+def _load_bench():
+    spec = importlib.util.spec_from_file_location("classic_sheet", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+bench = _load_bench()
+
+
+def test_the_sheet_has_a_row_per_mesh_and_the_config_s_counts(tmp_path: Path) -> None:
+    import trimesh
+
+    paths = []
+    for name, mesh in (
+        ("capsule", trimesh.creation.capsule(height=2.0, radius=0.4, count=[24, 24])),
+        ("box", trimesh.creation.box().subdivide().subdivide()),
+    ):
+        path = tmp_path / f"{name}.ply"
+        mesh.export(path)
+        paths.append(path)
+    image, counts = bench.classic_sheet(paths, "default", size=64)
+    assert counts == [segment(p, "default").k for p in paths]
+    assert image.dtype == np.uint8 and image.shape[2] == 3
+    # two rows of three 64-pixel views, each row under a caption strip
+    assert image.shape[0] > 2 * 64 and image.shape[1] >= 3 * 64
+    one, _ = bench.classic_sheet(paths[:1], "default", size=64)
+    assert one.shape[0] < image.shape[0]
+
+
+def test_the_command_refuses_missing_shared_meshes(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("MESHSEG_DATA", str(tmp_path))
+    try:
+        bench.main(["-o", str(tmp_path / "out.png")])
+    except SystemExit as stop:
+        assert "missing" in str(stop.code) and "cow.obj" in str(stop.code)
+    else:
+        raise AssertionError("a missing mesh must stop the command")
+    assert not (tmp_path / "out.png").exists()
