@@ -23,7 +23,7 @@ from meshseg.algorithms.parts import MergeTree
 from meshseg.io.atomic import write_output_set
 from meshseg.io.segfile import seg_text
 from meshseg.mesh.polygons import file_face_labels
-from meshseg.pipeline.state import OutputFile
+from meshseg.pipeline.state import LabelledMesh, OutputFile
 
 
 def package_versions() -> dict[str, str]:
@@ -219,6 +219,22 @@ def label_files(
     return files
 
 
+def mesh_files(stem: str, made: LabelledMesh) -> dict[str, bytes]:
+    """``<stem>.ply`` (colored per face) and / or ``<stem>.glb`` of a ``mesh`` output."""
+    mesh = trimesh.Trimesh(made.vertices, made.faces, process=False)
+    labels = np.asarray(made.labels, dtype=np.int64)
+    files: dict[str, bytes] = {}
+    if "ply" in made.formats:
+        files[f"{stem}.ply"] = colored_ply(mesh, labels)
+    if "glb" in made.formats:
+        from meshseg.export import ExportSource, export_files
+
+        name = Path(stem).name
+        made_files, _ = export_files(ExportSource(name, mesh, labels), ["glb"])
+        files[f"{stem}.glb"] = made_files[f"{name}.glb"]
+    return files
+
+
 def output_files(
     stem: str,
     mesh: trimesh.Trimesh | None,
@@ -261,6 +277,8 @@ def output_files(
             files[f"{stem}.{name}.json"] = json_text(data)
         elif output.kind == "json":
             files[f"{stem}.{name}.json"] = json_text(output.data)
+        elif output.kind == "mesh":
+            files.update(mesh_files(f"{stem}.{name}", output.data))
         else:
             files[f"{stem}.{name}"] = output.data
     return files

@@ -44,8 +44,10 @@ from meshseg.pipeline.overrides import Overrides
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.stage import COMPONENT_SCOPE, Stage
 from meshseg.pipeline.state import (
+    MESH_FORMATS,
     OUTPUT_NAME,
     ComponentInfo,
+    LabelledMesh,
     OutputFile,
     Outputs,
     State,
@@ -117,6 +119,11 @@ def _output_problem(before: dict[str, OutputFile], state: State) -> str | None:
             )
         if not isinstance(output, OutputFile):
             return f"added output {name!r} as a {type(output).__name__}, not an OutputFile"
+        if output.kind == "mesh" and not callable(output.data):
+            return (
+                f"added mesh output {name!r} as a {type(output.data).__name__}; give a function "
+                "make(mesh, labels) -> LabelledMesh (state.outputs.mesh)"
+            )
         if output.per_face:
             data = np.asarray(output.data)
             if data.ndim != 1 or len(data) != n_faces or not np.issubdtype(data.dtype, np.integer):
@@ -271,15 +278,40 @@ def _restore_outputs(
     checked: CheckedMesh,
     outputs: Outputs,
     unify: Callable[[np.ndarray], np.ndarray],
+    labels: np.ndarray,
 ) -> dict[str, OutputFile]:
-    """The stages' outputs mapped to the input's faces (``unify``: one label per polygon)."""
+    """The stages' outputs mapped to the input's faces (``unify``: one label per polygon).
+
+    ``mesh`` outputs are made here, from the input mesh and its final ``labels``.
+    """
     restored = {}
     for name, output in outputs.items():
         if output.per_face:
-            labels = restore_labels(mesh, checked, np.asarray(output.data))
-            output = OutputFile(output.kind, renumber(unify(labels)))
+            per_face = restore_labels(mesh, checked, np.asarray(output.data))
+            output = OutputFile(output.kind, renumber(unify(per_face)))
+        elif output.kind == "mesh":
+            output = OutputFile("mesh", _made_mesh(name, output.data, mesh, labels))
         restored[name] = output
     return restored
+
+
+def _made_mesh(name: str, make: Any, mesh: trimesh.Trimesh, labels: np.ndarray) -> LabelledMesh:
+    """Call a ``mesh`` output's function and check what it made."""
+    made = make(mesh, labels)
+    if not isinstance(made, LabelledMesh):
+        raise StageError(
+            f"mesh output {name!r} made a {type(made).__name__}; its function must return a "
+            "meshseg.pipeline.state.LabelledMesh"
+        )
+    faces, face_labels = np.asarray(made.faces), np.asarray(made.labels)
+    bad = [f for f in made.formats if f not in MESH_FORMATS]
+    if faces.ndim != 2 or faces.shape[1:] != (3,) or face_labels.shape != (len(faces),) or bad:
+        raise StageError(
+            f"mesh output {name!r}: needs (f, 3) faces, one label per face and formats of "
+            f"{', '.join(MESH_FORMATS)}; got faces {faces.shape}, labels {face_labels.shape}, "
+            f"formats {made.formats}"
+        )
+    return made
 
 
 class Pipeline:
@@ -443,7 +475,7 @@ class Pipeline:
             pieces = restore_labels(mesh, checked, state.tree.pieces)
             pieces = unify(pieces)
             tree = MergeTree(pieces, state.tree.merges, state.tree.scores)
-        outputs = _restore_outputs(mesh, checked, state.outputs, unify)
+        outputs = _restore_outputs(mesh, checked, state.outputs, unify, labels)
         state.full_mesh_memo.clear()  # the run is over: free the full-mesh data
         report = {
             "seed": self.seed,

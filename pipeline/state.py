@@ -82,7 +82,32 @@ OUTPUT_KINDS = {
     "json": (".json",),
     "text": ("",),
     "bytes": ("",),
+    "mesh": (".ply", ".glb"),
 }
+
+#: File formats a ``mesh`` output may be written in.
+MESH_FORMATS = ("ply", "glb")
+
+
+@dataclass(frozen=True)
+class LabelledMesh:
+    """A triangle mesh with a label per face, in the input's coordinates: a ``mesh`` output.
+
+    Attributes
+    ----------
+    vertices : (v, 3) float
+    faces : (f, 3) int
+    labels : (f,) int
+        Numbered like the run's own labels (the same part, the same color).
+    formats : tuple of str
+        Of :data:`MESH_FORMATS`: ``<stem>.<name>.ply`` (colored per face)
+        and / or ``<stem>.<name>.glb`` (one node per part).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    labels: np.ndarray
+    formats: tuple[str, ...] = ("ply",)
 
 
 @dataclass(frozen=True)
@@ -100,6 +125,12 @@ class OutputFile:
         ``json``: a JSON-able value, written as ``<stem>.<name>.json``.
         ``text`` / ``bytes``: written as given to ``<stem>.<name>`` (give the
         name its extension, e.g. ``notes.txt``).
+        ``mesh``: a function ``make(mesh, labels) -> LabelledMesh`` that the
+        runner calls once the run's labels are final, with the input mesh
+        (:attr:`~meshseg.pipeline.runner.Result.mesh`) and its labels, one per
+        triangle numbered as in the ``.seg``; written as ``<stem>.<name>.ply``
+        and / or ``.glb`` (:class:`LabelledMesh`), e.g. the input with its
+        faces cut along smooth boundaries.
     data : Any
         The array, value, text or bytes.
     """
@@ -141,6 +172,18 @@ class Outputs(dict):
     def bytes(self, name: str, data: bytes) -> None:
         """Bytes written as they are to ``<stem>.<name>``."""
         self[name] = OutputFile("bytes", bytes(data))
+
+    def mesh(self, name: str, make: Any) -> None:
+        """A labelled mesh made from the run's final labels: ``<stem>.<name>.ply`` / ``.glb``.
+
+        ``make(mesh, labels) -> LabelledMesh`` is called by the runner once the
+        labels are final (see :class:`OutputFile`); give a picklable callable
+        (a module-level function, :func:`functools.partial` of one, or an
+        instance of a module-level class) so that batch workers can send it.
+        """
+        if not callable(make):
+            raise TypeError(f"a mesh output needs a callable, got {type(make).__name__}")
+        self[name] = OutputFile("mesh", make)
 
 
 @dataclass
