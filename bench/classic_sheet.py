@@ -1,11 +1,16 @@
 """The classic test meshes segmented by a config, one labelled row of views each.
 
     MESHSEG_DATA=../shared/data python bench/classic_sheet.py -o docs/classic-meshes.png
+    python bench/classic_sheet.py --cut-faces -o docs/cut-faces.png MESH...
 
 Each row is one mesh of ``$MESHSEG_DATA/meshes`` (cow, horse, hand,
 armadillo, bunny by default) with the config's parts, seen from the front,
 at an angle and from the back, captioned with the number of parts. It is
 the picture of the default that the quality docs describe.
+
+With ``--cut-faces`` each row shows the parts twice, as the faces' labels and
+with the faces cut along smooth boundaries (the ``cut_faces`` stage), and the
+caption gives both boundaries' lengths.
 """
 
 from __future__ import annotations
@@ -18,17 +23,28 @@ from pathlib import Path
 
 import numpy as np
 
+from meshseg.algorithms.smooth_cut import smooth_cut
 from meshseg.api import segment
 from meshseg.io.meshes import load_mesh
-from meshseg.render import render_mesh_labels
+from meshseg.render import render_labels, render_mesh_labels
 from meshseg.render.sheet import contact_sheet, save_png
 
 #: The classic meshes of the shared data, in the order of the sheet.
 CLASSIC = ("cow.obj", "horse.off", "hand.off", "armadillo.obj", "stanford-bunny.obj")
 
 
+def boundary_length(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray) -> float:
+    """Total length of the edges between faces of different labels."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    pairs, edges = mesh.face_adjacency, mesh.face_adjacency_edges
+    cut = labels[pairs[:, 0]] != labels[pairs[:, 1]]
+    return float(np.linalg.norm(vertices[edges[cut, 0]] - vertices[edges[cut, 1]], axis=1).sum())
+
+
 def classic_sheet(
-    paths: Sequence[Path], config: str = "default", size: int = 400
+    paths: Sequence[Path], config: str = "default", size: int = 400, cut_faces: bool = False
 ) -> tuple[np.ndarray, list[int]]:
     """Segment every mesh and lay out its views, one captioned row per mesh.
 
@@ -40,6 +56,9 @@ def classic_sheet(
         Shipped config name or YAML file.
     size : int
         Pixels of each square view.
+    cut_faces : bool
+        Show each mesh also with its faces cut along smooth boundaries
+        (:func:`meshseg.algorithms.smooth_cut.smooth_cut`), front and iso views.
 
     Returns
     -------
@@ -52,8 +71,25 @@ def classic_sheet(
         mesh = load_mesh(path)
         result = segment(mesh, config)
         counts.append(result.k)
-        rows.append([render_mesh_labels(mesh, result.labels, size=size)])
-        captions.append(f"{Path(path).stem}: {result.k} parts ({len(mesh.faces)} faces)")
+        caption = f"{Path(path).stem}: {result.k} parts ({len(mesh.faces)} faces)"
+        if not cut_faces:
+            rows.append([render_mesh_labels(mesh, result.labels, size=size)])
+            captions.append(caption)
+            continue
+        views = ["front", "iso"]
+        cut = smooth_cut(mesh.vertices, mesh.faces, result.labels)
+        along = boundary_length(mesh.vertices, mesh.faces, result.labels)
+        through = boundary_length(cut.vertices, cut.faces, cut.labels)
+        rows.append(
+            [
+                render_mesh_labels(mesh, result.labels, views=views, size=size),
+                render_labels(cut.vertices, cut.faces, cut.labels, views=views, size=size),
+            ]
+        )
+        captions.append(
+            f"{caption}; left: the faces' labels, boundaries {along:.4g} long; right: faces cut "
+            f"along smooth boundaries, {through:.4g} long ({through / along - 1:+.0%})"
+        )
     return contact_sheet(rows, captions), counts
 
 
@@ -62,6 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-o", "--out", required=True, help="PNG to write")
     parser.add_argument("-c", "--config", default="default")
     parser.add_argument("--size", type=int, default=400, help="pixels of each view")
+    parser.add_argument(
+        "--cut-faces",
+        action="store_true",
+        help="each mesh also with its faces cut along smooth boundaries (the cut_faces stage)",
+    )
     parser.add_argument("meshes", nargs="*", help="mesh files (default: the classic five)")
     args = parser.parse_args(argv)
     paths = [Path(p) for p in args.meshes]
@@ -73,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         missing = [str(p) for p in paths if not p.is_file()]
         if missing:
             sys.exit(f"MESHSEG_DATA is set but these meshes are missing: {', '.join(missing)}")
-    image, counts = classic_sheet(paths, args.config, args.size)
+    image, counts = classic_sheet(paths, args.config, args.size, args.cut_faces)
     save_png(args.out, image)
     for path, count in zip(paths, counts, strict=True):
         print(f"{path.stem}: {count} parts")

@@ -53,3 +53,21 @@ def test_the_command_refuses_missing_shared_meshes(tmp_path: Path, monkeypatch) 
     else:
         raise AssertionError("a missing mesh must stop the command")
     assert not (tmp_path / "out.png").exists()
+
+
+def test_the_cut_faces_sheet_shows_both_boundaries(tmp_path: Path) -> None:
+    import trimesh
+
+    from tests.shapes import body_with_limbs
+
+    mesh, _ = body_with_limbs(3, 2000)
+    path = tmp_path / "body.ply"
+    mesh.export(path)
+    plain, _ = bench.classic_sheet([path], "default", size=64)
+    both, counts = bench.classic_sheet([path], "default", size=64, cut_faces=True)
+    assert counts == [segment(path).k]
+    # four views (front and iso, before and after) against the plain row's three
+    assert both.shape[1] > plain.shape[1] and both.shape[1] >= 4 * 64
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    halves = (sphere.triangles_center[:, 2] > 0).astype(int)
+    assert bench.boundary_length(sphere.vertices, sphere.faces, halves) > 2 * np.pi
