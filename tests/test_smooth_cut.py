@@ -79,6 +79,14 @@ def test_faces_where_three_labels_meet_are_cut_through_their_centre() -> None:
         assert set(cut.labels[cut.parent == face]) == {0, 1, 2}
 
 
+def test_labels_keep_their_own_numbers() -> None:
+    labels = (SPHERE.triangles_center[:, 2] > 0.1).astype(np.int64)
+    cut = smooth_cut(SPHERE.vertices, SPHERE.faces, labels)
+    sparse = smooth_cut(SPHERE.vertices, SPHERE.faces, np.where(labels == 1, 10**9, 7))
+    assert np.array_equal(np.where(cut.labels == 1, 10**9, 7), sparse.labels)
+    assert np.array_equal(cut.faces, sparse.faces)
+
+
 def test_one_label_leaves_the_mesh_as_it_was() -> None:
     cut = smooth_cut(SPHERE.vertices, SPHERE.faces, np.zeros(len(SPHERE.faces), dtype=int))
     assert np.array_equal(cut.faces, SPHERE.faces)

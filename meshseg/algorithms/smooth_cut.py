@@ -52,21 +52,14 @@ class SmoothCut:
     parent: np.ndarray
 
 
-def vertex_scores(
-    faces: np.ndarray, labels: np.ndarray, face_area: np.ndarray, n_vertices: int
-) -> sp.csr_matrix:
-    """Share of each vertex's face area that each label holds, shape (v, k) sparse.
-
-    A vertex with no face has no score (an empty row).
-    """
-    k = int(labels.max()) + 1 if len(labels) else 0
-    rows = faces.reshape(-1)
-    cols = np.repeat(labels, 3)
-    weight = np.repeat(np.maximum(face_area, 0.0) + 1e-300, 3)
-    scores = sp.csr_matrix((weight, (rows, cols)), shape=(n_vertices, k))
-    total = np.asarray(scores.sum(axis=1)).ravel()
-    scale = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
-    return sp.csr_matrix(sp.diags(scale) @ scores)
+def mixed_vertices(faces: np.ndarray, labels: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Whether each vertex has faces of more than one label, shape (v,) bool."""
+    corner = faces.reshape(-1)
+    label = np.repeat(labels, 3).astype(np.float64)
+    count = np.bincount(corner, minlength=n_vertices).astype(np.float64)
+    total = np.bincount(corner, label, n_vertices)
+    square = np.bincount(corner, label * label, n_vertices)
+    return count * square - total * total != 0  # exact: small integers in float64
 
 
 def smooth_cut(
@@ -84,7 +77,7 @@ def smooth_cut(
     faces : (f, 3) int
         Triangles.
     labels : (f,) int
-        Label of every face, ``0 .. k-1``.
+        Label of every face (any non-negative integers).
     iterations : int
         Smoothing passes: each moves a vertex's scores ``step`` of the way to
         the mean of its neighbours' (over the edges of the faces). Only
@@ -112,66 +105,97 @@ def smooth_cut(
         raise MeshsegError(f"step must be in (0, 1], got {step}")
     if len(faces) == 0 or labels.max() == labels.min():
         return SmoothCut(vertices, faces, labels, np.arange(len(faces), dtype=np.int64))
+    ids, labels = np.unique(labels, return_inverse=True)  # 0 .. k-1 within: k columns of scores
+    cut = _cut(vertices, faces, labels.reshape(-1), iterations, step)
+    return SmoothCut(cut.vertices, cut.faces, ids[cut.labels], cut.parent)
+
+
+def _cut(
+    vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, iterations: int, step: float
+) -> SmoothCut:
+    """:func:`smooth_cut` of checked arrays, ``labels`` numbered ``0 .. k-1``."""
     corners = vertices[faces]
     area = 0.5 * np.linalg.norm(
         np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
     )
     n = len(vertices)
-    scores = vertex_scores(faces, labels, area, n)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    edges = np.unique(np.sort(edges, axis=1), axis=0)
-    band = _band(scores, edges, n, iterations)
-    local = _smoothed(scores, edges, band, iterations, step)
-    # every vertex's best label (ties: the smaller label); outside the band its only one
-    best = np.asarray(scores.argmax(axis=1)).ravel().astype(np.int64)
-    best[band] = local.argmax(axis=1)
+    band, near = _band(faces, mixed_vertices(faces, labels, n), iterations)
+    # every vertex's label outside the band is the one label of its faces
+    best = np.zeros(n, dtype=np.int64)
+    best[faces.reshape(-1)] = np.repeat(labels, 3)
+    local = _smoothed(faces[near], labels[near], area[near], best, band, iterations, step)
+    best[band] = local.argmax(axis=1)  # ties: the smaller label
     return _split(vertices, faces, labels, best, band, local)
 
 
-def _band(scores: sp.csr_matrix, edges: np.ndarray, n: int, iterations: int) -> np.ndarray:
-    """Vertices within ``iterations + 1`` edges of a vertex with more than one label, sorted.
+def _band(faces: np.ndarray, mixed: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices within ``iterations + 1`` rings of a mixed vertex, and the faces touching them.
 
-    Smoothing changes the vertices within ``iterations`` edges; the ring
-    beyond them keeps its one label, so every edge whose ends come to
-    disagree has both ends in the band.
+    Smoothing changes the vertices within ``iterations`` rings; the ring
+    beyond keeps its one label, so every edge whose ends come to disagree has
+    both ends in the band.
+
+    Returns
+    -------
+    band : (b,) int64
+        The band's vertices, sorted.
+    near : (f,) bool
+        Faces with a corner in the band.
     """
-    mixed = np.diff(scores.indptr) > 1
-    graph = sp.csr_matrix(
-        (np.ones(2 * len(edges), dtype=np.int8), (edges.ravel(), edges[:, ::-1].ravel())),
-        shape=(n, n),
-    )
-    reached = mixed.astype(np.int8)
+    reached = mixed.copy()
     for _ in range(iterations + 1):
-        reached = np.minimum(reached + graph @ reached, 1).astype(np.int8)
-    return np.flatnonzero(reached)
+        reached[faces[reached[faces].any(axis=1)].reshape(-1)] = True
+    return np.flatnonzero(reached), reached[faces].any(axis=1)
 
 
 def _smoothed(
-    scores: sp.csr_matrix, edges: np.ndarray, band: np.ndarray, iterations: int, step: float
+    faces: np.ndarray,
+    labels: np.ndarray,
+    area: np.ndarray,
+    fixed_label: np.ndarray,
+    band: np.ndarray,
+    iterations: int,
+    step: float,
 ) -> np.ndarray:
-    """The band vertices' scores after ``iterations`` smoothing passes, (len(band), k) dense.
+    """The band vertices' label scores after ``iterations`` smoothing passes, (b, k) dense.
 
-    Vertices outside the band keep theirs and are read as fixed neighbours.
+    ``faces`` are those touching the band (every face of a band vertex), with
+    their ``labels`` and ``area``. A vertex's score for a label starts as the
+    share of its faces' area with that label; each pass moves it ``step`` of
+    the way to the mean over its neighbours along the faces' edges (an edge
+    counted once per face). Vertices outside the band keep their one label
+    (``fixed_label``) and are read as fixed neighbours.
     """
-    n = scores.shape[0]
+    k = int(labels.max()) + 1
+    n = len(fixed_label)
     position = np.full(n, -1, dtype=np.int64)
     position[band] = np.arange(len(band))
-    # edges with a band end, both ways: the band's rows of the neighbour-mean operator
-    a, b = edges[:, 0], edges[:, 1]
-    start, end = np.concatenate([a, b]), np.concatenate([b, a])
-    keep = position[start] >= 0
-    row, col = position[start[keep]], end[keep]
-    degree = np.bincount(row, minlength=len(band)).astype(np.float64)
-    weight = 1.0 / np.maximum(degree[row], 1.0)
-    inside = position[col] >= 0
-    shape = (len(band), len(band))
-    mean_in = sp.csr_matrix((weight[inside], (row[inside], position[col[inside]])), shape=shape)
-    fixed = sp.csr_matrix((weight[~inside], (row[~inside], col[~inside])), shape=(len(band), n))
-    fixed = np.asarray((fixed @ scores).todense())  # the outside neighbours' share, constant
-    current = scores[band].toarray()
+    b = len(band)
+    # the starting scores: area shares of the band vertices' faces
+    corner = position[faces.reshape(-1)]
+    inside = corner >= 0
+    weight = np.repeat(np.maximum(area, 0.0) + 1e-300, 3)[inside]
+    key = corner[inside] * k + np.repeat(labels, 3)[inside]
+    scores = np.bincount(key, weight, b * k).reshape(b, k)
+    scores /= scores.sum(axis=1, keepdims=True)
+    # neighbours along every face edge, both ways, from band vertices
+    start = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1)
+    end = faces[:, [1, 0, 2, 1, 0, 2]].reshape(-1)
+    row = position[start]
+    keep = row >= 0
+    row, end = row[keep], end[keep]
+    degree = np.bincount(row, minlength=b).astype(np.float64)
+    weight = 1.0 / degree[row]
+    col = position[end]
+    inner = col >= 0
+    mean_in = sp.csr_matrix((weight[inner], (row[inner], col[inner])), shape=(b, b))
+    outer = ~inner  # fixed neighbours: their one label, constant over the passes
+    fixed = np.bincount(row[outer] * k + fixed_label[end[outer]], weight[outer], b * k).reshape(
+        b, k
+    )
     for _ in range(iterations):
-        current = (1.0 - step) * current + step * (mean_in @ current + fixed)
-    return current
+        scores = (1.0 - step) * scores + step * (mean_in @ scores + fixed)
+    return scores
 
 
 def _split(
