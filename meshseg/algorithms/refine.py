@@ -714,14 +714,24 @@ def merge_islands(
             break
         node = piece if node is None else piece[node]
         i, j, w = piece[i[cut]], piece[j[cut]], w[cut]
-        if size is None:
-            size = np.bincount(piece, minlength=count).astype(np.int64)
-            first = _first_of_groups(piece, count)
-        else:
-            size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
-            first = _group_min(piece, first, count)
+        size, first = _piece_size_and_first(piece, count, size, first)
         labels = new
     return labels if node is None else labels[node]
+
+
+def _piece_size_and_first(
+    piece: np.ndarray, count: int, size: np.ndarray | None, first: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Face count and smallest face of each of ``count`` pieces of the nodes, (count,) each.
+
+    ``piece`` (v,) is every node's piece; ``size`` and ``first`` (v,) the
+    nodes' own, or None when every node is one face (its index its own).
+    """
+    if size is None:
+        sizes = np.bincount(piece, minlength=count).astype(np.int64)
+        return sizes, _first_of_groups(piece, count)
+    sizes = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
+    return sizes, _group_min(piece, first, count)
 
 
 def _group_min(group: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
@@ -853,12 +863,7 @@ def _merge_round(
         del same
         count, piece = csgraph.connected_components(graph, directed=False)
         del graph  # a copy of most edges: freed before the per-edge arrays below
-    if size is None:
-        comp_size = np.bincount(piece, minlength=count).astype(np.int64)
-        comp_first = _first_of_groups(piece, count)
-    else:
-        comp_size = np.bincount(piece, weights=size, minlength=count).astype(np.int64)
-        comp_first = _group_min(piece, first, count)
+    comp_size, comp_first = _piece_size_and_first(piece, count, size, first)
     comp_label = np.empty(count, dtype=np.int64)
     comp_label[piece] = labels
     # the main piece of each label: largest, then smallest first face
