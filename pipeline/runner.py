@@ -304,8 +304,14 @@ def _made_mesh(name: str, make: Any, mesh: trimesh.Trimesh, labels: np.ndarray) 
             "meshseg.pipeline.state.LabelledMesh"
         )
     faces, face_labels = np.asarray(made.faces), np.asarray(made.labels)
+    n_vertices = len(np.asarray(made.vertices))
     bad = [f for f in made.formats if f not in MESH_FORMATS]
-    if faces.ndim != 2 or faces.shape[1:] != (3,) or face_labels.shape != (len(faces),) or bad:
+    shaped = faces.ndim == 2 and faces.shape[1:] == (3,) and face_labels.shape == (len(faces),)
+    if shaped and len(faces) and (faces.min() < 0 or faces.max() >= n_vertices):
+        raise StageError(
+            f"mesh output {name!r}: its faces index vertices outside 0..{n_vertices - 1}"
+        )
+    if not shaped or bad:
         raise StageError(
             f"mesh output {name!r}: needs (f, 3) faces, one label per face and formats of "
             f"{', '.join(MESH_FORMATS)}; got faces {faces.shape}, labels {face_labels.shape}, "

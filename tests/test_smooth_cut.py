@@ -15,6 +15,7 @@ from meshseg.errors import MeshsegError, StageError
 from meshseg.io.segfile import read_seg
 from meshseg.outputs import write_outputs
 from meshseg.pipeline.runner import Pipeline
+from meshseg.pipeline.state import LabelledMesh
 from tests.shapes import body_with_limbs
 
 SPHERE = trimesh.creation.icosphere(subdivisions=4)
@@ -180,7 +181,18 @@ def test_a_mesh_output_must_make_a_labelled_mesh() -> None:
             state.outputs.mesh("bad", lambda mesh, labels: None)
             return state
 
+    class MakesBadFaces(MakesNothing):
+        def run(self, state):
+            state.outputs.mesh("bad", _bad_faces)
+            return state
+
     mesh, _ = body_with_limbs(2, 1500)
     stages = Pipeline.from_dict(_config()).stages
     with pytest.raises(StageError, match="mesh output 'bad' made a NoneType"):
         Pipeline([*stages, MakesNothing()]).run(mesh)
+    with pytest.raises(StageError, match=r"index vertices outside 0\.\.2"):
+        Pipeline([*stages, MakesBadFaces()]).run(mesh)
+
+
+def _bad_faces(mesh: trimesh.Trimesh, labels: np.ndarray) -> LabelledMesh:
+    return LabelledMesh(np.zeros((3, 3)), np.array([[0, 1, 3]]), np.zeros(1, dtype=int))
