@@ -114,18 +114,20 @@ def _cut(
     vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, iterations: int, step: float
 ) -> SmoothCut:
     """:func:`smooth_cut` of checked arrays, ``labels`` numbered ``0 .. k-1``."""
-    corners = vertices[faces]
+    n = len(vertices)
+    band, near = _band(faces, mixed_vertices(faces, labels, n), iterations)
+    position = np.full(n, -1, dtype=np.int64)  # of every vertex in the band, else -1
+    position[band] = np.arange(len(band))
+    corners = vertices[faces[near]]  # only the band's faces need their area
     area = 0.5 * np.linalg.norm(
         np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
     )
-    n = len(vertices)
-    band, near = _band(faces, mixed_vertices(faces, labels, n), iterations)
     # every vertex's label outside the band is the one label of its faces
     best = np.zeros(n, dtype=np.int64)
     best[faces.reshape(-1)] = np.repeat(labels, 3)
-    local = _smoothed(faces[near], labels[near], area[near], best, band, iterations, step)
+    local = _smoothed(faces[near], labels[near], area, best, position, iterations, step)
     best[band] = local.argmax(axis=1)  # ties: the smaller label
-    return _split(vertices, faces, labels, best, band, local)
+    return _split(vertices, faces, best, position, local)
 
 
 def _band(faces: np.ndarray, mixed: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +155,7 @@ def _smoothed(
     labels: np.ndarray,
     area: np.ndarray,
     fixed_label: np.ndarray,
-    band: np.ndarray,
+    position: np.ndarray,
     iterations: int,
     step: float,
 ) -> np.ndarray:
@@ -163,14 +165,11 @@ def _smoothed(
     their ``labels`` and ``area``. A vertex's score for a label starts as the
     share of its faces' area with that label; each pass moves it ``step`` of
     the way to the mean over its neighbours along the faces' edges (an edge
-    counted once per face). Vertices outside the band keep their one label
-    (``fixed_label``) and are read as fixed neighbours.
+    counted once per face). Vertices outside the band (``position`` -1) keep
+    their one label (``fixed_label``) and are read as fixed neighbours.
     """
     k = int(labels.max()) + 1
-    n = len(fixed_label)
-    position = np.full(n, -1, dtype=np.int64)
-    position[band] = np.arange(len(band))
-    b = len(band)
+    b = int(position.max()) + 1
     # the starting scores: area shares of the band vertices' faces
     corner = position[faces.reshape(-1)]
     inside = corner >= 0
@@ -201,15 +200,15 @@ def _smoothed(
 def _split(
     vertices: np.ndarray,
     faces: np.ndarray,
-    labels: np.ndarray,
     best: np.ndarray,
-    band: np.ndarray,
+    position: np.ndarray,
     local: np.ndarray,
 ) -> SmoothCut:
-    """Split every face whose corners' best labels differ; see :func:`smooth_cut`."""
+    """Split every face whose corners' best labels differ; see :func:`smooth_cut`.
+
+    ``position`` gives each band vertex's row of ``local``, its smoothed scores.
+    """
     n = len(vertices)
-    position = np.full(n, -1, dtype=np.int64)
-    position[band] = np.arange(len(band))
     corner = best[faces]  # (f, 3) best label of each corner
     same01 = corner[:, 0] == corner[:, 1]
     same12 = corner[:, 1] == corner[:, 2]
