@@ -22,10 +22,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from meshseg.algorithms.smooth_cut import smooth_cut
 from meshseg.api import segment
 from meshseg.io.meshes import load_mesh
+from meshseg.mesh.geometry import boundary_length as edge_boundary_length
+from meshseg.mesh.geometry import dual_graph
 from meshseg.render import render_labels, render_mesh_labels
 from meshseg.render.sheet import contact_sheet, save_png
 
@@ -35,12 +38,8 @@ CLASSIC = ("cow.obj", "horse.off", "hand.off", "armadillo.obj", "stanford-bunny.
 
 def boundary_length(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray) -> float:
     """Total length of the edges between faces of different labels."""
-    import trimesh
-
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    pairs, edges = mesh.face_adjacency, mesh.face_adjacency_edges
-    cut = labels[pairs[:, 0]] != labels[pairs[:, 1]]
-    return float(np.linalg.norm(vertices[edges[cut, 0]] - vertices[edges[cut, 1]], axis=1).sum())
+    return edge_boundary_length(dual_graph(mesh), labels)
 
 
 def classic_sheet(

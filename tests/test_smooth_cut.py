@@ -13,6 +13,8 @@ from meshseg.algorithms.smooth_cut import smooth_cut
 from meshseg.api import resolve_config
 from meshseg.errors import MeshsegError, StageError
 from meshseg.io.segfile import read_seg
+from meshseg.mesh.geometry import boundary_length as edge_boundary_length
+from meshseg.mesh.geometry import dual_graph
 from meshseg.outputs import write_outputs
 from meshseg.pipeline.runner import Pipeline
 from meshseg.pipeline.state import LabelledMesh
@@ -25,10 +27,7 @@ CIRCLE = 2 * np.pi * np.sqrt(1 - 0.1**2)
 
 def boundary_length(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray) -> float:
     """Total length of the edges between faces of different labels."""
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    pairs, edges = mesh.face_adjacency, mesh.face_adjacency_edges
-    cut = labels[pairs[:, 0]] != labels[pairs[:, 1]]
-    return float(np.linalg.norm(vertices[edges[cut, 0]] - vertices[edges[cut, 1]], axis=1).sum())
+    return edge_boundary_length(dual_graph(trimesh.Trimesh(vertices, faces, process=False)), labels)
 
 
 def check_cut_mesh(mesh: trimesh.Trimesh, cut) -> None:

@@ -819,6 +819,21 @@ def _off_edge(faces: np.ndarray, which: np.ndarray, edges: np.ndarray) -> np.nda
     return np.where(off.sum(axis=1) == 1, (tri * off).sum(axis=1), -1)
 
 
+def boundary_length(graph: DualGraph, labels: np.ndarray) -> float:
+    """Total length of the interior edges between faces of different labels.
+
+    Parameters
+    ----------
+    graph : DualGraph
+        The mesh's dual graph (:func:`dual_graph`).
+    labels : (n,) int
+        Label of every face.
+    """
+    labels = np.asarray(labels)
+    cut = labels[graph.pairs[:, 0]] != labels[graph.pairs[:, 1]]
+    return float(graph.edge_length[cut].sum())
+
+
 def dual_graph(mesh: trimesh.Trimesh, adjacency: MeshAdjacency | None = None) -> DualGraph:
     """Build the dual graph of ``mesh``; its per-edge geometry is computed on first use.
 
