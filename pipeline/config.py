@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from meshseg.errors import ConfigError, ConfigProblem, PluginError
+from meshseg.pipeline.ensemble import EnsembleSpec, check_ensemble
 from meshseg.pipeline.overrides import TOP_LEVEL_KEYS, Overrides, apply_overrides, stage_entry
 from meshseg.pipeline.params import check_params, suggest
 from meshseg.pipeline.registry import Registry, StageSource, default_registry
@@ -117,6 +118,7 @@ class PipelineSpec:
     data: dict[str, Any]
     allow_code: bool = False
     base_dir: Path | None = None
+    ensemble: EnsembleSpec | None = None
 
 
 class ConfigChecker:
@@ -278,6 +280,12 @@ class ConfigChecker:
                 (*self.chain, resolved),
             )
             stages = data.get("stages") if isinstance(data, dict) else None
+            if isinstance(data, dict) and data.get("ensemble") is not None:
+                self.add(
+                    path,
+                    f"sub-pipeline config {str(file)!r} has an 'ensemble' block, which a "
+                    "sub-pipeline does not run (it runs once per part); remove it from that file",
+                )
             specs = sub.check_stage_list(stages, "stages")
             self.problems.extend(sub.problems)
             return PipelineSpec(
@@ -490,9 +498,19 @@ def check_config(
         for spec in specs:
             for nested in spec.nested.values():
                 checker.check_flow(nested.stages)
+    ensemble = None
+    if not checker.problems and data.get("ensemble") is not None:
+        ensemble = check_ensemble(
+            data["ensemble"],
+            [spec.name for spec in specs],
+            [spec.cls.params for spec in specs],
+            checker.add,
+        )
     if checker.problems:
         raise ConfigError(checker.problems)
-    return PipelineSpec(seed, specs, source, copy.deepcopy(dict(data)), allow_code, base_dir)
+    return PipelineSpec(
+        seed, specs, source, copy.deepcopy(dict(data)), allow_code, base_dir, ensemble
+    )
 
 
 def load_config(

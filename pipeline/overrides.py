@@ -16,12 +16,13 @@ from typing import Any
 import yaml
 
 from meshseg.errors import ConfigError, ConfigProblem, PluginError
+from meshseg.pipeline.ensemble import apply_ensemble_override, varies
 from meshseg.pipeline.params import suggest
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.yaml_reader import Marks, parse_scalar
 
 #: The keys a config may have at its top level.
-TOP_LEVEL_KEYS = ("seed", "stages", "description")
+TOP_LEVEL_KEYS = ("seed", "stages", "description", "ensemble")
 
 #: The override key for the number of segments (``--set k=6``, ``--k 6``): it sets the
 #: parameter named by ``segment_count_param`` of the last top-level stage that has one.
@@ -189,6 +190,13 @@ def apply_overrides(
             index, param = target
             source = f"{source} (sets {stage_entry(stages[index])[0]}.{param})"
             key = f"stages[{index}].{param}"
+        if key == "ensemble" or key.startswith("ensemble."):
+            problem = apply_ensemble_override(data, key, value)
+            if problem:
+                problems.append(ConfigProblem(source, None, key, problem))
+            else:
+                marks[key] = (source, None)
+            continue
         if "." not in key:
             if key not in TOP_LEVEL_KEYS or key == "stages":
                 problems.append(
@@ -255,4 +263,7 @@ def apply_overrides(
         params[param] = value
         stages[index] = {name: params}
         marks[f"stages[{index}].{param}"] = (source, None)
+        if varies(data, index, param, [stage_entry(entry)[0] for entry in stages]):
+            # the value asked for runs alone: an ensemble over it would ignore it
+            data["ensemble"] = {**data["ensemble"], "values": [value]}
     return problems

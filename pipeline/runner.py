@@ -8,6 +8,7 @@ stages, as the paper segments every component separately.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg.algorithms.medoid import medoid
 from meshseg.algorithms.parts import MergeTree
 from meshseg.algorithms.segment_count import exact_count
 from meshseg.errors import (
@@ -320,6 +322,23 @@ def _made_mesh(name: str, make: Any, mesh: trimesh.Trimesh, labels: np.ndarray) 
     return made
 
 
+def _built(entry: StageSpec) -> Stage:
+    """The stage of a checked entry; its constructor's failure named as the entry's."""
+    try:
+        return entry.build()
+    except MeshsegError as exc:
+        error = _with_context(exc, entry.location())
+        if error is exc:
+            raise
+        raise error from exc
+    except Exception as exc:
+        log.debug("building %s failed", entry.location(), exc_info=True)
+        raise StageBugError(
+            f"{entry.location(name=False)}: {_described(entry)} failed to build: "
+            f"{_exception_text(exc)}; {whose_bug(entry.package)}"
+        ) from exc
+
+
 class Pipeline:
     """An ordered, checked list of stages with a seed.
 
@@ -344,6 +363,11 @@ class Pipeline:
         self.stages = list(stages)
         self.seed = int(seed)
         self.spec = spec
+        #: The config's ensemble block (:mod:`meshseg.pipeline.ensemble`), when it has one
+        self.ensemble = (
+            spec.ensemble if spec is not None and len(spec.stages) == len(self.stages) else None
+        )
+        self._member_stages: list[list[Stage]] | None = None
         if spec is None or len(spec.stages) != len(self.stages):
             self.entries = [_entry_of(i, s) for i, s in enumerate(self.stages)]
         else:
@@ -361,22 +385,10 @@ class Pipeline:
             When a stage's constructor fails with an exception that is not a
             :class:`~meshseg.MeshsegError` (a bug in that stage).
         """
-        stages = []
-        for entry in spec.stages:
-            try:
-                stages.append(entry.build())
-            except MeshsegError as exc:
-                error = _with_context(exc, entry.location())
-                if error is exc:
-                    raise
-                raise error from exc
-            except Exception as exc:
-                log.debug("building %s failed", entry.location(), exc_info=True)
-                raise StageBugError(
-                    f"{entry.location(name=False)}: {_described(entry)} failed to build: "
-                    f"{_exception_text(exc)}; {whose_bug(entry.package)}"
-                ) from exc
-        return cls(stages, seed=spec.seed, spec=spec)
+        pipeline = cls([_built(entry) for entry in spec.stages], seed=spec.seed, spec=spec)
+        if pipeline.ensemble is not None and len(pipeline.ensemble.values) > 1:
+            pipeline._members()  # every member's stage is built (and fails) now, not mid-run
+        return pipeline
 
     @classmethod
     def from_dict(
@@ -453,8 +465,15 @@ class Pipeline:
             for name, compute in stage.working_mesh_needs().items():
                 state.full_mesh_memo.want_with_working(name, compute)
         records: list[dict[str, Any]] = []
+        ensemble = self.ensemble is not None and self.ensemble.active(len(work.faces))
         try:
-            state = self._run_stages(state, hooks, records, seed_key)
+            if ensemble:
+                state = self._run_ensemble(state, hooks, records, seed_key)
+                state = self._run_stages(
+                    state, hooks, records, seed_key, start=self.ensemble.through + 1
+                )
+            else:
+                state = self._run_stages(state, hooks, records, seed_key)
         except InternalError as exc:
             if getattr(exc, "named", False):  # a nested run named its mesh already
                 raise
@@ -492,6 +511,8 @@ class Pipeline:
             "stages": records,
             "seconds": round(time.perf_counter() - start, 4),
         }
+        if ensemble:
+            report["ensemble"] = next(r["notes"] for r in records if r["stage"] == "ensemble")
         if self.spec is not None:
             report["config"] = self.spec.data
             report["config_source"] = self.spec.source
@@ -505,20 +526,136 @@ class Pipeline:
         hooks: RunHooks,
         records: list[dict[str, Any]],
         seed_key: Sequence[int],
+        stages: Sequence[Stage] | None = None,
+        start: int = 0,
+        stop: int | None = None,
     ) -> State:
-        """Every stage in order; consecutive per-component stages run per component."""
-        i = 0
-        while i < len(self.stages):
-            if self.stages[i].scope == COMPONENT_SCOPE:
+        """Stages ``start`` to ``stop``; consecutive per-component stages run per component.
+
+        ``stages`` is :attr:`stages`, or an ensemble member's copy of it.
+        """
+        stages = self.stages if stages is None else stages
+        stop = len(stages) if stop is None else stop
+        i = start
+        while i < stop:
+            if stages[i].scope == COMPONENT_SCOPE:
                 j = i
-                while j < len(self.stages) and self.stages[j].scope == COMPONENT_SCOPE:
+                while j < stop and stages[j].scope == COMPONENT_SCOPE:
                     j += 1
-                state = self._run_components(state, i, j, hooks, records, seed_key)
+                state = self._run_components(state, i, j, hooks, records, seed_key, stages)
                 i = j
             else:
-                state = self._run_one(state, i, hooks, records, seed_key)
+                state = self._run_one(state, i, hooks, records, seed_key, stages)
                 i += 1
         return state
+
+    def _members(self) -> list[list[Stage]]:
+        """The stages of every ensemble member: :attr:`stages` with the varied stage rebuilt."""
+        spec = self.ensemble
+        if self._member_stages is None:
+            assert spec is not None and self.spec is not None
+            entry = self.spec.stages[spec.index]
+            members = []
+            for value in spec.values:
+                stages = list(self.stages)
+                stages[spec.index] = _built(
+                    dataclasses.replace(entry, values={**entry.values, spec.param: value})
+                )
+                members.append(stages)
+            self._member_stages = members
+        return self._member_stages
+
+    def _run_ensemble(
+        self,
+        state: State,
+        hooks: RunHooks,
+        records: list[dict[str, Any]],
+        seed_key: Sequence[int],
+    ) -> State:
+        """Run every member through ``ensemble.through``; the medoid member's state.
+
+        A member is the run ``--set vary=value`` gives. Where the varied stage
+        replaces the mesh and leaves it as it was (a decimation target above
+        the input's faces), the member is the same as an earlier one that did
+        too, and is not run again; it still counts in the medoid.
+        """
+        spec = self.ensemble
+        assert spec is not None
+        work = state.mesh
+        split = (
+            self.stages[spec.index].replaces_mesh
+            and self.stages[spec.index].scope != COMPONENT_SCOPE
+        )
+        members: list[State] = []
+        shown: list[dict[str, Any]] = []
+        untouched: int | None = None
+        for m, stages in enumerate(self._members()):
+            tick = time.perf_counter()
+            member = State(
+                mesh=work, full_mesh=work, rng=state.rng, full_mesh_memo=state.full_mesh_memo
+            )
+            own: list[dict[str, Any]] = []
+            same_as = None
+            if split:
+                member = self._run_stages(member, hooks, own, seed_key, stages, 0, spec.index + 1)
+                if member.mesh is work:
+                    same_as, untouched = untouched, m if untouched is None else untouched
+            if same_as is not None:
+                member = members[same_as]
+            else:
+                start = spec.index + 1 if split else 0
+                member = self._run_stages(
+                    member, hooks, own, seed_key, stages, start, spec.through + 1
+                )
+            if member.labels is None or len(member.labels) != len(work.faces):
+                raise StageError(
+                    f"{self.entries[spec.through].location()}: the ensemble's members end at "
+                    f"this stage (ensemble.through) without one label per face of the input "
+                    "mesh; end them at the stage that carries the labels back, such as 'project'"
+                )
+            for record in own:
+                record["member"] = m
+            records.extend(own)
+            members.append(member)
+            seconds = time.perf_counter() - tick
+            parts = int(member.labels.max()) + 1 if len(member.labels) else 0
+            shown.append(
+                {"value": spec.values[m], "parts": parts, "seconds": round(seconds, 4)}
+                | ({"same_as": same_as} if same_as is not None else {})
+            )
+            log.info(
+                "ensemble member %d/%d (%s=%s): %d parts in %.2f s%s",
+                m + 1,
+                len(spec.values),
+                spec.vary,
+                spec.values[m],
+                parts,
+                seconds,
+                f" (the same run as member {same_as + 1})" if same_as is not None else "",
+            )
+        tick = time.perf_counter()
+        chosen, table = medoid([member.labels for member in members])
+        for m, row in enumerate(shown):
+            row["disagreement"] = round(float(table[m].sum() / max(len(members) - 1, 1)), 6)
+        value = spec.values[chosen]
+        notes = {"vary": spec.vary, "chosen": chosen, "value": value, "members": shown}
+        log.info(
+            "ensemble: kept member %d (%s=%s), mean 1-RI %.3f to the others",
+            chosen + 1,
+            spec.vary,
+            spec.values[chosen],
+            shown[chosen]["disagreement"],
+        )
+        records.append(
+            {
+                "index": spec.through,
+                "stage": "ensemble",
+                "faces_in": len(work.faces),
+                "seconds": round(time.perf_counter() - tick, 4),
+                "notes": notes,
+            }
+        )
+        return members[chosen]
 
     def segment_count(self) -> int | None:
         """The fixed number of segments the pipeline promises, or None when chosen automatically.
@@ -601,8 +738,9 @@ class Pipeline:
         hooks: RunHooks,
         records: list[dict[str, Any]],
         seed_key: Sequence[int],
+        stages: Sequence[Stage],
     ) -> State:
-        stage = self.stages[index]
+        stage = stages[index]
         faces = len(state.mesh.faces)
         state.rng = stage_rng(self.seed, (*seed_key, index))
         state.notes = {}
@@ -633,6 +771,7 @@ class Pipeline:
         hooks: RunHooks,
         records: list[dict[str, Any]],
         seed_key: Sequence[int],
+        stages: Sequence[Stage],
     ) -> State:
         mesh = state.mesh
         comp = face_components(mesh, state.adjacency_of(mesh))
@@ -647,7 +786,7 @@ class Pipeline:
         last = state
         faces_total = len(mesh.faces)
         for index in range(first, stop):
-            hooks.before_stage(index, self.stages[index], faces_total)
+            hooks.before_stage(index, stages[index], faces_total)
         for c in range(count):
             faces = np.flatnonzero(comp == c)
             sub_mesh = mesh if count == 1 else mesh.submesh([faces], append=True)
@@ -660,7 +799,7 @@ class Pipeline:
                 full_mesh_memo=state.full_mesh_memo,
             )
             for index in range(first, stop):
-                stage = self.stages[index]
+                stage = stages[index]
                 sub.rng = stage_rng(self.seed, (*seed_key, index, c))
                 sub.notes = {}
                 tick = time.perf_counter()
@@ -676,7 +815,7 @@ class Pipeline:
             last = sub
             hooks.on_component(c + 1, count)
         for index in range(first, stop):
-            stage = self.stages[index]
+            stage = stages[index]
             hooks.after_stage(index, stage, faces_total, float(seconds[index - first]))
             stage_notes = notes[index - first]
             records.append(

@@ -99,7 +99,7 @@ stages:
     path = write(tmp_path, text)
     assert problems_of(path) == [
         f"{path}:2: stagse: unknown top-level key; did you mean 'stages'? "
-        "(valid: seed, stages, description)",
+        "(valid: seed, stages, description, ensemble)",
         f"{path}:4: stages[0]: unknown stage 'simplfy'; did you mean 'simplify'? "
         "(registered: affinity, distance, embed, kmeans, merge, project, recurse, seed, "
         "simplify)",

@@ -1,0 +1,224 @@
+"""A config's ``ensemble`` block: one run per value of a stage parameter, the medoid kept.
+
+.. code-block:: yaml
+
+    ensemble:
+      vary: simplify.target_faces   # one stage parameter, as --set names it
+      values: [3000, 3250, 3500]    # one member run per value (one value: no ensemble)
+      through: project              # members run the stages up to this one; the rest run once
+      max_faces: 200000             # larger inputs run once, with the stage's own value
+
+Every member is exactly the run that ``--set vary=value`` would give, up to
+and including ``through``; the runner keeps the member whose labels disagree
+least with the other members' (:func:`meshseg.algorithms.medoid.medoid`) and
+runs the stages after ``through`` on it. This module checks the block
+(:func:`check_ensemble`) and applies its overrides (:func:`apply_ensemble_override`);
+:mod:`meshseg.pipeline.runner` runs it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from meshseg.pipeline.params import suggest
+
+#: The keys of the block.
+ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces")
+#: ``through`` when the block does not name it.
+DEFAULT_THROUGH = "project"
+#: ``max_faces`` when the block does not give it: the inputs the default decimates in one step.
+DEFAULT_MAX_FACES = 200_000
+
+
+@dataclass(frozen=True)
+class EnsembleSpec:
+    """A checked ``ensemble`` block.
+
+    Attributes
+    ----------
+    vary : str
+        The parameter as written (``simplify.target_faces``).
+    index : int
+        Position of its stage in the config's ``stages``.
+    param : str
+        The parameter's name in that stage.
+    values : tuple
+        Checked values, one member each.
+    through : int
+        Position of the last stage the members run.
+    max_faces : int
+        Inputs with more faces run once, with the stage's own value.
+    """
+
+    vary: str
+    index: int
+    param: str
+    values: tuple[Any, ...]
+    through: int
+    max_faces: int
+
+    def active(self, faces: int) -> bool:
+        """Whether an input of ``faces`` faces is segmented by several members."""
+        return len(self.values) > 1 and faces <= self.max_faces
+
+
+def _stage_index(names: list[str | None], key: str) -> tuple[int | None, str | None]:
+    """Position of the one stage ``key`` names (``name`` or ``stages[i]``), or a problem."""
+    if key.startswith("stages[") and key.endswith("]"):
+        try:
+            index = int(key[7:-1])
+        except ValueError:
+            return None, f"{key!r} is not a stage position; write stages[2] or a stage name"
+        if not 0 <= index < len(names):
+            return None, f"no such stage; the config has {len(names)}"
+        return index, None
+    hits = [i for i, name in enumerate(names) if name == key]
+    if not hits:
+        valid = sorted({n for n in names if n})
+        return None, (
+            f"no stage named {key!r} in the config{suggest(key, valid)} "
+            f"(stages: {', '.join(valid) or 'none'})"
+        )
+    if len(hits) > 1:
+        return None, f"stage {key!r} appears more than once; name it as stages[{hits[0]}]"
+    return hits[0], None
+
+
+def check_ensemble(
+    block: Any, names: list[str | None], params: list[Mapping[str, Any] | None], add: Any
+) -> EnsembleSpec | None:
+    """Check an ``ensemble`` block against the config's checked stages.
+
+    Parameters
+    ----------
+    block : Any
+        The block as loaded (None: no ensemble).
+    names : list of str or None
+        Every top-level stage's name (None where its entry was malformed).
+    params : list of mapping of str to Param, or None
+        Every top-level stage's declared parameters (None where unknown).
+    add : callable
+        ``add(path, message)`` records a problem at a YAML path.
+
+    Returns
+    -------
+    EnsembleSpec or None
+        None when there is no block, or when it has problems (they were added).
+    """
+    if block is None:
+        return None
+    if not isinstance(block, Mapping):
+        add(
+            "ensemble",
+            "must be a mapping such as {vary: simplify.target_faces, values: [3000, 3500]}, "
+            f"or null for none; got {block!r}",
+        )
+        return None
+    problems = 0
+    for key in block:
+        if key not in ENSEMBLE_KEYS:
+            problems += 1
+            valid = ", ".join(ENSEMBLE_KEYS)
+            add(
+                f"ensemble.{key}", f"unknown key{suggest(str(key), ENSEMBLE_KEYS)} (valid: {valid})"
+            )
+    vary = block.get("vary")
+    index = param = None
+    if not isinstance(vary, str) or "." not in vary:
+        add("ensemble.vary", f"must name one stage parameter as stage.param; got {vary!r}")
+        problems += 1
+    else:
+        target, _, param = vary.rpartition(".")
+        index, problem = _stage_index(names, target)
+        if problem:
+            add("ensemble.vary", problem)
+            problems += 1
+        elif params[index] is None:
+            problems += 1  # the stage itself was reported
+        elif param not in params[index]:
+            valid = sorted(params[index])
+            add(
+                "ensemble.vary",
+                f"stage {names[index]!r} has no parameter {param!r}{suggest(param, valid)} "
+                f"(valid: {', '.join(valid) or 'none'})",
+            )
+            problems += 1
+    values = block.get("values")
+    checked: list[Any] = []
+    if not isinstance(values, list) or not values:
+        add("ensemble.values", f"must be a non-empty list, one value per member; got {values!r}")
+        problems += 1
+    elif len(values) == 2:
+        add(
+            "ensemble.values",
+            "give one value (a single run) or three or more: of two members neither is "
+            "closer to the other",
+        )
+        problems += 1
+    elif index is not None and param is not None and params[index] and param in params[index]:
+        for j, value in enumerate(values):
+            value, error = params[index][param].check(value)
+            if error:
+                add(f"ensemble.values[{j}]", f"{vary}: {error}")
+                problems += 1
+            elif value in checked:
+                add(f"ensemble.values[{j}]", f"{value!r} is listed twice; each member once")
+                problems += 1
+            checked.append(value)
+    through_name = block.get("through", DEFAULT_THROUGH)
+    through = None
+    if not isinstance(through_name, str):
+        add("ensemble.through", f"must be a stage name; got {through_name!r}")
+        problems += 1
+    else:
+        through, problem = _stage_index(names, through_name)
+        if problem:
+            where = "" if "through" in block else f" (the default, {DEFAULT_THROUGH!r})"
+            add("ensemble.through", f"{problem}{where}; name the last stage the members run")
+            problems += 1
+        elif index is not None and through < index:
+            add(
+                "ensemble.through",
+                f"stage {through_name!r} comes before {vary!r}: the members must run the "
+                "stage they vary",
+            )
+            problems += 1
+    max_faces = block.get("max_faces", DEFAULT_MAX_FACES)
+    if isinstance(max_faces, bool) or not isinstance(max_faces, int) or max_faces < 1:
+        add("ensemble.max_faces", f"must be a positive int (faces); got {max_faces!r}")
+        problems += 1
+    if problems or index is None or through is None or param is None:
+        return None
+    return EnsembleSpec(str(vary), index, param, tuple(checked), through, int(max_faces))
+
+
+def apply_ensemble_override(data: dict[str, Any], key: str, value: Any) -> str | None:
+    """Apply ``ensemble`` or ``ensemble.<key>`` to a config's data; a problem, or None.
+
+    ``ensemble=null`` removes the block (a single run with the stages' own values).
+    """
+    if key == "ensemble":
+        data["ensemble"] = value
+        return None
+    sub = key.partition(".")[2]
+    if sub not in ENSEMBLE_KEYS:
+        return f"unknown key{suggest(sub, ENSEMBLE_KEYS)} (valid: {', '.join(ENSEMBLE_KEYS)})"
+    block = data.get("ensemble")
+    if not isinstance(block, Mapping):
+        return "the config has no ensemble block to change; give the whole block or none"
+    data["ensemble"] = {**block, sub: value}
+    return None
+
+
+def varies(data: Mapping[str, Any], index: int, param: str, names: list[str | None]) -> bool:
+    """Whether the config's ensemble block varies parameter ``param`` of stage ``index``."""
+    block = data.get("ensemble")
+    if not isinstance(block, Mapping) or not isinstance(block.get("vary"), str):
+        return False
+    target, _, varied = str(block["vary"]).rpartition(".")
+    if varied != param:
+        return False
+    found, problem = _stage_index(names, target)
+    return problem is None and found == index

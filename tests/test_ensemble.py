@@ -1,0 +1,231 @@
+"""The ensemble block: each member is the run --set would give; the medoid is kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from meshseg.algorithms.medoid import medoid, rand_disagreement
+from meshseg.api import resolve_config
+from meshseg.errors import ConfigError, StageError
+from meshseg.evaluation.metrics import rand_index_error
+from meshseg.pipeline.config import config_from_data
+from meshseg.pipeline.runner import Pipeline
+
+from shapes import body_with_limbs
+
+STAGES = [
+    {"simplify": {"target_faces": 600}},
+    {"distance": {"delta": 0.03, "eta": 0.02}},
+    {"affinity": {"kernel": "laplace"}},
+    {"embed": {"k": 10}},
+    "seed",
+    "kmeans",
+    {"merge": {"threshold": 4.0, "k": 4}},
+    {"project": {"eta": 0.02}},
+]
+VALUES = [420, 500, 560]
+NAMES = [next(iter(s)) if isinstance(s, dict) else s for s in STAGES]
+
+
+def config(ensemble=None, **extra):
+    data = {"seed": 0, "stages": [dict(s) if isinstance(s, dict) else s for s in STAGES]}
+    if ensemble is not None:
+        data["ensemble"] = ensemble
+    data.update(extra)
+    return data
+
+
+def block(**changes):
+    return {"vary": "simplify.target_faces", "values": VALUES, **changes}
+
+
+@pytest.fixture(scope="module")
+def body():
+    """An uneven noisy ellipsoid: four parts of it are cut differently on every working mesh."""
+    sphere = trimesh.creation.icosphere(3)
+    noise = 1 + 0.05 * np.random.default_rng(0).standard_normal(len(sphere.vertices))
+    return trimesh.Trimesh(sphere.vertices * noise[:, None] * [1.6, 1.0, 0.8], sphere.faces)
+
+
+@pytest.fixture(scope="module")
+def plain_runs(body):
+    """The run --set simplify.target_faces=v gives, for every member value."""
+    return {
+        v: Pipeline.from_spec(config_from_data(config(), overrides={"simplify.target_faces": v}))
+        .run(body)
+        .labels
+        for v in VALUES
+    }
+
+
+def problems_of(data, overrides=()):
+    with pytest.raises(ConfigError) as info:
+        config_from_data(data, overrides=overrides)
+    return {p.path: p.message for p in info.value.problems}
+
+
+# -- the medoid ----------------------------------------------------------------
+
+
+def test_rand_disagreement_is_the_benchmark_metric():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(2, 400))
+        a = rng.integers(0, int(rng.integers(1, 9)), n)
+        b = rng.integers(0, int(rng.integers(1, 9)), n) * 7 - 3  # any integers
+        assert rand_disagreement(a, b) == pytest.approx(rand_index_error(a, b), abs=1e-12)
+    a = rng.integers(0, 5, 100)
+    assert rand_disagreement(a, (a + 2) * 10) == 0.0  # the same partition, renamed
+
+
+def test_medoid_is_the_central_labeling():
+    base = np.repeat(np.arange(4), 25)
+    near = base.copy()
+    near[:3] = 1  # 3 faces moved
+    far = np.repeat(np.arange(2), 50)  # a coarser cut
+    other = base.copy()
+    other[:5] = 2  # 5 faces moved
+    index, table = medoid([far, near, base, other])
+    assert index == 2
+    assert np.allclose(table, table.T) and np.all(np.diag(table) == 0)
+    assert medoid([base, base.copy(), far])[0] == 0  # of equals, the first
+    with pytest.raises(Exception, match="no segmentations"):
+        medoid([])
+
+
+# -- the block's checks ---------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("changes", "path", "words"),
+    [
+        ({"vary": "simplfy.target_faces"}, "ensemble.vary", "did you mean 'simplify'"),
+        ({"vary": "simplify.faces"}, "ensemble.vary", "no parameter 'faces'"),
+        ({"vary": "target_faces"}, "ensemble.vary", "stage.param"),
+        ({"values": [400, 500]}, "ensemble.values", "three or more"),
+        ({"values": []}, "ensemble.values", "non-empty list"),
+        ({"values": [400, 2, 500]}, "ensemble.values[1]", "simplify.target_faces"),
+        ({"values": [400, 500, 400]}, "ensemble.values[2]", "listed twice"),
+        ({"through": "porject"}, "ensemble.through", "did you mean 'project'"),
+        (
+            {"through": "distance", "vary": "embed.k", "values": [8, 10, 12]},
+            "ensemble.through",
+            "comes before",
+        ),
+        ({"max_faces": 0}, "ensemble.max_faces", "positive int"),
+        ({"members": 3}, "ensemble.members", "unknown key"),
+    ],
+)
+def test_bad_blocks_are_named(changes, path, words):
+    found = problems_of(config(block(**changes)))
+    assert path in found, found
+    assert words in found[path]
+
+
+def test_a_block_that_is_not_a_mapping_is_named():
+    found = problems_of(config([420, 500, 560]))
+    assert "must be a mapping" in found["ensemble"]
+
+
+def test_through_defaults_to_project_and_must_exist():
+    data = config(block())
+    data["stages"] = [*data["stages"][:-1], {"project": {"eta": 0.02}}]
+    spec = config_from_data(data).ensemble
+    assert spec is not None and spec.through == len(STAGES) - 1 and spec.index == 0
+    no_project = {"seed": 0, "stages": ["distance", "affinity", "embed", "seed", "kmeans"]}
+    found = problems_of({**no_project, "ensemble": {"vary": "embed.k", "values": [3, 4, 5]}})
+    assert "default, 'project'" in found["ensemble.through"]
+
+
+# -- overrides ------------------------------------------------------------------
+
+
+def test_overrides_of_the_block():
+    assert config_from_data(config(block()), overrides=["ensemble=null"]).ensemble is None
+    one = config_from_data(config(block()), overrides=["ensemble.values=[450]"]).ensemble
+    assert one.values == (450,) and not one.active(1500)
+    found = problems_of(config(block()), overrides=["ensemble.valeus=[1, 2, 3]"])
+    assert "unknown key; did you mean 'values'" in found["ensemble.valeus"]
+    found = problems_of(config(), overrides=["ensemble.values=[1, 2, 3]"])
+    assert "no ensemble block" in found["ensemble.values"]
+
+
+def test_setting_the_varied_parameter_runs_that_value_alone():
+    spec = config_from_data(config(block()), overrides=["simplify.target_faces=450"])
+    assert spec.ensemble.values == (450,)
+    assert spec.stages[0].values["target_faces"] == 450
+    assert spec.data["ensemble"]["values"] == [450]  # the report's config says so
+    spec = config_from_data(config(block()), overrides={"stages[0].target_faces": 470})
+    assert spec.ensemble.values == (470,)
+    # another stage's parameter leaves the members alone
+    assert config_from_data(config(block()), overrides=["merge.threshold=5"]).ensemble.values == (
+        tuple(VALUES)
+    )
+
+
+# -- runs -----------------------------------------------------------------------
+
+
+def test_the_ensemble_keeps_the_medoid_of_the_plain_runs(body, plain_runs):
+    result = Pipeline.from_spec(config_from_data(config(block()))).run(body)
+    runs = [plain_runs[v] for v in VALUES]
+    expected, table = medoid(runs)
+    assert len({tuple(r) for r in runs}) == 3  # the members differ, so the choice means something
+    notes = result.report["ensemble"]
+    assert notes["chosen"] == expected and notes["value"] == VALUES[expected]
+    assert np.array_equal(result.labels, runs[expected])
+    for m, row in enumerate(notes["members"]):
+        assert row["value"] == VALUES[m]
+        assert row["parts"] == int(runs[m].max()) + 1
+        assert row["disagreement"] == pytest.approx(table[m].sum() / 2, abs=1e-6)
+    members = [r for r in result.report["stages"] if "member" in r]
+    assert [r["member"] for r in members] == [m for m in range(3) for _ in STAGES]
+    assert result.report["stages"][-1]["stage"] == "ensemble"
+    assert result.tree is not None  # the kept member's merge tree, cut at once
+    assert np.array_equal(result.at(result.k), result.labels)
+
+
+def test_the_ensemble_is_reproducible(body):
+    spec = config_from_data(config(block()))
+    a = Pipeline.from_spec(spec).run(body).labels
+    b = Pipeline.from_spec(spec).run(body).labels
+    assert np.array_equal(a, b)
+
+
+def test_a_small_input_runs_once_per_distinct_member(body):
+    small = body_with_limbs(4, 500)[0]
+    assert len(small.faces) < 550
+    result = Pipeline.from_spec(config_from_data(config(block(values=[550, 600, 700])))).run(small)
+    members = result.report["ensemble"]["members"]
+    assert [row.get("same_as") for row in members] == [None, 0, 0]  # the mesh passed untouched
+    ran = [(r["member"], r["stage"]) for r in result.report["stages"] if "member" in r]
+    assert ran == [(0, name) for name in NAMES] + [(1, "simplify"), (2, "simplify")]
+    alone = Pipeline.from_spec(config_from_data(config())).run(small).labels
+    assert np.array_equal(result.labels, alone)
+
+
+def test_inputs_above_max_faces_run_once_with_the_stages_own_value(body, plain_runs):
+    spec = config_from_data(config(block(max_faces=1000)))
+    assert len(body.faces) > 1000
+    result = Pipeline.from_spec(spec).run(body)
+    assert "ensemble" not in result.report
+    alone = Pipeline.from_spec(config_from_data(config())).run(body).labels
+    assert np.array_equal(result.labels, alone)
+    assert not any(np.array_equal(alone, plain_runs[v]) for v in VALUES)  # not a member's
+
+
+def test_members_that_end_off_the_full_mesh_are_refused(body):
+    spec = config_from_data(config(block(through="merge")))
+    with pytest.raises(StageError, match=r"ensemble.through.*'project'"):
+        Pipeline.from_spec(spec).run(body)
+
+
+def test_the_shipped_default_is_an_ensemble_of_distinct_odd_members():
+    spec = resolve_config("default", [])
+    assert spec.ensemble is not None and spec.ensemble.vary == "simplify.target_faces"
+    values = spec.ensemble.values
+    assert len(values) >= 3 and len(values) % 2 == 1 and len(set(values)) == len(values)
+    assert spec.stages[spec.ensemble.through].name == "project"
+    assert resolve_config("default", ["ensemble=null"]).ensemble is None
