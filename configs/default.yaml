@@ -6,6 +6,18 @@
 # Princeton Segmentation Benchmark (README: "Quality"); `configs/paper.yaml` is
 # the paper's method as published.
 seed: 0                      # controls every random choice of the run
+# Three runs, on working meshes of 2800, 3000 and 3200 faces, and the one that agrees best
+# with the other two is kept (the medoid by 1-RI). One working mesh or another changes a
+# mesh's 1-RI by 0.03 at random; the medoid rejects the unlucky run: 1-RI 0.1050 for one
+# run at these sizes, 0.1013 for three (mean over every choice of sizes; k from the model
+# 0.0996 -> 0.0963), at three times the work. Inputs above 200k faces run once, at the
+# simplify stage's own 4000 faces. `--set simplify.target_faces=N` runs N alone,
+# `--set ensemble=null` the single 4000-face run (README: "Quality").
+ensemble:
+  vary: simplify.target_faces
+  values: [3000, 2800, 3200]
+  through: project
+  max_faces: 200000
 stages:
   # The dense matrices of the method grow as faces^2: a mesh above 4000 faces
   # is segmented on a simplified copy and `project` carries the labels back.

@@ -93,7 +93,8 @@ def test_limb_without_crease_is_cut_by_one_short_loop(noise: float, seed: int) -
 def test_without_the_free_band_the_noisy_cut_stays_long() -> None:
     """The case above that the free band fixes: pinned to the projection, the cut is long."""
     mesh, neck_z = smooth_limb(noise=0.002, seed=2)
-    result = meshseg.segment(mesh, overrides={"project.free_band": 0})
+    # one run: the default's ensemble keeps the shorter cut of its three members, hiding this
+    result = meshseg.segment(mesh, overrides={"project.free_band": 0, "ensemble": None})
     length, _, _ = limb_boundary(mesh, result.labels)
     assert length > 1.2 * shortest_loop(mesh, neck_z)
 

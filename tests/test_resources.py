@@ -52,7 +52,8 @@ def test_the_dense_path_is_refused_through_the_cli(capsys, monkeypatch, tmp_path
     code = main(["segment", str(path), "-q", "-o", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2
-    assert "the dense face-by-face matrices of 4000 faces would need about" in err
+    # the ensemble's first member, on 3000 faces, is the first to ask
+    assert "the dense face-by-face matrices of 3000 faces would need about" in err
     assert "simplify" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
 
