@@ -3,7 +3,7 @@
 Run with the Python that has bpy (Blender as a module, the ``blender`` extra) and
 the shared data::
 
-    MESHSEG_DATA=/work/shared/data .venv/bin/python docs/blender_render.py
+    MESHSEG_DATA=$MESHSEG_DATA .venv/bin/python docs/blender_render.py
 
 It builds the add-on's zip, installs and enables it as an extension in a
 temporary Blender user folder, imports the cow with Blender's OBJ importer, runs

@@ -112,7 +112,9 @@ def test_the_flat_and_hierarchy_tables_agree() -> None:
     level1 = row(hierarchy, "level 1")  # segments, 1-RI, HD, GCE, LCE, CD
     assert level1[1:6] == flat
     assert level1[0] == row(quality, "all")[1]  # the fold table's mean segments
-    default = row(quality, "`default` (over-segment and merge)")  # the comparison table
+    default = row(
+        quality, "`default` (over-segment and merge, the medoid of three runs)"
+    )  # the comparison table
     assert default[:5] == flat and default[5] == level1[0]
 
 
