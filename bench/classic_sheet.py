@@ -2,6 +2,7 @@
 
     MESHSEG_DATA=../shared/data python bench/classic_sheet.py -o docs/classic-meshes.png
     python bench/classic_sheet.py --cut-faces -o docs/cut-faces.png MESH...
+    python bench/classic_sheet.py --at 3,6,14 -o docs/cow-tree.png $MESHSEG_DATA/meshes/cow.obj
 
 Each row is one mesh of ``$MESHSEG_DATA/meshes`` (cow, horse, hand,
 armadillo, bunny by default) with the config's parts, seen from the front,
@@ -10,7 +11,8 @@ the picture of the default that the quality docs describe.
 
 With ``--cut-faces`` each row shows the parts twice, as the faces' labels and
 with the faces cut along smooth boundaries (the ``cut_faces`` stage), and the
-caption gives both boundaries' lengths.
+caption gives both boundaries' lengths. With ``--at`` each row shows the run's
+merge tree cut at those numbers of parts (``Result.at``), side by side.
 """
 
 from __future__ import annotations
@@ -43,7 +45,11 @@ def boundary_length(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray)
 
 
 def classic_sheet(
-    paths: Sequence[Path], config: str = "default", size: int = 400, cut_faces: bool = False
+    paths: Sequence[Path],
+    config: str = "default",
+    size: int = 400,
+    cut_faces: bool = False,
+    at: Sequence[int] = (),
 ) -> tuple[np.ndarray, list[int]]:
     """Segment every mesh and lay out its views, one captioned row per mesh.
 
@@ -58,6 +64,8 @@ def classic_sheet(
     cut_faces : bool
         Show each mesh also with its faces cut along smooth boundaries
         (:func:`meshseg.algorithms.smooth_cut.smooth_cut`), front and iso views.
+    at : sequence of int
+        Show each mesh at these numbers of parts instead, cut from its run's merge tree.
 
     Returns
     -------
@@ -71,6 +79,10 @@ def classic_sheet(
         result = segment(mesh, config)
         counts.append(result.k)
         caption = f"{Path(path).stem}: {result.k} parts ({len(mesh.faces)} faces)"
+        if at:
+            rows.append([render_mesh_labels(mesh, result.at(n), size=size) for n in at])
+            captions.append(f"{caption}; its merge tree cut at {', '.join(map(str, at))} parts")
+            continue
         if not cut_faces:
             rows.append([render_mesh_labels(mesh, result.labels, size=size)])
             captions.append(caption)
@@ -102,8 +114,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="each mesh also with its faces cut along smooth boundaries (the cut_faces stage)",
     )
+    parser.add_argument(
+        "--at", default="", help="counts to cut each run's merge tree at, e.g. 3,6,14"
+    )
     parser.add_argument("meshes", nargs="*", help="mesh files (default: the classic five)")
     args = parser.parse_args(argv)
+    at = [int(n) for n in args.at.split(",") if n.strip()]
     paths = [Path(p) for p in args.meshes]
     if not paths:
         data = os.environ.get("MESHSEG_DATA")
@@ -113,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         missing = [str(p) for p in paths if not p.is_file()]
         if missing:
             sys.exit(f"MESHSEG_DATA is set but these meshes are missing: {', '.join(missing)}")
-    image, counts = classic_sheet(paths, args.config, args.size, args.cut_faces)
+    image, counts = classic_sheet(paths, args.config, args.size, args.cut_faces, at)
     save_png(args.out, image)
     for path, count in zip(paths, counts, strict=True):
         print(f"{path.stem}: {count} parts")

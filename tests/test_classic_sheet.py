@@ -71,3 +71,16 @@ def test_the_cut_faces_sheet_shows_both_boundaries(tmp_path: Path) -> None:
     sphere = trimesh.creation.icosphere(subdivisions=3)
     halves = (sphere.triangles_center[:, 2] > 0).astype(int)
     assert bench.boundary_length(sphere.vertices, sphere.faces, halves) > 2 * np.pi
+
+
+def test_the_tree_sheet_shows_each_count(tmp_path: Path) -> None:
+    from tests.shapes import body_with_limbs
+
+    mesh, _ = body_with_limbs(3, 2000)
+    path = tmp_path / "body.ply"
+    mesh.export(path)
+    plain, _ = bench.classic_sheet([path], "default", size=64)
+    cuts, counts = bench.classic_sheet([path], "default", size=64, at=(2, 3, 4))
+    assert counts == [segment(path).k]
+    # three counts of three views each, against the plain row's three views
+    assert cuts.shape[1] >= 9 * 64 > plain.shape[1]
