@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from meshseg.algorithms.medoid import medoid
+from meshseg.evaluation.dataset import fold_of
 from meshseg.io.segfile import read_seg
 
 #: The sizes run by default, in three bands.
@@ -65,16 +66,11 @@ class Run:
 
 
 def folds_of(rows: list[dict[str, str]]) -> dict[int, str]:
-    """Fold A: the lower half of each category's ids; fold B the rest."""
+    """Fold of every mesh (:func:`meshseg.evaluation.dataset.fold_of`, per category)."""
     by_category: dict[str, list[int]] = {}
     for row in rows:
         by_category.setdefault(row["category"], []).append(int(row["id"]))
-    fold = {}
-    for ids in by_category.values():
-        ids.sort()
-        for i, mesh_id in enumerate(ids):
-            fold[mesh_id] = "A" if i < len(ids) // 2 else "B"
-    return fold
+    return {i: fold_of(i, ids) for ids in by_category.values() for i in ids}
 
 
 def read_run(directory: Path) -> Run:
