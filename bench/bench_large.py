@@ -225,7 +225,13 @@ def table(name: str, results: dict[str, dict]) -> str:
         cells = []
         for result in results.values():
             rows = [row for row in result["stages"] if row[0] == stage]
-            cells.append(_cell((rows[0][2], rows[0][3]), rows[0][4]) if rows else "-")
+            if not rows:
+                cells.append("-")
+                continue
+            # an ensemble runs a stage once per member: the members' seconds summed
+            cpus = [row[3] for row in rows if row[3] is not None]
+            total = (sum(row[2] for row in rows), sum(cpus) if cpus else None)
+            cells.append(_cell(total, any(row[4] for row in rows)))
         line(stage, cells)
     line("write", [_cell(r["write"]) for r in results.values()])
     line("total", [_cell(r["total"]) for r in results.values()])

@@ -138,7 +138,9 @@ def segment_runs(python: str, args: list[str], report: Path, repeat: int) -> dic
         if wall < best:
             data = json.loads(report.read_text())
             best = wall
-            stages = {s["stage"]: s["seconds"] for s in data["stages"]}
+            stages = {}
+            for s in data["stages"]:  # an ensemble's members run each stage once each: summed
+                stages[s["stage"]] = stages.get(s["stage"], 0.0) + s["seconds"]
             stages["(read+check+write)"] = data["total_seconds"] - data["seconds"]
     return {"wall": best, "stages": stages}
 
