@@ -18,6 +18,10 @@ ensemble:
   values: [3000, 2800, 3200]
   through: project
   max_faces: 200000
+  # When the first two runs' labels differ by at most this 1-RI, the third is not run and the
+  # first is kept: the third could only have won by lying within 0.005 of both, so no mesh's
+  # score moves by more (about a third of the benchmark's meshes stop after two runs).
+  agree: 0.005
 stages:
   # The dense matrices of the method grow as faces^2: a mesh above 4000 faces
   # is segmented on a simplified copy and `project` carries the labels back.

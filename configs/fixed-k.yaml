@@ -6,7 +6,7 @@
 # that k (`-c paper --k N`) and 0.134 for its K-means with eta 0.02.
 seed: 0
 # as in the default: three runs on working meshes of 2800-3200 faces, the medoid kept
-ensemble: {vary: simplify.target_faces, values: [3000, 2800, 3200], through: project}
+ensemble: {vary: simplify.target_faces, values: [3000, 2800, 3200], through: project, agree: 0.005}
 stages:
   - simplify: {target_faces: 4000, prestep: 5.0, prestep_backend: meshoptimizer, prestep_sloppy: 10.0}  # two steps above 200k faces
   - distance: {delta: 0.03, eta: 0.02}

@@ -7,6 +7,7 @@
       values: [3000, 3250, 3500]    # one member run per value (one value: no ensemble)
       through: project              # members run the stages up to this one; the rest run once
       max_faces: 200000             # larger inputs run once, with the stage's own value
+      agree: 0.005                  # the first two within this 1-RI: the rest are not run
 
 Every member is exactly the run that ``--set vary=value`` would give, up to
 and including ``through``; the runner keeps the member whose labels disagree
@@ -25,7 +26,7 @@ from typing import Any
 from meshseg.pipeline.params import suggest
 
 #: The keys of the block.
-ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces")
+ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces", "agree")
 #: ``through`` when the block does not name it.
 DEFAULT_THROUGH = "project"
 #: ``max_faces`` when the block does not give it: the inputs the default decimates in one step.
@@ -50,6 +51,11 @@ class EnsembleSpec:
         Position of the last stage the members run.
     max_faces : int
         Inputs with more faces run once, with the stage's own value.
+    agree : float
+        When the first two members' labels differ by at most this 1-RI, the other members
+        are not run and the first is kept. With three members that changes no mesh's score
+        against anyone by more than ``agree``: the third could only have been kept by lying
+        within that distance of both, and 1-RI is a metric.
     """
 
     vary: str
@@ -58,6 +64,7 @@ class EnsembleSpec:
     values: tuple[Any, ...]
     through: int
     max_faces: int
+    agree: float = 0.0
 
     def active(self, faces: int) -> bool:
         """Whether an input of ``faces`` faces is segmented by several members."""
@@ -189,9 +196,15 @@ def check_ensemble(
     if isinstance(max_faces, bool) or not isinstance(max_faces, int) or max_faces < 1:
         add("ensemble.max_faces", f"must be a positive int (faces); got {max_faces!r}")
         problems += 1
+    agree = block.get("agree", 0.0)
+    if isinstance(agree, bool) or not isinstance(agree, int | float) or not 0 <= agree < 1:
+        add("ensemble.agree", f"must be a 1-RI in [0, 1) (0: every member runs); got {agree!r}")
+        problems += 1
     if problems or index is None or through is None or param is None:
         return None
-    return EnsembleSpec(str(vary), index, param, tuple(checked), through, int(max_faces))
+    return EnsembleSpec(
+        str(vary), index, param, tuple(checked), through, int(max_faces), float(agree)
+    )
 
 
 def apply_ensemble_override(data: dict[str, Any], key: str, value: Any) -> str | None:

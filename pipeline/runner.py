@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from meshseg.algorithms.medoid import medoid
+from meshseg.algorithms.medoid import medoid, rand_disagreement
 from meshseg.algorithms.parts import MergeTree
 from meshseg.algorithms.segment_count import exact_count
 from meshseg.errors import (
@@ -590,6 +590,13 @@ class Pipeline:
         shown: list[dict[str, Any]] = []
         untouched: int | None = None
         for m, stages in enumerate(self._members()):
+            if m == 2 and rand_disagreement(members[0].labels, members[1].labels) <= spec.agree:
+                log.info(
+                    "ensemble: members 1 and 2 agree within %s (1-RI); the other %d not run",
+                    spec.agree,
+                    len(spec.values) - 2,
+                )
+                break
             tick = time.perf_counter()
             member = State(
                 mesh=work, full_mesh=work, rng=state.rng, full_mesh_memo=state.full_mesh_memo
@@ -634,11 +641,13 @@ class Pipeline:
                 f" (the same run as member {same_as + 1})" if same_as is not None else "",
             )
         tick = time.perf_counter()
-        chosen, table = medoid([member.labels for member in members])
+        chosen, table = medoid([member.labels for member in members])  # two: the first
         for m, row in enumerate(shown):
             row["disagreement"] = round(float(table[m].sum() / max(len(members) - 1, 1)), 6)
         value = spec.values[chosen]
         notes = {"vary": spec.vary, "chosen": chosen, "value": value, "members": shown}
+        if len(members) < len(spec.values):
+            notes["not_run"] = list(spec.values[len(members) :])
         log.info(
             "ensemble: kept member %d (%s=%s), mean 1-RI %.3f to the others",
             chosen + 1,

@@ -115,6 +115,7 @@ def test_medoid_is_the_central_labeling():
             "comes before",
         ),
         ({"max_faces": 0}, "ensemble.max_faces", "positive int"),
+        ({"agree": 1.5}, "ensemble.agree", "in [0, 1)"),
         ({"members": 3}, "ensemble.members", "unknown key"),
     ],
 )
@@ -198,10 +199,11 @@ def test_a_small_input_runs_once_per_distinct_member(body):
     small = body_with_limbs(4, 500)[0]
     assert len(small.faces) < 550
     result = Pipeline.from_spec(config_from_data(config(block(values=[550, 600, 700])))).run(small)
-    members = result.report["ensemble"]["members"]
-    assert [row.get("same_as") for row in members] == [None, 0, 0]  # the mesh passed untouched
+    notes = result.report["ensemble"]
+    assert [row.get("same_as") for row in notes["members"]] == [None, 0]  # the mesh untouched
+    assert notes["not_run"] == [700]  # the first two are the same run: a third cannot win
     ran = [(r["member"], r["stage"]) for r in result.report["stages"] if "member" in r]
-    assert ran == [(0, name) for name in NAMES] + [(1, "simplify"), (2, "simplify")]
+    assert ran == [(0, name) for name in NAMES] + [(1, "simplify")]
     alone = Pipeline.from_spec(config_from_data(config())).run(small).labels
     assert np.array_equal(result.labels, alone)
 
@@ -229,3 +231,16 @@ def test_the_shipped_default_is_an_ensemble_of_distinct_odd_members():
     assert len(values) >= 3 and len(values) % 2 == 1 and len(set(values)) == len(values)
     assert spec.stages[spec.ensemble.through].name == "project"
     assert resolve_config("default", ["ensemble=null"]).ensemble is None
+
+
+def test_members_that_agree_stop_the_ensemble(body, plain_runs):
+    first, second = plain_runs[VALUES[0]], plain_runs[VALUES[1]]
+    gap = rand_disagreement(first, second)
+    assert gap > 0
+    near = Pipeline.from_spec(config_from_data(config(block(agree=gap)))).run(body)
+    assert near.report["ensemble"]["not_run"] == [VALUES[2]]
+    assert near.report["ensemble"]["chosen"] == 0 and np.array_equal(near.labels, first)
+    assert {r["member"] for r in near.report["stages"] if "member" in r} == {0, 1}
+    apart = Pipeline.from_spec(config_from_data(config(block(agree=gap / 2)))).run(body)
+    assert "not_run" not in apart.report["ensemble"]
+    assert len(apart.report["ensemble"]["members"]) == 3
