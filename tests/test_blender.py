@@ -267,6 +267,12 @@ def blender(tmp_path_factory) -> dict:
         )
     config_file = root / "mine.yaml"
     config_file.write_text((ROOT / "configs" / "default.yaml").read_text())
+    # the hierarchical config with one run at the top: on the cow its tree is three levels deep
+    # (a level-2 part splits again), which the ensemble's kept run does not give
+    tree_config = root / "tree.yaml"
+    tree_config.write_text(
+        (ROOT / "configs" / "hierarchical.yaml").read_text().replace("\nensemble:", "\n# ensemble:")
+    )
     transform = {"location": [1.0, -2.0, 0.5], "rotation_degrees": [0, 30, 90], "scale": [2, 2, 2]}
     cases = {
         "default": {"mesh": str(EXAMPLE), "props": {}, "undo": True},
@@ -294,7 +300,7 @@ def blender(tmp_path_factory) -> dict:
         },
         "hierarchical": {
             "mesh": str(tree_mesh),
-            "props": {"config": "hierarchical", "separate": True},
+            "props": {"config": str(tree_config), "separate": True},
         },
         "modal": {"mesh": str(EXAMPLE), "modal": True, "props": {"separate": True}},
         "modal_escape": {"mesh": str(EXAMPLE), "modal": True, "escape_after": 2, "props": {}},
@@ -310,7 +316,7 @@ def blender(tmp_path_factory) -> dict:
     # the command line's outputs, and its GLBs for Blender's glTF importer
     run_cli("--example", "-o", str(root / "cli"), "--export", "glb")
     run_cli("--example", "-o", str(root / "cli_k4"), "--k", "4")
-    run_cli(str(tree_mesh), "-c", "hierarchical", "-o", str(root / "cli_tree"), "--export", "glb")
+    run_cli(str(tree_mesh), "-c", str(tree_config), "-o", str(root / "cli_tree"), "--export", "glb")
     cases["glb"] = {"gltf": str(root / "cli" / "example.glb")}
     cases["glb_tree"] = {"gltf": str(root / "cli_tree" / f"{tree_mesh.stem}.glb")}
     plan = root / "plan.json"

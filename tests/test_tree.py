@@ -42,7 +42,12 @@ def simplified_run() -> meshseg.Result:
 def test_the_cut_at_the_runs_count_is_the_runs_labels(simplified_run) -> None:
     result = simplified_run
     assert result.report["stages"][0]["notes"]["faces_out"] < len(result.mesh.faces)
-    notes = {stage["stage"]: stage["notes"] for stage in result.report["stages"]}
+    kept = result.report["ensemble"]["chosen"]  # the default's ensemble: the kept run's stages
+    notes = {
+        stage["stage"]: stage["notes"]
+        for stage in result.report["stages"]
+        if stage.get("member", kept) == kept
+    }
     # the merge starts from kmeans' 30 segments, each connected piece of them one piece
     assert notes["kmeans"]["segments"] == 30
     assert result.tree is not None and result.tree.n_pieces == notes["merge"]["pieces"] >= 30
