@@ -75,6 +75,10 @@ class TerminalProgress(RunHooks):
         )
         self.stream.flush()
 
+    def on_member(self, text: str) -> None:
+        self.stream.write(f"{text}\n")
+        self.stream.flush()
+
     def on_component(self, done: int, total: int) -> None:
         if self.tty and total > 1:
             filled = int(30 * done / total)

@@ -159,12 +159,18 @@ class RunHooks:
     def on_component(self, done: int, total: int) -> None:
         """Called after each connected component of a per-component group."""
 
+    def on_member(self, text: str) -> None:
+        """Called as an ensemble starts a member run and when it has kept one (one line)."""
+
 
 class LoggingHooks(RunHooks):
-    """Logs one line per stage: stage, faces in, seconds."""
+    """Logs one line per stage: stage, faces in, seconds; and the ensemble's lines."""
 
     def after_stage(self, index: int, stage: Stage, faces: int, seconds: float) -> None:
         log.info("stage %-10s %9d faces in %8.3f s", stage.name, faces, seconds)
+
+    def on_member(self, text: str) -> None:
+        log.info("%s", text)
 
 
 @dataclass
@@ -591,12 +597,14 @@ class Pipeline:
         untouched: int | None = None
         for m, stages in enumerate(self._members()):
             if m == 2 and rand_disagreement(members[0].labels, members[1].labels) <= spec.agree:
-                log.info(
-                    "ensemble: members 1 and 2 agree within %s (1-RI); the other %d not run",
-                    spec.agree,
-                    len(spec.values) - 2,
+                hooks.on_member(
+                    f"ensemble: runs 1 and 2 agree within 1-RI {spec.agree}; "
+                    f"the other {len(spec.values) - 2} not run"
                 )
                 break
+            hooks.on_member(
+                f"ensemble: run {m + 1} of {len(spec.values)}, {spec.vary}={spec.values[m]}"
+            )
             tick = time.perf_counter()
             member = State(
                 mesh=work, full_mesh=work, rng=state.rng, full_mesh_memo=state.full_mesh_memo
@@ -648,12 +656,9 @@ class Pipeline:
         notes = {"vary": spec.vary, "chosen": chosen, "value": value, "members": shown}
         if len(members) < len(spec.values):
             notes["not_run"] = list(spec.values[len(members) :])
-        log.info(
-            "ensemble: kept member %d (%s=%s), mean 1-RI %.3f to the others",
-            chosen + 1,
-            spec.vary,
-            spec.values[chosen],
-            shown[chosen]["disagreement"],
+        hooks.on_member(
+            f"ensemble: kept run {chosen + 1} ({spec.vary}={value}), mean 1-RI "
+            f"{shown[chosen]['disagreement']:.3f} to the others"
         )
         records.append(
             {

@@ -244,3 +244,22 @@ def test_members_that_agree_stop_the_ensemble(body, plain_runs):
     apart = Pipeline.from_spec(config_from_data(config(block(agree=gap / 2)))).run(body)
     assert "not_run" not in apart.report["ensemble"]
     assert len(apart.report["ensemble"]["members"]) == 3
+
+
+def test_the_hooks_hear_each_run_and_the_choice(body):
+    from meshseg.pipeline.runner import RunHooks
+
+    class Heard(RunHooks):
+        def __init__(self):
+            self.lines = []
+
+        def on_member(self, text):
+            self.lines.append(text)
+
+    heard = Heard()
+    result = Pipeline.from_spec(config_from_data(config(block()))).run(body, hooks=heard)
+    assert heard.lines[:3] == [
+        f"ensemble: run {m + 1} of 3, simplify.target_faces={v}" for m, v in enumerate(VALUES)
+    ]
+    chosen = result.report["ensemble"]["chosen"]
+    assert heard.lines[3].startswith(f"ensemble: kept run {chosen + 1} ")
