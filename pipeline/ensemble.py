@@ -13,7 +13,7 @@ Every member is exactly the run that ``--set vary=value`` would give, up to
 and including ``through``; the runner keeps the member whose labels disagree
 least with the other members' (:func:`meshseg.algorithms.medoid.medoid`) and
 runs the stages after ``through`` on it. This module checks the block
-(:func:`check_ensemble`) and applies its overrides (:func:`apply_ensemble_override`);
+(:func:`check_ensemble`); :mod:`meshseg.pipeline.overrides` applies its overrides;
 :mod:`meshseg.pipeline.runner` runs it.
 """
 
@@ -23,10 +23,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from meshseg.pipeline.overrides import ENSEMBLE_KEYS, stage_position
 from meshseg.pipeline.params import suggest
 
-#: The keys of the block.
-ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces", "agree")
 #: ``through`` when the block does not name it.
 DEFAULT_THROUGH = "project"
 #: ``max_faces`` when the block does not give it: the inputs the default decimates in one step.
@@ -69,28 +68,6 @@ class EnsembleSpec:
     def active(self, faces: int) -> bool:
         """Whether an input of ``faces`` faces is segmented by several members."""
         return len(self.values) > 1 and faces <= self.max_faces
-
-
-def _stage_index(names: list[str | None], key: str) -> tuple[int | None, str | None]:
-    """Position of the one stage ``key`` names (``name`` or ``stages[i]``), or a problem."""
-    if key.startswith("stages[") and key.endswith("]"):
-        try:
-            index = int(key[7:-1])
-        except ValueError:
-            return None, f"{key!r} is not a stage position; write stages[2] or a stage name"
-        if not 0 <= index < len(names):
-            return None, f"no such stage; the config has {len(names)}"
-        return index, None
-    hits = [i for i, name in enumerate(names) if name == key]
-    if not hits:
-        valid = sorted({n for n in names if n})
-        return None, (
-            f"no stage named {key!r} in the config{suggest(key, valid)} "
-            f"(stages: {', '.join(valid) or 'none'})"
-        )
-    if len(hits) > 1:
-        return None, f"stage {key!r} appears more than once; name it as stages[{hits[0]}]"
-    return hits[0], None
 
 
 def check_ensemble(
@@ -138,7 +115,7 @@ def check_ensemble(
         problems += 1
     else:
         target, _, param = vary.rpartition(".")
-        index, problem = _stage_index(names, target)
+        index, problem = stage_position(names, target, param)
         if problem:
             add("ensemble.vary", problem)
             problems += 1
@@ -180,7 +157,7 @@ def check_ensemble(
         add("ensemble.through", f"must be a stage name; got {through_name!r}")
         problems += 1
     else:
-        through, problem = _stage_index(names, through_name)
+        through, problem = stage_position(names, through_name, "")
         if problem:
             where = "" if "through" in block else f" (the default, {DEFAULT_THROUGH!r})"
             add("ensemble.through", f"{problem}{where}; name the last stage the members run")
@@ -205,33 +182,3 @@ def check_ensemble(
     return EnsembleSpec(
         str(vary), index, param, tuple(checked), through, int(max_faces), float(agree)
     )
-
-
-def apply_ensemble_override(data: dict[str, Any], key: str, value: Any) -> str | None:
-    """Apply ``ensemble`` or ``ensemble.<key>`` to a config's data; a problem, or None.
-
-    ``ensemble=null`` removes the block (a single run with the stages' own values).
-    """
-    if key == "ensemble":
-        data["ensemble"] = value
-        return None
-    sub = key.partition(".")[2]
-    if sub not in ENSEMBLE_KEYS:
-        return f"unknown key{suggest(sub, ENSEMBLE_KEYS)} (valid: {', '.join(ENSEMBLE_KEYS)})"
-    block = data.get("ensemble")
-    if not isinstance(block, Mapping):
-        return "the config has no ensemble block to change; give the whole block or none"
-    data["ensemble"] = {**block, sub: value}
-    return None
-
-
-def varies(data: Mapping[str, Any], index: int, param: str, names: list[str | None]) -> bool:
-    """Whether the config's ensemble block varies parameter ``param`` of stage ``index``."""
-    block = data.get("ensemble")
-    if not isinstance(block, Mapping) or not isinstance(block.get("vary"), str):
-        return False
-    target, _, varied = str(block["vary"]).rpartition(".")
-    if varied != param:
-        return False
-    found, problem = _stage_index(names, target)
-    return problem is None and found == index

@@ -16,13 +16,14 @@ from typing import Any
 import yaml
 
 from meshseg.errors import ConfigError, ConfigProblem, PluginError
-from meshseg.pipeline.ensemble import apply_ensemble_override, varies
 from meshseg.pipeline.params import suggest
 from meshseg.pipeline.registry import Registry, default_registry
 from meshseg.pipeline.yaml_reader import Marks, parse_scalar
 
 #: The keys a config may have at its top level.
 TOP_LEVEL_KEYS = ("seed", "stages", "description", "ensemble")
+#: The keys of its ``ensemble`` block (:mod:`meshseg.pipeline.ensemble`).
+ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces", "agree")
 
 #: The override key for the number of segments (``--set k=6``, ``--k 6``): it sets the
 #: parameter named by ``segment_count_param`` of the last top-level stage that has one.
@@ -41,6 +42,68 @@ def stage_entry(entry: Any) -> tuple[str | None, Any]:
         name, params = next(iter(entry.items()))
         return (str(name), {} if params is None else params)
     return None, None
+
+
+def stage_position(
+    names: list[str | None], target: str, param: str
+) -> tuple[int | None, str | None]:
+    """The position of the one stage ``target`` names (a stage name or ``stages[i]``).
+
+    ``names`` are the config's stage names (None for a malformed entry); ``param``
+    (or none, ``""``) only shapes the hint when a name appears more than once.
+
+    Returns
+    -------
+    index : int or None
+    problem : str or None
+        Why ``target`` names no single stage (then ``index`` is None).
+    """
+    if target.startswith("stages[") and target.endswith("]"):
+        try:
+            index = int(target[7:-1])
+        except ValueError:
+            index = -1
+        if not 0 <= index < len(names):
+            return None, f"no such stage; the config has {len(names)}"
+        return index, None
+    hits = [i for i, name in enumerate(names) if name == target]
+    if not hits:
+        valid = sorted({n for n in names if n})
+        return None, (
+            f"no stage named {target!r} in the config{suggest(target, valid)} "
+            f"(stages: {', '.join(valid) or 'none'})"
+        )
+    if len(hits) > 1:
+        forms = ", ".join(f"stages[{i}]" + (f".{param}" if param else "") for i in hits)
+        return None, f"stage {target!r} appears more than once; use {forms}"
+    return hits[0], None
+
+
+def _apply_ensemble_override(data: dict[str, Any], key: str, value: Any) -> str | None:
+    """Apply ``ensemble`` or ``ensemble.<key>`` to a config's data; a problem, or None.
+
+    ``ensemble=null`` removes the block (a single run with the stages' own values).
+    """
+    if key == "ensemble":
+        data["ensemble"] = value
+        return None
+    sub = key.partition(".")[2]
+    if sub not in ENSEMBLE_KEYS:
+        return f"unknown key{suggest(sub, ENSEMBLE_KEYS)} (valid: {', '.join(ENSEMBLE_KEYS)})"
+    block = data.get("ensemble")
+    if not isinstance(block, Mapping):
+        return "the config has no ensemble block to change; give the whole block or none"
+    data["ensemble"] = {**block, sub: value}
+    return None
+
+
+def _varies(data: Mapping[str, Any], index: int, param: str, names: list[str | None]) -> bool:
+    """Whether the config's ensemble block varies parameter ``param`` of stage ``index``."""
+    block = data.get("ensemble")
+    if not isinstance(block, Mapping) or not isinstance(block.get("vary"), str):
+        return False
+    target, _, varied = str(block["vary"]).rpartition(".")
+    return varied == param and stage_position(names, target, param) == (index, None)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -191,7 +254,7 @@ def apply_overrides(
             source = f"{source} (sets {stage_entry(stages[index])[0]}.{param})"
             key = f"stages[{index}].{param}"
         if key == "ensemble" or key.startswith("ensemble."):
-            problem = apply_ensemble_override(data, key, value)
+            problem = _apply_ensemble_override(data, key, value)
             if problem:
                 problems.append(ConfigProblem(source, None, key, problem))
             else:
@@ -213,46 +276,12 @@ def apply_overrides(
             marks[key] = (source, None)
             continue
         target, _, param = key.rpartition(".")
-        index: int | None = None
-        if target.startswith("stages[") and target.endswith("]"):
-            try:
-                index = int(target[7:-1])
-            except ValueError:
-                index = None
-            if index is None or not 0 <= index < len(stages):
-                problems.append(
-                    ConfigProblem(
-                        source, None, target, f"no such stage; the config has {len(stages)}"
-                    )
-                )
-                continue
-        else:
-            names = [stage_entry(entry)[0] for entry in stages]
-            hits = [i for i, name in enumerate(names) if name == target]
-            if not hits:
-                valid = sorted({n for n in names if n})
-                problems.append(
-                    ConfigProblem(
-                        source,
-                        None,
-                        target,
-                        f"no stage named {target!r} in the config{suggest(target, valid)} "
-                        f"(stages: {', '.join(valid) or 'none'})",
-                    )
-                )
-                continue
-            if len(hits) > 1:
-                forms = ", ".join(f"stages[{i}].{param}" for i in hits)
-                problems.append(
-                    ConfigProblem(
-                        source,
-                        None,
-                        target,
-                        f"stage {target!r} appears more than once; use {forms}",
-                    )
-                )
-                continue
-            index = hits[0]
+        names = [stage_entry(entry)[0] for entry in stages]
+        index, problem = stage_position(names, target, param)
+        if problem is not None:
+            problems.append(ConfigProblem(source, None, target, problem))
+            continue
+        assert index is not None
         name, params = stage_entry(stages[index])
         if name is None or not isinstance(params, Mapping):
             problems.append(
@@ -263,7 +292,7 @@ def apply_overrides(
         params[param] = value
         stages[index] = {name: params}
         marks[f"stages[{index}].{param}"] = (source, None)
-        if varies(data, index, param, [stage_entry(entry)[0] for entry in stages]):
+        if _varies(data, index, param, names):
             # the value asked for runs alone: an ensemble over it would ignore it
             data["ensemble"] = {**data["ensemble"], "values": [value]}
     return problems

@@ -471,10 +471,10 @@ class Pipeline:
             for name, compute in stage.working_mesh_needs().items():
                 state.full_mesh_memo.want_with_working(name, compute)
         records: list[dict[str, Any]] = []
-        ensemble = self.ensemble is not None and self.ensemble.active(len(work.faces))
+        ensemble: dict[str, Any] | None = None  # the ensemble's notes, when it ran
         try:
-            if ensemble:
-                state = self._run_ensemble(state, hooks, records, seed_key)
+            if self.ensemble is not None and self.ensemble.active(len(work.faces)):
+                state, ensemble = self._run_ensemble(state, hooks, records, seed_key)
                 state = self._run_stages(
                     state, hooks, records, seed_key, start=self.ensemble.through + 1
                 )
@@ -517,8 +517,8 @@ class Pipeline:
             "stages": records,
             "seconds": round(time.perf_counter() - start, 4),
         }
-        if ensemble:
-            report["ensemble"] = next(r["notes"] for r in records if r["stage"] == "ensemble")
+        if ensemble is not None:
+            report["ensemble"] = ensemble
         if self.spec is not None:
             report["config"] = self.spec.data
             report["config_source"] = self.spec.source
@@ -577,8 +577,8 @@ class Pipeline:
         hooks: RunHooks,
         records: list[dict[str, Any]],
         seed_key: Sequence[int],
-    ) -> State:
-        """Run every member through ``ensemble.through``; the medoid member's state.
+    ) -> tuple[State, dict[str, Any]]:
+        """Run every member through ``ensemble.through``; the medoid member's state and the notes.
 
         A member is the run ``--set vary=value`` gives. Where the varied stage
         replaces the mesh and leaves it as it was (a decimation target above
@@ -613,8 +613,11 @@ class Pipeline:
             same_as = None
             if split:
                 member = self._run_stages(member, hooks, own, seed_key, stages, 0, spec.index + 1)
-                if member.mesh is work:
-                    same_as, untouched = untouched, m if untouched is None else untouched
+                if member.mesh is work:  # the varied stage left the input as it was
+                    if untouched is None:
+                        untouched = m
+                    else:
+                        same_as = untouched
             if same_as is not None:
                 member = members[same_as]
             else:
@@ -669,7 +672,7 @@ class Pipeline:
                 "notes": notes,
             }
         )
-        return members[chosen]
+        return members[chosen], notes
 
     def segment_count(self) -> int | None:
         """The fixed number of segments the pipeline promises, or None when chosen automatically.
