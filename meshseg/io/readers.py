@@ -19,6 +19,7 @@ import base64
 import json
 import re
 import struct
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -69,7 +70,7 @@ def _mesh(
     if len(triangles) == 0:
         raise MeshError(f"{path}: the file has no faces; give a triangle mesh")
     if len(vertices) == 0 or triangles.min() < 0 or triangles.max() >= len(vertices):
-        bad = int(np.flatnonzero((triangles < 0).any(axis=1) | (triangles >= len(vertices)))[0])
+        bad = int(np.flatnonzero(((triangles < 0) | (triangles >= len(vertices))).any(axis=1))[0])
         raise MeshError(
             f"{path}: face {int(face[bad])} refers to a vertex that does not exist (the file "
             f"has {len(vertices)} vertices); repair the file"
@@ -123,6 +124,10 @@ def read_off(path: Path) -> trimesh.Trimesh:
             f"{path}: not an ASCII OFF file (binary OFF is not read); convert it to ASCII OFF, "
             "PLY or OBJ"
         ) from None
+    fast = _plain_triangle_off(text)
+    if fast is not None:
+        vertices, triangles = fast
+        return _mesh(path, vertices, triangles, np.arange(len(triangles)), len(triangles))
     numbered = []
     for number, line in enumerate(text.splitlines(), start=1):
         content = line.split("#", 1)[0].strip()
@@ -155,6 +160,49 @@ def read_off(path: Path) -> trimesh.Trimesh:
     flat, sizes = _face_rows(path, face_rows)
     triangles, face = fan_triangles(flat, sizes)
     return _mesh(path, vertices, triangles, face, n_faces)
+
+
+_OFF_HEAD = re.compile(r"\A[ \t]*OFF[ \t]*\r?\n[ \t]*(\d+)[ \t]+(\d+)[ \t]+\d+[ \t]*\r?\n")
+_CONTENT_LINE = re.compile(rb"^[ \t]*\S", re.M)
+
+
+def _plain_triangle_off(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vertices and triangles of the commonest OFF layout, parsed in one pass; else None.
+
+    The layout: ``OFF``, the counts line, one line of three numbers per vertex
+    and one line ``3 i j k`` per face, no comments, nothing after. Every
+    number of the body is read at once (numpy's text parser, in C), and the
+    result is used only when the body has exactly one line per vertex and face,
+    ``3`` heads every face line and every index is a whole number: anything
+    else (polygons, colours, comments, a bad line) gets None, and the careful
+    line-by-line reader, with its messages naming the line.
+    """
+    head = _OFF_HEAD.match(text)
+    if head is None or "#" in text:
+        return None
+    n_vertices, n_faces = int(head.group(1)), int(head.group(2))
+    body = text[head.end() :]
+    expected = 3 * n_vertices + 4 * n_faces
+    if n_faces == 0 or len(body) < expected:  # every number takes a character and a space
+        return None
+    with warnings.catch_warnings():  # text that is not all numbers: a short array, then None
+        warnings.simplefilter("ignore")
+        try:
+            values = np.fromstring(body, dtype=np.float64, sep=" ")
+        except ValueError:
+            return None
+    if len(values) != expected:
+        return None
+    lines = body.count("\n") + (not body.endswith("\n"))  # blank lines: counted below
+    if lines != n_vertices + n_faces and (
+        len(_CONTENT_LINE.findall(body.encode("ascii"))) != n_vertices + n_faces
+    ):
+        return None
+    rows = values[3 * n_vertices :].reshape(n_faces, 4)
+    corners = rows[:, 1:]
+    if not (rows[:, 0] == 3).all() or not (corners == np.floor(corners)).all():
+        return None
+    return values[: 3 * n_vertices].reshape(n_vertices, 3), corners.astype(np.int64)
 
 
 def _face_rows(path: Path, rows: list[tuple[int, str]]) -> tuple[np.ndarray, np.ndarray]:
