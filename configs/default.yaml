@@ -56,9 +56,16 @@ stages:
   # of the two pieces (x6), plus how much the smaller piece hangs on a short
   # cut (x3), lowered for pieces under 5% of the area. Merging stops at the
   # first boundary more salient than 4 (k: auto); `--k N` merges to N parts.
+  # On a mesh whose parts meet at sharp creases the stop is raised to a quarter
+  # of its most salient boundary (at most 12): beside creases of salience 30, a
+  # boundary of 5 is a soft one (a thin limb sliced across, a vase's rim) and is
+  # merged. 2-fold CV: 1-RI 0.1004 -> 0.0988 in-sample, 7.85 -> 7.54 segments,
+  # boundaries above 1.25x people's on 19% -> 14% of the meshes (README: Quality).
   - merge:
       k: auto
       threshold: 4.0
+      relative: 0.25
+      threshold_max: 12.0
       thickness: 6.0
       cut: 3.0
       size_area: 0.05

@@ -58,16 +58,29 @@ def test_limbs_of_differing_thickness_are_each_one_part() -> None:
     assert rand_index_error(result.labels, truth) < 0.01
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a known failure (docs/quality.md, 'An ensemble over working sizes'): on working "
-    "meshes of 3000 and 3200 faces the thinnest limb is cut across, its boundary's salience "
-    "4.6 against the threshold of 4, and those two members agree, so the default keeps them",
-)
 def test_the_default_keeps_each_limb_of_differing_thickness_one_part() -> None:
-    mesh, _ = _limbs_of_four_thicknesses()
+    """Once a known failure: on working meshes of 3000 and 3200 faces the thinnest limb is cut
+    across (salience 4.6 against the threshold of 4), and those two members agree. The limbs
+    hang on creases far sharper than that, so the relative rule (merge.relative) raises the stop
+    to a quarter of the sharpest and the slice merges back; without the rule it stays."""
+    mesh, truth = _limbs_of_four_thicknesses()
     result = meshseg.segment(mesh)
     assert result.k == 5
+    assert rand_index_error(result.labels, truth) < 0.01
+    assert _merge_notes(result)["threshold"] > 8.0  # raised: a quarter of the sharpest crease
+    assert meshseg.segment(mesh, overrides={"merge.relative": 0.0}).k == 6
+
+
+def test_thin_limbs_sliced_across_merge_back_beside_sharp_creases() -> None:
+    """Two thin limbs (radius 0.12) and a thick one: at the threshold alone each thin limb is
+    sliced across into pieces whose boundaries score just above 4 (18 parts); beside the
+    limbs' own creases (salience above 30) those slices are soft, and the shipped relative
+    rule merges them: the body and its three limbs."""
+    mesh, truth = body_with_limbs(3, 1500, limb_radius=[0.12, 0.12, 0.55])
+    result = meshseg.segment(mesh)
+    assert result.k == 4
+    assert rand_index_error(result.labels, truth) < 0.002
+    assert meshseg.segment(mesh, overrides={"merge.relative": 0.0}).k > 8
 
 
 @pytest.mark.parametrize(
@@ -173,12 +186,16 @@ def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
 def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     """A body with three limbs of rising thickness, whose merge saliences straddle the
     default's threshold: 3.0, 4.0 and 5.0 give 6, 5 and 4 parts. So moving the shipped
-    threshold (4.0, chosen by cross-validation) by 25 % either way fails here."""
+    threshold (4.0, chosen by cross-validation) by 25 % either way fails here. The limbs meet
+    the body at sharp creases, so the shipped relative rule raises the stop on this mesh (to
+    12, where it finds the 4 true parts); the threshold is what decides on meshes without such
+    creases, and it is pinned here with the rule off."""
     mesh, _ = body_with_limbs(3, 1500, limb_radius=[0.25, 0.4, 0.55])
-    shipped = meshseg.segment(mesh)
-    assert shipped.k == 5
-    assert meshseg.segment(mesh, overrides={"merge.threshold": 3.0}).k == 6
-    assert meshseg.segment(mesh, overrides={"merge.threshold": 5.0}).k == 4
+    assert meshseg.segment(mesh).k == 4
+    off = {"merge.relative": 0.0}
+    assert meshseg.segment(mesh, overrides=off).k == 5
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 3.0}).k == 6
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 5.0}).k == 4
 
 
 def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_count() -> None:
@@ -188,7 +205,7 @@ def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_cou
     mesh, truth = body_with_limbs(3, 2000, limb_radius=[0.12, 0.45, 0.5])
     plain = meshseg.segment(mesh, overrides={"merge.size_count": 0})
     counted = meshseg.segment(mesh)
-    assert counted.k == plain.k == 5
+    assert counted.k == plain.k == 4  # the relative rule merges a slice of the thin limb
     assert np.array_equal(counted.labels, plain.labels)
     for count in range(plain.k, plain.tree.n_pieces + 1):
         assert np.array_equal(counted.at(count), plain.at(count))
