@@ -71,11 +71,13 @@ stages:
       size_area: 0.05
       size_power: 0.5
       min_area: 0.005
-      # Below the automatic count (every boundary left above the threshold), pieces under
+      # Once every boundary left is above the threshold (4), pieces under
       # max(5 %, 0.8 / parts left) of the area count as small, so the tree's coarse cuts
-      # (Result.at, --k below it) keep the parts that are large for their count: the cow at
-      # 3 parts is head, body and tail, not body, tail and a horn. Chosen by 2-fold CV on
-      # each person's count; the automatic count and its labels do not change.
+      # (Result.at, --k below that count) keep the parts that are large for their count: the
+      # cow at 3 parts is head, body and tail, not body, tail and a horn. Chosen by 2-fold CV
+      # on each person's count. Where the stop is raised (relative) the automatic count is a
+      # cut of this same tree, so Result.at(n) and --k n agree (1 benchmark mesh of 152 gets
+      # other automatic labels than without size_count).
       size_count: 0.8
   # Every face of the full mesh takes the label of its nearest working face,
   # then each boundary settles on the cheapest cut nearby (minimum cut), its

@@ -88,10 +88,11 @@ class MergeStage(Stage):
         "size_count": Param(
             float,
             0.8,
-            "below the automatic count (every boundary left above threshold), with c parts left "
-            "pieces under max(size_area, size_count / c) of the area count as small: the tree's "
-            "coarser cuts (and --k below the automatic count) keep the parts that are large for "
-            "their count; the automatic count and its labels do not change (0 turns it off)",
+            "once every boundary left is above threshold, with c parts left pieces under "
+            "max(size_area, size_count / c) of the area count as small: the tree's coarser cuts "
+            "(and --k below that count) keep the parts that are large for their count; the count "
+            "at threshold and its labels do not change (where relative raises the automatic stop, "
+            "it is taken on this order) (0 turns it off)",
             low=0.0,
         ),
         "min_area": Param(
