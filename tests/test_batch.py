@@ -262,6 +262,30 @@ def test_a_dead_worker_fails_only_its_own_task_the_ones_beside_it_run_again_alon
     assert len(executor.submitted) <= 6 + 2  # the culprit and at most one task beside it again
 
 
+def _times_ten(task: int) -> int:
+    return task * 10
+
+
+def test_a_task_submitted_after_a_worker_died_unseen_starts_on_a_new_pool() -> None:
+    """The pool breaks between a wait and the next submit (a worker died, no future waited on
+    yet): the submit starts a new pool instead of raising BrokenProcessPool."""
+    executor = LocalExecutor(1)
+    try:
+        pool = executor._get_pool()
+        assert pool.submit(_times_ten, 1).result() == 10
+        for process in list(pool._processes.values()):
+            os.kill(process.pid, signal.SIGKILL)
+        deadline = time.monotonic() + 10
+        while not pool._broken and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert pool._broken
+        future = executor.submit(_times_ten, 2)
+        assert future.result(timeout=30) == 20
+        assert executor._pool is not pool
+    finally:
+        executor.close(cancel=True)
+
+
 def test_a_fake_memory_figure_below_every_estimate_runs_one_mesh_at_a_time(
     capsys, tree, tmp_path, monkeypatch
 ) -> None:

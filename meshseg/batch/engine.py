@@ -358,7 +358,13 @@ class LocalExecutor(Executor):
         return self._pool
 
     def submit(self, fn: Callable[[Any], Any], task: Any) -> Any:
-        return self._get_pool().submit(fn, task)
+        try:
+            return self._get_pool().submit(fn, task)
+        except concurrent.futures.BrokenExecutor:
+            # a worker died after the last wait: the futures of its pool report it when they
+            # are waited on (and their tasks run again); this task starts on a new pool
+            self.recover()
+            return self._get_pool().submit(fn, task)
 
     def wait_first(self, futures: Iterable[Any]) -> set[Any]:
         done, _ = concurrent.futures.wait(
