@@ -93,6 +93,8 @@ def _variants(text: str) -> dict[str, str]:
         "a word among the numbers": text.replace(lines[vertex], "0 0 zero", 1),
         "a vertex index out of range": last_face("3 0 1 99999"),
         "a negative index": last_face("3 0 -1 2"),
+        "an infinite index": last_face("3 0 1 inf"),
+        "an index beyond any integer": last_face("3 0 1 1e300"),
         "counts that promise one face more": text.replace(
             lines[1], f"{n_vertices} {n_faces + 1} 0", 1
         ),
@@ -113,6 +115,8 @@ def test_every_other_layout_reads_as_the_line_reader_reads_it(
         "a word among the numbers": "(line 3) is not three numbers",
         "a fractional index": "is not 'm v1 .. vm'",
         "a negative index": "refers to a vertex that does not exist",
+        "an infinite index": "is not 'm v1 .. vm'",
+        "an index beyond any integer": "is not 'm v1 .. vm'",
         "a vertex index out of range": "face 319 refers to a vertex that does not exist",
         "counts that promise one face more": "the file is truncated or its counts are wrong",
         "one number moved from a face line to a vertex line": "face 319 (line 484) is not",
@@ -130,6 +134,8 @@ def test_the_one_pass_path_refuses_what_it_cannot_vouch_for(sphere: trimesh.Trim
         "a quad",
         "a face with a colour",
         "a fractional index",
+        "an infinite index",
+        "an index beyond any integer",
         "a word among the numbers",
         "one number moved from a face line to a vertex line",
         "counts that promise one face more",

@@ -200,7 +200,8 @@ def _plain_triangle_off(text: str) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     rows = values[3 * n_vertices :].reshape(n_faces, 4)
     corners = rows[:, 1:]
-    if not (rows[:, 0] == 3).all() or not (corners == np.floor(corners)).all():
+    whole = (np.abs(corners) < 2**53) & (corners == np.floor(corners))  # False for inf, nan
+    if not (rows[:, 0] == 3).all() or not whole.all():
         return None
     return values[: 3 * n_vertices].reshape(n_vertices, 3), corners.astype(np.int64)
 
