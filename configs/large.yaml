@@ -6,8 +6,9 @@
 # each), so it runs on at most a few thousand faces. Here the working mesh is
 # 20000 faces and the embedding comes from Nystrom's landmark approximation,
 # whose memory grows as faces x landmarks. The over-segmentation is merged into
-# parts as in the default config, and the boundaries are refined on the full
-# mesh's own creases. The README's "Large meshes" section compares the paths.
+# parts with the default config's weights (without its raised stop beside sharp
+# creases, merge.relative, which was measured on 4000 working faces only), and the
+# boundaries are refined on the full mesh's own creases. The README's "Large meshes" section compares the paths.
 seed: 0
 stages:
   # fast-simplification; inputs above 200k faces in two steps (to 100k, then 20k)
