@@ -2,25 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import trimesh
 
 from meshseg.api import resolve_config
 
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "bench_large_quality.py"
+from bench_scripts import load_bench
 
-
-def _load_bench():
-    spec = importlib.util.spec_from_file_location("bench_large_quality", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = _load_bench()
+bench = load_bench("bench_large_quality")
 
 
 def test_subdivided_faces_know_the_face_they_came_from() -> None:

@@ -1,13 +1,11 @@
 """bench/best_worst.py: the best and the worst mesh of each category of a benchmark run."""
 
 import csv
-import importlib.util
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-spec = importlib.util.spec_from_file_location("best_worst", ROOT / "bench" / "best_worst.py")
-best_worst = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(best_worst)
+from bench_scripts import load_bench
+
+best_worst = load_bench("best_worst")
 
 
 def write_run(folder: Path, rows: list[tuple[int, str, str, float, str]]) -> Path:

@@ -2,26 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from meshseg.api import segment
 
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "classic_sheet.py"
+from bench_scripts import load_bench
 
-
-def _load_bench():
-    spec = importlib.util.spec_from_file_location("classic_sheet", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = _load_bench()
+bench = load_bench("classic_sheet")
 
 
 def test_the_sheet_has_a_row_per_mesh_and_the_config_s_counts(tmp_path: Path) -> None:

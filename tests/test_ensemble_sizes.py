@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,18 +10,9 @@ import pytest
 
 from meshseg.io.segfile import write_seg
 
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "ensemble_sizes.py"
+from bench_scripts import load_bench
 
-
-def _load():
-    spec = importlib.util.spec_from_file_location("ensemble_sizes", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["ensemble_sizes"] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = _load()
+bench = load_bench("ensemble_sizes")
 #: mesh id -> category: two categories of two meshes, so fold A is ids 1 and 3
 CATEGORIES = {1: "Cup", 2: "Cup", 3: "Ant", 4: "Ant"}
 TRUTH = np.repeat(np.arange(3), 10)

@@ -3,22 +3,11 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
-import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "speed_curve.py"
+from bench_scripts import load_bench
 
-
-def _load_bench():
-    spec = importlib.util.spec_from_file_location("speed_curve", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["speed_curve"] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = _load_bench()
+bench = load_bench("speed_curve")
 FIELDS = [
     "id",
     "category",

@@ -2,25 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import trimesh
 
-SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "tune_merge.py"
+from bench_scripts import load_bench
 
-
-def _load_bench():
-    spec = importlib.util.spec_from_file_location("tune_merge", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclass looks itself up there
-    spec.loader.exec_module(module)
-    return module
-
-
-bench = _load_bench()
+bench = load_bench("tune_merge")
 
 
 def _prepared(humans: list) -> tuple[object, np.ndarray]:
