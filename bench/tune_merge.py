@@ -24,6 +24,11 @@ other fold; the same for k from the model (each mesh's most common human
 count). The script prints both folds' held-in and held-out scores and every
 combination's score on the whole set.
 
+``--grid '{"visibility_weight": [0, 5, 7, 9]}'`` adds the line-of-sight term
+(:mod:`meshseg.algorithms.visibility`, traced once per mesh and combination,
+``visibility_samples`` segments per pair of pieces); its weight, like every
+other, is chosen on the full pipeline in docs/quality.md.
+
 ``--ceilings`` instead scores each person's count (the tree cut at each
 person's number of parts) for the shipped merge order beside two oracles
 that read the human segmentations: the merge order people agree on, and the
@@ -50,6 +55,7 @@ from meshseg.algorithms.decimation import simplify_mesh
 from meshseg.algorithms.parts import MergeTree, connected_pieces, merge_tree
 from meshseg.algorithms.projection import nearest_face_labels
 from meshseg.algorithms.thickness import shape_diameter
+from meshseg.algorithms.visibility import DEFAULT_SAMPLES, piece_visibility
 from meshseg.evaluation.dataset import category_of, fold_of, scan_dataset
 from meshseg.evaluation.metrics import rand_index_error
 from meshseg.evaluation.plan import model_k
@@ -148,6 +154,13 @@ def level_scores(
     """
     mesh, k, params = args
     graph = dual_graph(mesh.working)
+    params = dict(params)
+    samples = int(params.pop("visibility_samples", DEFAULT_SAMPLES))
+    if params.get("visibility_weight"):
+        pieces = connected_pieces(graph.pairs, mesh.over[k])
+        params["visibility"] = piece_visibility(
+            mesh.working, pieces, samples, rng=np.random.default_rng(0)
+        )
     tree = merge_tree(graph, mesh.working.area_faces, mesh.over[k], mesh.thickness, **params)
     scores = np.full(tree.n_pieces + 1, np.nan)
     per_human = np.full((tree.n_pieces + 1, len(mesh.humans)), np.nan)

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from meshseg.algorithms.parts import FORCED, automatic_threshold, merge_tree
+from meshseg.algorithms.parts import FORCED, automatic_threshold, connected_pieces, merge_tree
 from meshseg.algorithms.thickness import DEFAULT_CONE, DEFAULT_RAYS, shape_diameter
+from meshseg.algorithms.visibility import DEFAULT_SAMPLES, piece_visibility
 from meshseg.mesh.geometry import dual_graph
 from meshseg.pipeline.params import Param
 from meshseg.pipeline.stage import Stage
@@ -76,6 +77,23 @@ class MergeStage(Stage):
             "a short cut (limbs) stay apart, slabs cut across a body merge",
             low=0.0,
         ),
+        "visibility": Param(
+            float,
+            0.0,
+            "weight of how much less the two pieces see each other through the inside than "
+            "the more convex of them sees itself (shares of straight segments that stay "
+            "inside): pieces convex together (two slabs of a leg) merge first, a part that "
+            "hides from its neighbour (a finger on a palm) stays apart; 0 leaves it out (and "
+            "casts no rays)",
+            low=0.0,
+        ),
+        "visibility_samples": Param(
+            int,
+            DEFAULT_SAMPLES,
+            "visibility: segments traced between every two pieces, and within each",
+            low=1,
+            high=4096,
+        ),
         "size_area": Param(
             float,
             0.05,
@@ -127,6 +145,10 @@ class MergeStage(Stage):
         thickness = None
         if self.thickness > 0:
             thickness = shape_diameter(mesh, self.rays, self.cone, rng=state.rng)
+        visibility = None
+        if self.visibility > 0:
+            pieces = connected_pieces(graph.pairs, state.labels)
+            visibility = piece_visibility(mesh, pieces, self.visibility_samples, rng=state.rng)
         tree = merge_tree(
             graph,
             np.asarray(mesh.area_faces, dtype=np.float64),
@@ -139,6 +161,8 @@ class MergeStage(Stage):
             cut_weight=self.cut,
             size_count=self.size_count,
             size_count_after=self.threshold,
+            visibility=visibility,
+            visibility_weight=self.visibility,
         )
         if self.k == "auto":
             threshold = automatic_threshold(tree, self.threshold, self.relative, self.threshold_max)

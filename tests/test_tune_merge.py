@@ -54,3 +54,15 @@ def test_the_pieces_oracle_counts_a_piece_that_straddles_a_cut() -> None:
     prepared, _ = _prepared([off_grid])
     _, _, _, pieces = bench.ceiling_scores(prepared)
     assert pieces > 0.0
+
+
+def test_the_harness_traces_visibility_when_its_weight_is_set() -> None:
+    prepared, over = _prepared([lambda x: (x > 0).astype(np.int64)])
+    _, scores_off, sal_off, n, _ = bench.level_scores((prepared, 30, {"min_area": 0.0}))
+    params = {"min_area": 0.0, "visibility_weight": 5.0, "visibility_samples": 16}
+    _, scores_on, sal_on, n_on, _ = bench.level_scores((prepared, 30, params))
+    assert n == n_on == len(np.unique(over))
+    # slabs of a straight box see each other as well as themselves: the term adds nothing,
+    # so the traced matrix reached merge_tree (a wrong shape would raise) and left it alone
+    assert np.allclose(sal_on, sal_off) and np.allclose(scores_on, scores_off, equal_nan=True)
+    assert params == {"min_area": 0.0, "visibility_weight": 5.0, "visibility_samples": 16}

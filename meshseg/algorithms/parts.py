@@ -7,7 +7,7 @@ than needed and then repeatedly merges the two adjacent pieces whose common
 boundary is least *salient*:
 
 ``salience(a, b) = [concavity(a, b) / mean concavity + thickness_weight * |T_a - T_b|
-+ cut_weight * log(sqrt(A_s) / L_ab)] * size(A_s)``
++ cut_weight * log(sqrt(A_s) / L_ab) + visibility_weight * max(0, V_own - V_ab)] * size(A_s)``
 
 - ``concavity(a, b)`` is the length-weighted mean concave dihedral angle
   along the boundary of ``a`` and ``b`` (convex edges count as 0), and the
@@ -22,6 +22,12 @@ boundary is least *salient*:
   part that hangs on a short cut (a leg, a finger) protrudes, while a slab
   of a body is cut across its whole width (the paper's section 4 names the
   cut length as what a concavity-only method misses);
+- ``V_ab`` is the share of straight segments between a point of ``a`` and
+  a point of ``b`` that stay inside the shape, and ``V_own`` the same within
+  the more convex of the two pieces (:mod:`meshseg.algorithms.visibility`):
+  two slabs of a leg see each other as well as each sees itself, a finger
+  and the palm it stands on do not, so pieces that are convex together merge
+  first;
 - ``size(A_s) = min(1, A_s / (size_area * total area)) ** size_power`` lowers
   the salience of small pieces, so a part must be large or sharply creased
   to stay apart.
@@ -199,6 +205,8 @@ def merge_tree(
     cut_weight: float = 0.0,
     size_count: float = 0.0,
     size_count_after: float | None = None,
+    visibility: np.ndarray | None = None,
+    visibility_weight: float = 0.0,
 ) -> MergeTree:
     """Merge the pieces of ``labels`` greedily, least salient boundary first.
 
@@ -239,6 +247,18 @@ def merge_tree(
         automatic count are exactly those without it, and the merges after it
         follow the count-aware order but record each boundary's own salience,
         so :meth:`MergeTree.count_at` at that threshold gives the same count.
+    visibility : (m, m) float, optional
+        Share of face pairs of every two starting pieces (``m`` connected
+        pieces of ``labels``, numbered as :func:`connected_pieces` numbers them)
+        that see each other through the inside, each piece's own on the diagonal
+        (:func:`meshseg.algorithms.visibility.piece_visibility`); needed when
+        ``visibility_weight`` is not 0.
+    visibility_weight : float
+        Weight of ``max(0, own - between)`` in the salience: ``between`` is the
+        area-weighted mean visibility between the two pieces, ``own`` the larger
+        of the two pieces' visibility within themselves (merged pieces combine
+        their starting pieces' by area): pieces that are convex together merge
+        first.
 
     Returns
     -------
@@ -252,6 +272,16 @@ def merge_tree(
     pieces = connected_pieces(pairs, labels)
     m = int(pieces.max()) + 1 if n else 0
     area = np.bincount(pieces, np.asarray(face_area, dtype=np.float64), m)
+    seen = None  # area-weighted visibility sums between the current pieces
+    if visibility_weight:
+        if visibility is None:
+            raise StageError("a visibility weight needs the pieces' visibility")
+        visibility = np.asarray(visibility, dtype=np.float64)
+        if visibility.shape != (m, m):
+            raise StageError(
+                f"visibility has shape {visibility.shape}, the labels have {m} connected pieces"
+            )
+        seen = visibility * np.outer(area, area)
     total = float(area.sum())
     log_thick = np.zeros(m)
     if thickness_weight:
@@ -288,6 +318,11 @@ def merge_tree(
         if cut_weight:
             small = min(area[i], area[j])
             score += cut_weight * np.log(max(np.sqrt(small), 1e-300) / max(blen, 1e-300))
+        if seen is not None:
+            between = seen[i, j] / max(area[i] * area[j], 1e-300)
+            own_i = seen[i, i] / max(area[i] ** 2, 1e-300)
+            own = max(own_i, seen[j, j] / max(area[j] ** 2, 1e-300))
+            score += visibility_weight * max(0.0, own - between)
         on = size_count and counting[0] and counted
         small_share = max(size_area, size_count / left[0]) if on else size_area
         if small_share > 0:
@@ -345,6 +380,9 @@ def merge_tree(
         neighbours[gone] = {}
         area[kept] += area[gone]
         log_thick[kept] += log_thick[gone]
+        if seen is not None:
+            seen[kept] += seen[gone]
+            seen[:, kept] += seen[:, gone]
         alive_set.discard(gone)
         if not neighbours[kept]:
             alive_set.discard(kept)

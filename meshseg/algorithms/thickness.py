@@ -101,6 +101,53 @@ def _fill_missing(mesh: trimesh.Trimesh, values: np.ndarray) -> np.ndarray:
     return out
 
 
+def inward_sign(
+    mesh: trimesh.Trimesh,
+    centroids: np.ndarray,
+    normals: np.ndarray,
+    local: np.ndarray | None = None,
+    step: float | None = None,
+) -> float:
+    """-1 where the inside lies against the face normals (outward-oriented), +1 along them.
+
+    On a closed, outward-oriented mesh every ray cast against the normal hits the
+    surface, and rays along it hit only in concave places; so on up to
+    :data:`PROBE_FACES` faces the rays of ``local`` are cast both ways, and the side
+    where more of them hit is inside (a tie counts as outward-oriented).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The mesh, (n,) faces.
+    centroids, normals : (n, 3) float
+        Face centroids and unit normals.
+    local : (r, 3) float, optional
+        Unit ray directions around +z, turned around each probed normal; one ray
+        straight along the normal when not given.
+    step : float, optional
+        How far from the centroid each ray starts; 1e-4 of the mean face's size when
+        not given.
+
+    Returns
+    -------
+    float
+        -1.0 or 1.0.
+    """
+    n = len(centroids)
+    if n == 0:
+        return -1.0
+    if local is None:
+        local = np.array([[0.0, 0.0, 1.0]])
+    if step is None:
+        step = 1e-4 * float(np.sqrt(max(mesh.area, 1e-300) / n))
+    probe = np.unique(np.linspace(0, n - 1, min(n, PROBE_FACES)).astype(np.int64))
+    inward = [
+        int(np.isfinite(_cast(mesh, centroids[probe], sign * normals[probe], local, step)).sum())
+        for sign in (-1.0, 1.0)
+    ]
+    return -1.0 if inward[0] >= inward[1] else 1.0
+
+
 def shape_diameter(
     mesh: trimesh.Trimesh,
     rays: int = DEFAULT_RAYS,
@@ -143,14 +190,7 @@ def shape_diameter(
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     step = 1e-4 * float(np.sqrt(max(mesh.area, 1e-300) / n))
     local = _cone_samples(rays, cone, rng)
-    # which side is inside: on a closed, outward-oriented mesh every ray cast
-    # against the normal hits, and rays along it hit only in concave places
-    probe = np.unique(np.linspace(0, n - 1, min(n, PROBE_FACES)).astype(np.int64))
-    inward = [
-        int(np.isfinite(_cast(mesh, centroids[probe], sign * normals[probe], local, step)).sum())
-        for sign in (-1.0, 1.0)
-    ]
-    sign = -1.0 if inward[0] >= inward[1] else 1.0
+    sign = inward_sign(mesh, centroids, normals, local, step)
     lengths = _cast(mesh, centroids, sign * normals, local, step)
     valid = np.isfinite(lengths)
     med = np.full(n, np.nan)
