@@ -2,7 +2,7 @@
 
     MESHSEG_DATA=../shared/data python bench/classic_sheet.py -o docs/classic-meshes.png
     python bench/classic_sheet.py --cut-faces -o docs/cut-faces.png MESH...
-    python bench/classic_sheet.py --at 3,6,14 -o docs/cow-tree.png $MESHSEG_DATA/meshes/cow.obj
+    python bench/classic_sheet.py --at 3,6,12 -o docs/cow-tree.png $MESHSEG_DATA/meshes/cow.obj
 
 Each row is one mesh of ``$MESHSEG_DATA/meshes`` (cow, horse, hand,
 armadillo, bunny by default) with the config's parts, seen from the front,

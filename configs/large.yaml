@@ -6,8 +6,9 @@
 # each), so it runs on at most a few thousand faces. Here the working mesh is
 # 20000 faces and the embedding comes from Nystrom's landmark approximation,
 # whose memory grows as faces x landmarks. The over-segmentation is merged into
-# parts with the default config's weights (without its raised stop beside sharp
-# creases, merge.relative, which was measured on 4000 working faces only), and the
+# parts with the default config's weights before its raised stop beside sharp
+# creases (merge.relative) and its line-of-sight term (merge.visibility, with its
+# threshold of 6.5), both measured on 4000 working faces only, and the
 # boundaries are refined on the full mesh's own creases. The README's "Large meshes" section compares the paths.
 seed: 0
 stages:
@@ -19,7 +20,8 @@ stages:
   - embed: {method: nystrom, landmarks: 400, k: 30, delta: 0.03, eta: 0.02, kernel: laplace}
   - seed
   - kmeans
-  # the default config's merge (chosen by cross-validation on the dense path)
+  # the default config's merge before the raised stop and the line-of-sight term
+  # (chosen by cross-validation on the dense path)
   - merge: {threshold: 4.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   # nearest-face labels on the full mesh, then a minimum cut in a band around
   # each boundary on the full mesh's angular distance (Katz & Tal's fuzzy cut)

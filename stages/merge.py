@@ -84,7 +84,7 @@ class MergeStage(Stage):
             "the more convex of them sees itself (shares of straight segments that stay "
             "inside): pieces convex together (two slabs of a leg) merge first, a part that "
             "hides from its neighbour (a finger on a palm) stays apart; 0 leaves it out (and "
-            "casts no rays)",
+            "casts no rays); the default config uses 9, with threshold 6.5",
             low=0.0,
         ),
         "visibility_samples": Param(

@@ -60,15 +60,19 @@ def test_limbs_of_differing_thickness_are_each_one_part() -> None:
 
 def test_the_default_keeps_each_limb_of_differing_thickness_one_part() -> None:
     """Once a known failure: on working meshes of 3000 and 3200 faces the thinnest limb is cut
-    across (salience 4.6 against the threshold of 4), and those two members agree. The limbs
-    hang on creases far sharper than that, so the relative rule (merge.relative) raises the stop
-    to a quarter of the sharpest and the slice merges back; without the rule it stays."""
+    across (salience 4.6 against the old threshold of 4), and those two members agree. Two
+    things now merge the slice back, each alone: the relative rule (merge.relative) raises the
+    stop to a quarter of the sharpest crease, and the shipped salience with its visibility
+    term (the two slices of a straight limb see each other) and threshold 6.5 keeps it below
+    the stop. The salience before the visibility term, without the rule, cuts it."""
     mesh, truth = _limbs_of_four_thicknesses()
     result = meshseg.segment(mesh)
     assert result.k == 5
     assert rand_index_error(result.labels, truth) < 0.01
     assert _merge_notes(result)["threshold"] > 8.0  # raised: a quarter of the sharpest crease
-    assert meshseg.segment(mesh, overrides={"merge.relative": 0.0}).k == 6
+    assert meshseg.segment(mesh, overrides={"merge.relative": 0.0}).k == 5
+    old = {"merge.relative": 0.0, "merge.visibility": 0.0, "merge.threshold": 4.0}
+    assert meshseg.segment(mesh, overrides=old).k == 6
 
 
 def test_thin_limbs_sliced_across_merge_back_beside_sharp_creases() -> None:
@@ -184,18 +188,19 @@ def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
 
 
 def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
-    """A body with three limbs of rising thickness, whose merge saliences straddle the
-    default's threshold: 3.0, 4.0 and 5.0 give 6, 5 and 4 parts. So moving the shipped
-    threshold (4.0, chosen by cross-validation) by 25 % either way fails here. The limbs meet
-    the body at sharp creases, so the shipped relative rule raises the stop on this mesh (to
-    12, where it finds the 4 true parts); the threshold is what decides on meshes without such
-    creases, and it is pinned here with the rule off."""
-    mesh, _ = body_with_limbs(3, 1500, limb_radius=[0.25, 0.4, 0.55])
+    """A body with three thin limbs, each sliced across by the over-segmentation, whose merge
+    saliences straddle the default's threshold: 4.875, 6.5 and 8.125 give 6, 5 and 4 parts
+    (the slices' boundaries score about 6.0 and 7.0). So moving the shipped threshold (6.5,
+    chosen by cross-validation) by 25 % either way fails here. The limbs meet the body at
+    sharp creases, so the shipped relative rule raises the stop on this mesh (to 12, where it
+    finds the 4 true parts); the threshold is what decides on meshes without such creases,
+    and it is pinned here with the rule off."""
+    mesh, _ = body_with_limbs(3, 1500, limb_radius=[0.12, 0.2, 0.3])
     assert meshseg.segment(mesh).k == 4
     off = {"merge.relative": 0.0}
     assert meshseg.segment(mesh, overrides=off).k == 5
-    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 3.0}).k == 6
-    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 5.0}).k == 4
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 4.875}).k == 6
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 8.125}).k == 4
 
 
 def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_count() -> None:
@@ -219,5 +224,5 @@ def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_cou
     assert limbs_apart(counted.at(3)) == {2, 3}  # both thick limbs
     # the merges past the switch record each boundary's own salience, all above the threshold
     stop = plain.tree.n_pieces - plain.k
-    assert (counted.tree.scores[stop:] > 4.0).all()
+    assert (counted.tree.scores[stop:] > 6.5).all()
     assert np.array_equal(counted.tree.merges[:stop], plain.tree.merges[:stop])

@@ -88,8 +88,14 @@ def test_a_fixed_k_run_cuts_the_same_tree(simplified_run) -> None:
     fixed = meshseg.segment(mesh, k=3)
     assert fixed.k == 3
     assert np.array_equal(fixed.at(3), fixed.labels)
-    # the same seed gives the same tree: its cut at 3 is the automatic run's
-    assert np.array_equal(simplified_run.at(3), fixed.labels)
+    # one run (no ensemble, whose medoid may keep another member at another count: on this
+    # symmetric body the members keep different pairs of its six equal limbs at 3 parts): the
+    # same seed gives the same tree, so its cut at 3 is the automatic run's
+    single = {"ensemble": None}
+    auto = meshseg.segment(mesh, overrides=single)
+    fixed = meshseg.segment(mesh, k=3, overrides=single)
+    assert auto.k > 3
+    assert np.array_equal(auto.at(3), fixed.labels)
 
 
 def test_a_pipeline_without_merge_has_no_tree_and_says_what_to_do() -> None:
