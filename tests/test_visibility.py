@@ -200,3 +200,13 @@ def test_a_thin_curved_wall_hides_from_itself_about_as_much_as_from_its_neighbou
         b = (a + 1) % 4
         between = vis[a, b]
         assert max(own[a], own[b]) - between < 0.6 * (1.0 - between)
+
+
+def test_tracing_in_batches_gives_the_same_shares() -> None:
+    mesh, truth = t_shape(1200)
+    whole = piece_visibility(mesh, truth, samples=32, rng=np.random.default_rng(2))
+    for chunk in (1, 32, 70):  # a pair per batch (at least one), two pairs, pairs split unevenly
+        batched = piece_visibility(
+            mesh, truth, samples=32, rng=np.random.default_rng(2), chunk=chunk
+        )
+        assert np.array_equal(batched, whole)

@@ -38,6 +38,8 @@ from meshseg.errors import StageError
 DEFAULT_SAMPLES = 64
 #: How far inside the surface a segment's ends are moved, in units of the mean face's size.
 INSET = 0.05
+#: Rays per batch: about 100 MB of temporaries (30 pieces and 64 samples are 30,000 rays).
+CHUNK_RAYS = 500_000
 
 
 def piece_visibility(
@@ -45,6 +47,7 @@ def piece_visibility(
     pieces: np.ndarray,
     samples: int = DEFAULT_SAMPLES,
     rng: np.random.Generator | None = None,
+    chunk: int = CHUNK_RAYS,
 ) -> np.ndarray:
     """Share of face pairs of every two pieces that see each other through the inside.
 
@@ -60,6 +63,9 @@ def piece_visibility(
         Face pairs traced per pair of pieces, at least 1.
     rng : numpy.random.Generator, optional
         Draws the faces.
+    chunk : int
+        Rays traced per batch (whole pairs of pieces per batch, at least one): the memory
+        stays bounded when there are many pieces, and the result does not depend on it.
 
     Returns
     -------
@@ -102,16 +108,32 @@ def piece_visibility(
         picks[:, p] = rng.choice(members, size=(2, samples), p=chance)
 
     rows, cols = np.triu_indices(m)
-    origins = inner[picks[0, rows].ravel()]
-    targets = inner[picks[1, cols].ravel()]
-    span = targets - origins
-    length = np.linalg.norm(span, axis=1)
-    directions = span / np.maximum(length[:, None], 1e-300)
-    locations, ray_index, _ = mesh.ray.intersects_location(origins, directions, multiple_hits=False)
-    hit = np.full(len(origins), np.inf)
-    if len(ray_index):
-        hit[ray_index] = np.linalg.norm(locations - origins[ray_index], axis=1)
-    seen = (hit >= length - 2.0 * inset).reshape(len(rows), samples).mean(axis=1)
+    seen = np.empty(len(rows))
+    step = max(1, chunk // samples)  # pairs per batch of rays: bounded memory for many pieces
+    for lo in range(0, len(rows), step):
+        r, c = rows[lo : lo + step], cols[lo : lo + step]
+        seen[lo : lo + step] = _seen_shares(mesh, inner[picks[0, r]], inner[picks[1, c]], inset)
     out[rows, cols] = seen
     out[cols, rows] = seen
     return out
+
+
+def _seen_shares(
+    mesh: trimesh.Trimesh, origins: np.ndarray, targets: np.ndarray, inset: float
+) -> np.ndarray:
+    """Share of the segments ``origins[k, s] -> targets[k, s]`` that meet no surface, (k,).
+
+    ``origins`` and ``targets`` are (k, samples, 3); a segment is clear when the first hit
+    along it lies no nearer than its length less twice ``inset`` (its ends are that far
+    inside the surface).
+    """
+    pairs, samples = origins.shape[:2]
+    start = origins.reshape(-1, 3)
+    span = targets.reshape(-1, 3) - start
+    length = np.linalg.norm(span, axis=1)
+    directions = span / np.maximum(length[:, None], 1e-300)
+    locations, ray_index, _ = mesh.ray.intersects_location(start, directions, multiple_hits=False)
+    hit = np.full(len(start), np.inf)
+    if len(ray_index):
+        hit[ray_index] = np.linalg.norm(locations - start[ray_index], axis=1)
+    return (hit >= length - 2.0 * inset).reshape(pairs, samples).mean(axis=1)
