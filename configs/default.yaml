@@ -55,36 +55,37 @@ stages:
   # boundary's concavity over the mesh's mean, plus the log thickness ratio
   # of the two pieces (x6), plus how much the smaller piece hangs on a short
   # cut (x3), plus how much less the two pieces see each other through the
-  # inside than the more convex one sees itself (x9: a finger hides from the
-  # palm, two slabs of a leg do not), lowered for pieces under 5% of the area.
-  # Merging stops at the first boundary more salient than 6.5 (k: auto);
-  # `--k N` merges to N parts. 2-fold CV of the visibility weight and the
-  # threshold together (the folds chose 9 / 6.0 and 7 / 6.5): 1-RI 0.0988 ->
-  # 0.0961 in-sample, each person's count 0.091 -> 0.088 (README: Quality).
+  # inside than the less convex one sees itself (x16: a finger hides from the
+  # palm, two slabs of a leg or of a bending tentacle do not), lowered for
+  # pieces under 5% of the area. Merging stops at the first boundary more
+  # salient than 7 (k: auto); `--k N` merges to N parts. 2-fold CV of the
+  # visibility weight and the threshold together (the folds chose 16 / 7.5 and
+  # 16 / 7.0): 1-RI 0.0988 -> 0.0925 in-sample, each person's count 0.091 ->
+  # 0.086 (README: Quality).
   # On a mesh whose parts meet at sharp creases the stop is raised to a quarter
   # of its most salient boundary (at most 12): beside creases of salience 30, a
-  # boundary of 7 is a soft one (a thin limb sliced across, a vase's rim) and is
+  # boundary of 8 is a soft one (a thin limb sliced across, a vase's rim) and is
   # merged (chosen by 2-fold CV before the visibility term).
   - merge:
       k: auto
-      threshold: 6.5
+      threshold: 7.0
       relative: 0.25
       threshold_max: 12.0
       thickness: 6.0
       cut: 3.0
-      visibility: 9.0
+      visibility: 16.0
       size_area: 0.05
       size_power: 0.5
       min_area: 0.005
-      # Once every boundary left is above the threshold (6.5), pieces under
+      # Once every boundary left is above the threshold (7), pieces under
       # max(5 %, 0.8 / parts left) of the area count as small, so the tree's coarse cuts
       # (Result.at, --k below that count) keep the parts that are large for their count: the
       # cow at 3 parts is head, body and tail, not body, tail and a horn. Chosen by 2-fold CV
       # on each person's count. Where the stop is raised (relative) the automatic count is a
       # cut of this same tree, so Result.at(n) and --k n agree (before the visibility term, 1
       # benchmark mesh of 152 got other automatic labels than without size_count). 1.2 and
-      # 1.6 were tried again with the visibility term: each person's count 0.0878 -> 0.0885
-      # and 0.0889.
+      # 1.6 were tried again with an earlier form of the visibility term (weight 7,
+      # threshold 6): each person's count 0.0878 -> 0.0885 and 0.0889.
       size_count: 0.8
   # Every face of the full mesh takes the label of its nearest working face,
   # then each boundary settles on the cheapest cut nearby (minimum cut), its

@@ -11,7 +11,7 @@ stages:
   - embed: {k: 30}
   - seed
   - kmeans
-  - merge: {threshold: 6.5, relative: 0.25, threshold_max: 12.0, thickness: 6.0, cut: 3.0, visibility: 9.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
+  - merge: {threshold: 7.0, relative: 0.25, threshold_max: 12.0, thickness: 6.0, cut: 3.0, visibility: 16.0, size_area: 0.05, size_power: 0.5, min_area: 0.005}
   - project: {refine: mincut, eta: 0.02}
   - recurse:
       max_depth: 3

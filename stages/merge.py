@@ -81,10 +81,10 @@ class MergeStage(Stage):
             float,
             0.0,
             "weight of how much less the two pieces see each other through the inside than "
-            "the more convex of them sees itself (shares of straight segments that stay "
+            "the less convex of them sees itself (shares of straight segments that stay "
             "inside): pieces convex together (two slabs of a leg) merge first, a part that "
             "hides from its neighbour (a finger on a palm) stays apart; 0 leaves it out (and "
-            "casts no rays); the default config uses 9, with threshold 6.5",
+            "casts no rays); the default config uses 16, with threshold 7.0",
             low=0.0,
         ),
         "visibility_samples": Param(

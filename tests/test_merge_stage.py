@@ -63,7 +63,7 @@ def test_the_default_keeps_each_limb_of_differing_thickness_one_part() -> None:
     across (salience 4.6 against the old threshold of 4), and those two members agree. Two
     things now merge the slice back, each alone: the relative rule (merge.relative) raises the
     stop to a quarter of the sharpest crease, and the shipped salience with its visibility
-    term (the two slices of a straight limb see each other) and threshold 6.5 keeps it below
+    term (the two slices of a straight limb see each other) and threshold 7.0 keeps it below
     the stop. The salience before the visibility term, without the rule, cuts it."""
     mesh, truth = _limbs_of_four_thicknesses()
     result = meshseg.segment(mesh)
@@ -189,8 +189,8 @@ def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
 
 def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     """A body with three thin limbs, each sliced across by the over-segmentation, whose merge
-    saliences straddle the default's threshold: 4.875, 6.5 and 8.125 give 6, 5 and 4 parts
-    (the slices' boundaries score about 6.0 and 7.0). So moving the shipped threshold (6.5,
+    saliences straddle the default's threshold: 5.25, 7.0 and 8.75 give 6, 5 and 4 parts
+    (the slices' boundaries score about 6.5 and 7.4). So moving the shipped threshold (7.0,
     chosen by cross-validation) by 25 % either way fails here. The limbs meet the body at
     sharp creases, so the shipped relative rule raises the stop on this mesh (to 12, where it
     finds the 4 true parts); the threshold is what decides on meshes without such creases,
@@ -199,8 +199,8 @@ def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     assert meshseg.segment(mesh).k == 4
     off = {"merge.relative": 0.0}
     assert meshseg.segment(mesh, overrides=off).k == 5
-    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 4.875}).k == 6
-    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 8.125}).k == 4
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 5.25}).k == 6
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 8.75}).k == 4
 
 
 def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_count() -> None:
@@ -224,5 +224,5 @@ def test_below_the_automatic_count_the_order_keeps_the_parts_large_for_their_cou
     assert limbs_apart(counted.at(3)) == {2, 3}  # both thick limbs
     # the merges past the switch record each boundary's own salience, all above the threshold
     stop = plain.tree.n_pieces - plain.k
-    assert (counted.tree.scores[stop:] > 6.5).all()
+    assert (counted.tree.scores[stop:] > 7.0).all()
     assert np.array_equal(counted.tree.merges[:stop], plain.tree.merges[:stop])

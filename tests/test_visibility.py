@@ -126,6 +126,27 @@ def test_the_visibility_term_decides_which_boundary_goes_first() -> None:
         merge_tree(graph, box.area_faces, labels, visibility_weight=1.0)
 
 
+def test_the_term_asks_no_more_convexity_than_the_less_convex_piece_has() -> None:
+    # the middle of three slabs hides from itself as much as from its neighbours (a slab of a
+    # bending tentacle): merging it costs nothing, whatever the convex neighbours see
+    box = trimesh.creation.box((3.0, 1.0, 1.0)).subdivide().subdivide().subdivide()
+    graph = dual_graph(box)
+    labels = _chain_of_three(box)
+    pieces = connected_pieces(graph.pairs, labels)
+    middle = pieces[np.argmin(np.abs(box.triangles_center[:, 0]))]
+    vis = np.ones((3, 3))
+    vis[middle, :] = vis[:, middle] = 0.3
+    tree = merge_tree(
+        graph, box.area_faces, labels, min_area=0.0, visibility=vis, visibility_weight=4.0
+    )
+    assert tree.scores[0] == pytest.approx(0.0, abs=1e-12)  # flat sides: no other term either
+    vis[middle, middle] = 0.9  # now the middle is convex on its own and hides from both
+    tree = merge_tree(
+        graph, box.area_faces, labels, min_area=0.0, visibility=vis, visibility_weight=4.0
+    )
+    assert tree.scores[0] == pytest.approx(4.0 * (0.9 - 0.3))
+
+
 def test_merged_pieces_combine_their_visibility_by_area() -> None:
     # four slabs of a box; the last merge's salience is the visibility term of the two
     # halves, the area-weighted mean of the slabs' visibilities across the middle
@@ -188,7 +209,7 @@ def test_the_merge_stage_adds_the_term_it_is_given() -> None:
 def test_a_thin_curved_wall_hides_from_itself_about_as_much_as_from_its_neighbours() -> None:
     # a tube with a wall 5 % of its radius, cut into quarters: a chord between two points of a
     # quarter leaves the wall as readily as a chord to the next quarter, so the merge term
-    # (own - between) is well below what 1 - between would charge
+    # (the less convex piece's own - between) is well below what 1 - between would charge
     tube = trimesh.creation.annulus(r_min=0.95, r_max=1.0, height=1.0, sections=64)
     tube = tube.subdivide().subdivide()
     c = tube.triangles_center
@@ -199,7 +220,7 @@ def test_a_thin_curved_wall_hides_from_itself_about_as_much_as_from_its_neighbou
     for a in range(4):
         b = (a + 1) % 4
         between = vis[a, b]
-        assert max(own[a], own[b]) - between < 0.6 * (1.0 - between)
+        assert min(own[a], own[b]) - between < 0.6 * (1.0 - between)
 
 
 def test_tracing_in_batches_gives_the_same_shares() -> None:

@@ -24,10 +24,11 @@ boundary is least *salient*:
   cut length as what a concavity-only method misses);
 - ``V_ab`` is the share of straight segments between a point of ``a`` and
   a point of ``b`` that stay inside the shape, and ``V_own`` the same within
-  the more convex of the two pieces (:mod:`meshseg.algorithms.visibility`):
+  the less convex of the two pieces (:mod:`meshseg.algorithms.visibility`):
   two slabs of a leg see each other as well as each sees itself, a finger
   and the palm it stands on do not, so pieces that are convex together merge
-  first;
+  first, and the union is never asked to be more convex than its least
+  convex piece already is (a bending tentacle's slab hides from itself);
 - ``size(A_s) = min(1, A_s / (size_area * total area)) ** size_power`` lowers
   the salience of small pieces, so a part must be large or sharply creased
   to stay apart.
@@ -255,7 +256,7 @@ def merge_tree(
         ``visibility_weight`` is not 0.
     visibility_weight : float
         Weight of ``max(0, own - between)`` in the salience: ``between`` is the
-        area-weighted mean visibility between the two pieces, ``own`` the larger
+        area-weighted mean visibility between the two pieces, ``own`` the smaller
         of the two pieces' visibility within themselves (merged pieces combine
         their starting pieces' by area): pieces that are convex together merge
         first.
@@ -321,7 +322,7 @@ def merge_tree(
         if seen is not None:
             between = seen[i, j] / max(area[i] * area[j], 1e-300)
             own_i = seen[i, i] / max(area[i] ** 2, 1e-300)
-            own = max(own_i, seen[j, j] / max(area[j] ** 2, 1e-300))
+            own = min(own_i, seen[j, j] / max(area[j] ** 2, 1e-300))
             score += visibility_weight * max(0.0, own - between)
         on = size_count and counting[0] and counted
         small_share = max(size_area, size_count / left[0]) if on else size_area

@@ -20,10 +20,12 @@ segments, and ``visibility[p, p]`` the same within one piece. Merged pieces
 combine by area (:func:`meshseg.algorithms.parts.merge_tree` keeps the
 area-weighted sums), so nothing is traced again while merging.
 
-What counts is how much less two pieces see each other than the more convex
+What counts is how much less two pieces see each other than the less convex
 of them sees itself: the slabs of a thin curved wall (a cup, a vase) hide
 from each other across the hollow, but each hides from itself as much, so
-the wall is not cut into its slabs.
+the wall is not cut into its slabs; likewise a slab of a thin part that
+bends (a tentacle) and the next one. The larger of the two (the more convex
+piece) cut more of those (docs/quality.md, "Parts that see each other").
 """
 
 from __future__ import annotations
