@@ -133,3 +133,21 @@ def test_off_polygons_of_any_size_are_triangulated(tmp_path: Path) -> None:
     assert mesh.is_watertight
     result = meshseg.segment(path)
     assert result.labels.shape == (16,)
+
+
+def _merge_values(config: str) -> dict:
+    """The top-level merge stage's values of a shipped config, as resolved."""
+    spec = resolve_config(config)
+    stage = next(s for s in spec.stages if s.name == "merge")
+    return dict(stage.values)
+
+
+@pytest.mark.parametrize("config", ["fixed-k", "hierarchical", "hierarchical-large"])
+def test_the_configs_built_on_the_default_merge_with_its_salience(config: str) -> None:
+    # the salience and its order (threshold: where size_count starts) are the default's, so
+    # `-c fixed-k --k n` and the hierarchy's level 1 cut the same tree as `-c default --k n`
+    keys = ("threshold", "thickness", "cut", "visibility", "size_area", "size_power")
+    keys += ("size_count", "min_area", "visibility_samples")
+    default, other = _merge_values("default"), _merge_values(config)
+    assert {k: other[k] for k in keys} == {k: default[k] for k in keys}
+    assert default["visibility"] > 0
