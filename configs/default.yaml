@@ -22,6 +22,10 @@ ensemble:
   # first is kept: the third could only have won by lying within 0.005 of both, so no mesh's
   # score moves by more (about a third of the benchmark's meshes stop after two runs).
   agree: 0.005
+  # The first two runs always happen, so the second runs in a forked process beside the first
+  # when a CPU is free (not inside the benchmark's or a batch's workers, nor under 1500 faces);
+  # the labels are the same either way. `ensemble.jobs=1` runs them in turn.
+  jobs: auto
 stages:
   # The dense matrices of the method grow as faces^2: a mesh above 4000 faces
   # is segmented on a simplified copy and `project` carries the labels back.
@@ -59,7 +63,7 @@ stages:
   # palm, two slabs of a leg or of a bending tentacle do not), lowered for
   # pieces under 5% of the area. Merging stops at the first boundary more
   # salient than 7 (k: auto); `--k N` merges to N parts. 2-fold CV of the
-  # visibility weight and the threshold together (the folds chose 16 / 7.5 and
+  # visibility weight and the threshold together (the folds chose 16 / 8.0 and
   # 16 / 7.0): 1-RI 0.0988 -> 0.0925 in-sample, each person's count 0.091 ->
   # 0.086 (README: Quality).
   # On a mesh whose parts meet at sharp creases the stop is raised to a quarter

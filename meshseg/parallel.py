@@ -31,6 +31,7 @@ import logging
 import multiprocessing
 import multiprocessing.connection
 import os
+import pickle
 import signal
 import threading
 import traceback
@@ -165,6 +166,25 @@ def available_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: CPUs lent to forked children this process is running beside (:func:`cpus_lent`).
+_lent = 0
+
+
+@contextlib.contextmanager
+def cpus_lent(count: int = 1) -> Iterator[None]:
+    """While active, :func:`default_n_jobs` counts ``count`` CPUs fewer.
+
+    For a process that works while a child it forked (:func:`in_child`) works beside it: the
+    work it does meanwhile should not fork workers onto the child's CPU.
+    """
+    global _lent
+    _lent += count
+    try:
+        yield
+    finally:
+        _lent -= count
+
+
 def can_fork() -> bool:
     """Whether the ``fork`` start method exists here (not on Windows; macOS has it)."""
     return "fork" in multiprocessing.get_all_start_methods()
@@ -192,7 +212,8 @@ def default_n_jobs(size: int, min_size: int, max_resident: int | None = None) ->
     One in-process worker when ``size < min_size``, when ``fork`` is not
     available, or when this process is itself a multiprocessing child (a
     benchmark runner with ``--jobs`` already keeps the CPUs busy, and daemonic
-    workers may not start processes); otherwise every available CPU.
+    workers may not start processes); otherwise every available CPU but those
+    lent to a child working beside this process (:func:`cpus_lent`).
 
     Also one when this process holds more than ``max_resident`` bytes
     (:func:`resident_bytes`). A fork's cost grows with the parent, not with
@@ -215,7 +236,7 @@ def default_n_jobs(size: int, min_size: int, max_resident: int | None = None) ->
                 max_resident / 2**20,
             )
             return 1
-    return available_cpus()
+    return max(1, available_cpus() - _lent)
 
 
 def resolve_n_jobs(
@@ -288,6 +309,72 @@ def in_thread(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Ca
         return answer["value"]
 
     return result
+
+
+def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Callable[[], Any]:
+    """Start ``work(*args)`` in a forked child; the function returned waits and gives its result.
+
+    For work that holds the GIL (scipy's Dijkstra, the merge loop) and so gains nothing from a
+    thread. The child inherits everything in memory; its result comes back pickled, so it
+    should be small (an ensemble member's labels and tree, not its distance matrix). The
+    function returned raises what ``work`` raised (the same exception when it pickles, else a
+    :class:`RuntimeError` with the child's traceback), or a :class:`RuntimeError` when the
+    child died. Waiting, or leaving early (an error, Ctrl-C), always ends the child. A fork
+    the OS refuses raises :class:`WorkersUnavailable` here.
+    """
+    ctx = multiprocessing.get_context("fork")
+    receive, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child_body, args=(work, args, send, os.getpid()), name=name)
+    proc.daemon = True
+    try:
+        proc.start()
+    except OSError as exc:  # fork refused (memory, process limit)
+        receive.close()
+        raise WorkersUnavailable(str(exc)) from exc
+    finally:
+        send.close()
+
+    def result() -> Any:
+        try:
+            try:
+                kind, value = receive.recv()
+            except EOFError:
+                proc.join(timeout=5)
+                raise RuntimeError(
+                    f"worker {name} died before it answered (exit code {proc.exitcode})"
+                ) from None
+            if kind == "error":
+                raise value
+            return value
+        finally:
+            stop_process(proc)
+            receive.close()
+
+    return result
+
+
+def _child_body(work: Callable[..., Any], args: tuple, link, parent: int) -> None:
+    """Body of :func:`in_child`'s process: run, send ``("ok", value)`` or ``("error", exc)``."""
+    worker_setup(parent)  # dies with the parent; Ctrl-C is the parent's to handle
+    try:
+        answer = ("ok", work(*args))
+    except BaseException as exc:
+        answer = ("error", exc)
+        try:
+            pickle.loads(pickle.dumps(exc))
+        except Exception:  # an exception that does not survive pickling: its traceback
+            answer = ("error", RuntimeError(f"worker failed:\n{traceback.format_exc()}"))
+    try:
+        link.send(answer)
+    except Exception:  # the result does not pickle
+        link.send(
+            (
+                "error",
+                RuntimeError(f"worker's result could not be sent back:\n{traceback.format_exc()}"),
+            )
+        )
+    finally:
+        link.close()
 
 
 def run_phases(phases: list[Callable[[int], None]], n_jobs: int, name: str = "meshseg") -> None:

@@ -8,6 +8,7 @@
       through: project              # members run the stages up to this one; the rest run once
       max_faces: 200000             # larger inputs run once, with the stage's own value
       agree: 0.005                  # the first two within this 1-RI: the rest are not run
+      jobs: auto                    # the first two side by side when a CPU is free (1: never)
 
 Every member is exactly the run that ``--set vary=value`` would give, up to
 and including ``through``; the runner keeps the member whose labels disagree
@@ -55,6 +56,11 @@ class EnsembleSpec:
         are not run and the first is kept. With three members that changes no mesh's score
         against anyone by more than ``agree``: the third could only have been kept by lying
         within that distance of both, and 1-RI is a metric.
+    jobs : int or None
+        Processes for the first two members, which always run: 2 runs the second in a forked
+        child beside the first, 1 one after the other; None (``auto``) runs them side by side
+        when this process is not itself a worker and the machine has a second CPU. The labels
+        are the same either way (every stage's generator comes from the seed and its position).
     """
 
     vary: str
@@ -64,6 +70,7 @@ class EnsembleSpec:
     through: int
     max_faces: int
     agree: float = 0.0
+    jobs: int | None = None
 
     def active(self, faces: int) -> bool:
         """Whether an input of ``faces`` faces is segmented by several members."""
@@ -177,8 +184,23 @@ def check_ensemble(
     if isinstance(agree, bool) or not isinstance(agree, int | float) or not 0 <= agree < 1:
         add("ensemble.agree", f"must be a 1-RI in [0, 1) (0: every member runs); got {agree!r}")
         problems += 1
+    jobs = block.get("jobs", "auto")
+    if jobs != "auto" and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        add(
+            "ensemble.jobs",
+            "must be 'auto' (the first two members side by side when a CPU is free) or a "
+            f"positive int (1: one after the other); got {jobs!r}",
+        )
+        problems += 1
     if problems or index is None or through is None or param is None:
         return None
     return EnsembleSpec(
-        str(vary), index, param, tuple(checked), through, int(max_faces), float(agree)
+        str(vary),
+        index,
+        param,
+        tuple(checked),
+        through,
+        int(max_faces),
+        float(agree),
+        None if jobs == "auto" else int(jobs),
     )

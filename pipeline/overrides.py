@@ -23,7 +23,7 @@ from meshseg.pipeline.yaml_reader import Marks, parse_scalar
 #: The keys a config may have at its top level.
 TOP_LEVEL_KEYS = ("seed", "stages", "description", "ensemble")
 #: The keys of its ``ensemble`` block (:mod:`meshseg.pipeline.ensemble`).
-ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces", "agree")
+ENSEMBLE_KEYS = ("vary", "values", "through", "max_faces", "agree", "jobs")
 
 #: The override key for the number of segments (``--set k=6``, ``--k 6``): it sets the
 #: parameter named by ``segment_count_param`` of the last top-level stage that has one.

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from meshseg import parallel
 from meshseg.algorithms.medoid import medoid, rand_disagreement
 from meshseg.algorithms.parts import MergeTree
 from meshseg.algorithms.segment_count import exact_count
@@ -41,6 +42,7 @@ from meshseg.pipeline.config import (
     origin_text,
     whose_bug,
 )
+from meshseg.pipeline.ensemble import EnsembleSpec
 from meshseg.pipeline.memo import BACKGROUND_FULL_FACES, FullMeshMemo
 from meshseg.pipeline.overrides import Overrides
 from meshseg.pipeline.registry import Registry, default_registry
@@ -57,6 +59,10 @@ from meshseg.pipeline.state import (
 from meshseg.resources import check_memory
 
 log = logging.getLogger("meshseg")
+
+#: Inputs of at least this many faces run the ensemble's first two members side by side when
+#: the machine has a CPU to spare: below it a member takes about what a fork costs.
+SIDE_BY_SIDE_MIN_FACES = 1500
 
 
 def _target(cls: type) -> str:
@@ -592,16 +598,14 @@ class Pipeline:
             self.stages[spec.index].replaces_mesh
             and self.stages[spec.index].scope != COMPONENT_SCOPE
         )
+        member_stages = self._members()
         members: list[State] = []
         shown: list[dict[str, Any]] = []
         untouched: int | None = None
-        for m, stages in enumerate(self._members()):
-            if m == 2 and rand_disagreement(members[0].labels, members[1].labels) <= spec.agree:
-                hooks.on_member(
-                    f"ensemble: runs 1 and 2 agree within 1-RI {spec.agree}; "
-                    f"the other {len(spec.values) - 2} not run"
-                )
-                break
+
+        def prepare(m: int) -> tuple[State, list[dict[str, Any]], int | None, float]:
+            """Member ``m`` through the varied stage; whether it is an earlier member again."""
+            nonlocal untouched
             hooks.on_member(
                 f"ensemble: run {m + 1} of {len(spec.values)}, {spec.vary}={spec.values[m]}"
             )
@@ -612,19 +616,26 @@ class Pipeline:
             own: list[dict[str, Any]] = []
             same_as = None
             if split:
-                member = self._run_stages(member, hooks, own, seed_key, stages, 0, spec.index + 1)
+                member = self._run_stages(
+                    member, hooks, own, seed_key, member_stages[m], 0, spec.index + 1
+                )
                 if member.mesh is work:  # the varied stage left the input as it was
                     if untouched is None:
                         untouched = m
                     else:
                         same_as = untouched
-            if same_as is not None:
-                member = members[same_as]
-            else:
-                start = spec.index + 1 if split else 0
-                member = self._run_stages(
-                    member, hooks, own, seed_key, stages, start, spec.through + 1
-                )
+            return member, own, same_as, time.perf_counter() - tick
+
+        def finish(m: int, member: State, own: list[dict[str, Any]], run_hooks: RunHooks) -> State:
+            """The rest of member ``m``'s stages, through ``ensemble.through``."""
+            start = spec.index + 1 if split else 0
+            return self._run_stages(
+                member, run_hooks, own, seed_key, member_stages[m], start, spec.through + 1
+            )
+
+        def keep(
+            m: int, member: State, own: list[dict[str, Any]], same_as: int | None, seconds: float
+        ) -> None:
             if member.labels is None or len(member.labels) != len(work.faces):
                 raise StageError(
                     f"{self.entries[spec.through].location()}: the ensemble's members end at "
@@ -635,7 +646,6 @@ class Pipeline:
                 record["member"] = m
             records.extend(own)
             members.append(member)
-            seconds = time.perf_counter() - tick
             parts = int(member.labels.max()) + 1 if len(member.labels) else 0
             shown.append(
                 {"value": spec.values[m], "parts": parts, "seconds": round(seconds, 4)}
@@ -651,6 +661,65 @@ class Pipeline:
                 seconds,
                 f" (the same run as member {same_as + 1})" if same_as is not None else "",
             )
+
+        m = 0
+        if self._members_side_by_side(spec, work):
+            # The first two members always run: the second in a forked child, beside the first.
+            prepared = [prepare(0), prepare(1)]
+            wait = None
+            if prepared[1][2] is None:  # not the first member again
+                try:
+                    wait = parallel.in_child(
+                        _member_in_child,
+                        finish,
+                        prepared[1][0],
+                        prepared[1][1],
+                        name="meshseg-member",
+                    )
+                except parallel.WorkersUnavailable as exc:
+                    log.info("ensemble: member 2 runs after member 1 (%s)", exc)
+            if wait is not None:
+                hooks.on_member("ensemble: runs 1 and 2 side by side")
+                tick = time.perf_counter()
+                first, first_own, _, first_prep = prepared[0]
+                with parallel.cpus_lent(1):  # the child has the other one
+                    first = finish(0, first, first_own, hooks)
+                first_seconds = first_prep + time.perf_counter() - tick
+                second, second_own = _member_from_child(wait(), work, state)
+                second_seconds = prepared[1][3] + time.perf_counter() - tick
+                for record in second_own[len(prepared[1][1]) :]:  # the child's, shown now
+                    index = record["index"]
+                    hooks.after_stage(
+                        index, member_stages[1][index], record["faces_in"], record["seconds"]
+                    )
+                keep(0, first, first_own, None, first_seconds)
+                keep(1, second, second_own, None, second_seconds)
+            else:
+                for j, (member, own, same_as, seconds) in enumerate(prepared):
+                    if same_as is not None:
+                        member = members[same_as]
+                    else:
+                        tick = time.perf_counter()
+                        member = finish(j, member, own, hooks)
+                        seconds += time.perf_counter() - tick
+                    keep(j, member, own, same_as, seconds)
+            m = 2
+        while m < len(spec.values):
+            if m == 2 and rand_disagreement(members[0].labels, members[1].labels) <= spec.agree:
+                hooks.on_member(
+                    f"ensemble: runs 1 and 2 agree within 1-RI {spec.agree}; "
+                    f"the other {len(spec.values) - 2} not run"
+                )
+                break
+            member, own, same_as, seconds = prepare(m)
+            if same_as is not None:
+                member = members[same_as]
+            else:
+                tick = time.perf_counter()
+                member = finish(m, member, own, hooks)
+                seconds += time.perf_counter() - tick
+            keep(m, member, own, same_as, seconds)
+            m += 1
         tick = time.perf_counter()
         chosen, table = medoid([member.labels for member in members])  # two: the first
         for m, row in enumerate(shown):
@@ -673,6 +742,17 @@ class Pipeline:
             }
         )
         return members[chosen], notes
+
+    def _members_side_by_side(self, spec: EnsembleSpec, work: trimesh.Trimesh) -> bool:
+        """Whether the first two members run at once (``ensemble.jobs``; see
+        :func:`meshseg.parallel.default_n_jobs`: not inside a worker process, nor on one CPU,
+        nor for inputs under ``SIDE_BY_SIDE_MIN_FACES`` faces, whose members take less than a
+        fork costs)."""
+        if len(spec.values) < 2:
+            return False
+        if spec.jobs is None:
+            return parallel.default_n_jobs(len(work.faces), SIDE_BY_SIDE_MIN_FACES) > 1
+        return spec.jobs > 1 and parallel.can_fork()
 
     def segment_count(self) -> int | None:
         """The fixed number of segments the pipeline promises, or None when chosen automatically.
@@ -852,3 +932,39 @@ class Pipeline:
         state.eigenvalues = last.eigenvalues if count == 1 else None
         state.seeds = last.seeds if count == 1 else None
         return state
+
+
+def _member_in_child(
+    finish: Callable[[int, State, list[dict[str, Any]], RunHooks], State],
+    member: State,
+    own: list[dict[str, Any]],
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Ensemble member 2's remaining stages, in a forked child; what the parent needs back.
+
+    The child's stages report nothing on the terminal (the parent shows their lines when
+    they are back). The full mesh and its memo stay behind: the parent has them.
+    """
+    member = finish(1, member, own, RunHooks())
+    fields = {
+        f.name: getattr(member, f.name)
+        for f in dataclasses.fields(member)
+        if f.name not in ("full_mesh", "full_mesh_memo", "rng", "mesh")
+    }
+    fields["mesh"] = None if member.mesh is member.full_mesh else member.mesh
+    return fields, own
+
+
+def _member_from_child(
+    answer: tuple[dict[str, Any], list[dict[str, Any]]], work: trimesh.Trimesh, state: State
+) -> tuple[State, list[dict[str, Any]]]:
+    """The member state :func:`_member_in_child` sent, on this process's full mesh."""
+    fields, own = answer
+    mesh = fields.pop("mesh")
+    member = State(
+        mesh=work if mesh is None else mesh,
+        full_mesh=work,
+        rng=state.rng,
+        full_mesh_memo=state.full_mesh_memo,
+        **fields,
+    )
+    return member, own

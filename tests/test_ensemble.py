@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import trimesh
@@ -11,7 +13,7 @@ from meshseg.api import resolve_config
 from meshseg.errors import ConfigError, StageError
 from meshseg.evaluation.metrics import rand_index_error
 from meshseg.pipeline.config import config_from_data
-from meshseg.pipeline.runner import Pipeline
+from meshseg.pipeline.runner import Pipeline, RunHooks
 
 from shapes import body_with_limbs
 
@@ -116,6 +118,8 @@ def test_medoid_is_the_central_labeling():
         ),
         ({"max_faces": 0}, "ensemble.max_faces", "positive int"),
         ({"agree": 1.5}, "ensemble.agree", "in [0, 1)"),
+        ({"jobs": 0}, "ensemble.jobs", "positive int"),
+        ({"jobs": "two"}, "ensemble.jobs", "'auto'"),
         ({"members": 3}, "ensemble.members", "unknown key"),
     ],
 )
@@ -263,3 +267,83 @@ def test_the_hooks_hear_each_run_and_the_choice(body):
     ]
     chosen = result.report["ensemble"]["chosen"]
     assert heard.lines[3].startswith(f"ensemble: kept run {chosen + 1} ")
+
+
+# -- the first two members side by side ------------------------------------------
+
+
+class Heard(RunHooks):
+    """Hooks that note every stage line and ensemble line, in order."""
+
+    def __init__(self):
+        self.stages = []
+        self.lines = []
+
+    def after_stage(self, index, stage, faces, seconds):
+        self.stages.append((index, stage.name, faces))
+
+    def on_member(self, text):
+        self.lines.append(text)
+
+
+def without_seconds(records):
+    return [{k: v for k, v in r.items() if k not in ("seconds", "notes")} for r in records]
+
+
+@pytest.mark.parametrize("agree", [0.0, 0.99])  # three members, and two that agree
+def test_side_by_side_members_give_the_run_one_after_the_other_gives(body, agree):
+    runs = {}
+    for jobs in (1, 2):
+        heard = Heard()
+        spec = config_from_data(config(block(jobs=jobs, agree=agree)))
+        runs[jobs] = (Pipeline.from_spec(spec).run(body, hooks=heard), heard)
+    (alone, heard_alone), (both, heard_both) = runs[1], runs[2]
+    assert np.array_equal(both.labels, alone.labels)
+    assert np.array_equal(both.tree.merges, alone.tree.merges)
+    assert np.array_equal(both.tree.pieces, alone.tree.pieces)
+    assert both.report["ensemble"]["chosen"] == alone.report["ensemble"]["chosen"]
+    strip = [
+        {k: v for k, v in m.items() if k != "seconds"} for m in both.report["ensemble"]["members"]
+    ]
+    assert strip == [
+        {k: v for k, v in m.items() if k != "seconds"} for m in alone.report["ensemble"]["members"]
+    ]
+    # every member's stage records, in member order, and every stage line was shown
+    assert without_seconds(both.report["stages"]) == without_seconds(alone.report["stages"])
+    assert sorted(heard_both.stages) == sorted(heard_alone.stages)
+    assert "ensemble: runs 1 and 2 side by side" in heard_both.lines
+    assert "ensemble: runs 1 and 2 side by side" not in heard_alone.lines
+    assert len(both.report["ensemble"]["members"]) == (2 if agree else 3)
+
+
+def test_side_by_side_members_keep_a_member_that_is_the_input_again(body):
+    small = body_with_limbs(4, 500)[0]
+    spec = config_from_data(config(block(values=[550, 600, 700], jobs=2)))
+    result = Pipeline.from_spec(spec).run(small)
+    notes = result.report["ensemble"]
+    assert [row.get("same_as") for row in notes["members"]] == [None, 0]
+    alone = Pipeline.from_spec(config_from_data(config())).run(small).labels
+    assert np.array_equal(result.labels, alone)
+
+
+def test_a_failing_member_in_the_child_fails_the_run_with_its_own_error(body, monkeypatch):
+    from meshseg.pipeline.registry import default_registry
+    from meshseg.testing import run_stage
+
+    kmeans = default_registry.get("kmeans")
+    plain = kmeans.run
+    second = len(run_stage("simplify", body, target_faces=VALUES[1]).mesh.faces)
+    parent = os.getpid()
+
+    def refuses_the_second_member(self, state):
+        if len(state.mesh.faces) == second:
+            where = "child" if os.getpid() != parent else "parent"
+            raise StageError(f"refused the member on {second} faces in the {where}")
+        return plain(self, state)
+
+    monkeypatch.setattr(kmeans, "run", refuses_the_second_member)
+    spec = config_from_data(config(block(jobs=2)))
+    with pytest.raises(
+        StageError, match=r"stages\[5\] \(kmeans\).*refused the member on \d+ faces in the child"
+    ):
+        Pipeline.from_spec(spec).run(body)
