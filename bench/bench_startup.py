@@ -1,8 +1,9 @@
 """Benchmark ``meshseg segment`` on a 4000-face mesh as a whole process (issue 10).
 
 Prints, side by side, the wall time of the command as a process split into
-start-up and imports, the pipeline's stages and the rest (config, input check,
-reading and writing files), against a plain dense scipy route on the same mesh
+start-up and imports, the pipeline's stages (their wall time: the ensemble's first two
+members may run side by side, so the per-stage rows below sum the members) and the rest
+(config, input check, reading and writing files), against a plain dense scipy route on the same mesh
 in its own process: trimesh's face adjacency with the same Katz & Tal weights,
 scipy's Dijkstra from every face (a dense all-pairs matrix), ``exp(-d / mean)``,
 a dense ``scipy.linalg.eigh`` for the 30 leading eigenvectors (scipy's ARPACK
@@ -128,7 +129,7 @@ def best_process(cmd: list[str], repeat: int) -> tuple[float, str]:
 
 def segment_runs(python: str, args: list[str], report: Path, repeat: int) -> dict:
     """Best wall time of ``meshseg segment args`` and the per-stage seconds of that run."""
-    best, stages = float("inf"), {}
+    best, stages, wall_of_stages, side_by_side = float("inf"), {}, 0.0, False
     for _ in range(repeat):
         start = time.perf_counter()
         subprocess.run(
@@ -142,7 +143,15 @@ def segment_runs(python: str, args: list[str], report: Path, repeat: int) -> dic
             for s in data["stages"]:  # an ensemble's members run each stage once each: summed
                 stages[s["stage"]] = stages.get(s["stage"], 0.0) + s["seconds"]
             stages["(read+check+write)"] = data["total_seconds"] - data["seconds"]
-    return {"wall": best, "stages": stages}
+            wall_of_stages = sum(
+                s["seconds"]
+                for s in data["stages"]
+                if "member" not in s and s["stage"] != "ensemble"
+            )
+            ensemble = data.get("ensemble", {})
+            wall_of_stages += ensemble.get("seconds", 0.0)  # the members' wall, not their sum
+            side_by_side = bool(ensemble.get("side_by_side"))
+    return {"wall": best, "stages": stages, "stages_wall": wall_of_stages, "side": side_by_side}
 
 
 def working_mesh(folder: Path) -> Path:
@@ -269,16 +278,16 @@ def main() -> None:
         )
     plain = json.loads(scipy_out)
     stages = ours["stages"]
-    stage_sum = sum(v for k, v in stages.items() if not k.startswith("("))
+    stage_sum = ours["stages_wall"]
     rest = ours["wall"] - imports - stage_sum
     plain_steps = sum(v for k, v in plain.items() if k != "imports")
     rows = [
         ("process total (wall)", ours["wall"], scipy_wall),
         ("  interpreter start-up", bare, None),
         ("  start-up + imports (scipy: + read)", imports, scipy_wall - plain_steps),
-        ("  stages", stage_sum, plain_steps),
+        ("  stages (wall)", stage_sum, plain_steps),
         ("  rest (config, check, files)", rest, None),
-        ("distance", stages.get("distance"), plain["distance"]),
+        ("distance (summed over the members)", stages.get("distance"), plain["distance"]),
         (
             "affinity + embed",
             stages.get("affinity", 0) + stages.get("embed", 0),
@@ -288,7 +297,11 @@ def main() -> None:
         ("merge", stages.get("merge"), None),
         ("simplify + project", stages.get("simplify", 0) + stages.get("project", 0), None),
     ]
-    print(f"mesh: {mesh.name}; best of {args.repeat}; python {sys.version.split()[0]}")
+    side = "side by side" if ours["side"] else "in turn"
+    print(
+        f"mesh: {mesh.name}; best of {args.repeat}; python {sys.version.split()[0]}; "
+        f"the ensemble's first two members {side}"
+    )
     print(f"{'':38} {'meshseg':>9} {'scipy':>9} {'scipy/ours':>10}")
     for name, a, b in rows:
         ratio = f"{b / a:10.1f}" if a and b else f"{'':10}"

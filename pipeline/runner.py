@@ -602,6 +602,8 @@ class Pipeline:
         members: list[State] = []
         shown: list[dict[str, Any]] = []
         untouched: int | None = None
+        began = time.perf_counter()
+        side_by_side = False
 
         def prepare(m: int) -> tuple[State, list[dict[str, Any]], int | None, float]:
             """Member ``m`` through the varied stage; whether it is an earlier member again."""
@@ -679,6 +681,7 @@ class Pipeline:
                 except parallel.WorkersUnavailable as exc:
                     log.info("ensemble: member 2 runs after member 1 (%s)", exc)
             if wait is not None:
+                side_by_side = True
                 hooks.on_member("ensemble: runs 1 and 2 side by side")
                 tick = time.perf_counter()
                 first, first_own, _, first_prep = prepared[0]
@@ -725,7 +728,15 @@ class Pipeline:
         for m, row in enumerate(shown):
             row["disagreement"] = round(float(table[m].sum() / max(len(members) - 1, 1)), 6)
         value = spec.values[chosen]
-        notes = {"vary": spec.vary, "chosen": chosen, "value": value, "members": shown}
+        notes = {
+            "vary": spec.vary,
+            "chosen": chosen,
+            "value": value,
+            "members": shown,
+            # the members' wall time: their stage records overlap when two ran side by side
+            "seconds": round(time.perf_counter() - began, 4),
+            "side_by_side": side_by_side,
+        }
         if len(members) < len(spec.values):
             notes["not_run"] = list(spec.values[len(members) :])
         hooks.on_member(

@@ -311,6 +311,11 @@ def test_side_by_side_members_give_the_run_one_after_the_other_gives(body, agree
     # every member's stage records, in member order, and every stage line was shown
     assert without_seconds(both.report["stages"]) == without_seconds(alone.report["stages"])
     assert sorted(heard_both.stages) == sorted(heard_alone.stages)
+    # the ensemble's wall time: at least the slower member side by side, their sum in turn
+    assert both.report["ensemble"]["side_by_side"] and not alone.report["ensemble"]["side_by_side"]
+    seconds = [[m["seconds"] for m in r.report["ensemble"]["members"]] for r in (alone, both)]
+    assert alone.report["ensemble"]["seconds"] >= sum(seconds[0]) - 1e-3
+    assert both.report["ensemble"]["seconds"] >= max(seconds[1][:2]) - 1e-3
     assert "ensemble: runs 1 and 2 side by side" in heard_both.lines
     assert "ensemble: runs 1 and 2 side by side" not in heard_alone.lines
     assert len(both.report["ensemble"]["members"]) == (2 if agree else 3)
