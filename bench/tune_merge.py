@@ -24,10 +24,11 @@ other fold; the same for k from the model (each mesh's most common human
 count). The script prints both folds' held-in and held-out scores and every
 combination's score on the whole set.
 
-``--grid '{"visibility_weight": [0, 5, 7, 9]}'`` adds the line-of-sight term
-(:mod:`meshseg.algorithms.visibility`, traced once per mesh and combination,
-``visibility_samples`` segments per pair of pieces); its weight, like every
-other, is chosen on the full pipeline in docs/quality.md.
+The shipped choice includes the line-of-sight term
+(:mod:`meshseg.algorithms.visibility`, weight 16, traced once per mesh and combination,
+``visibility_samples`` segments per pair of pieces); ``--grid '{"visibility_weight": [0, 16]}'``
+compares it with none. Its weight, like every other, is chosen on the full pipeline in
+docs/quality.md.
 
 ``--ceilings`` instead scores each person's count (the tree cut at each
 person's number of parts) for the shipped merge order beside two oracles
@@ -72,6 +73,7 @@ GRID = {
     "size_area": (0.05,),
     "size_power": (0.5,),
     "min_area": (0.005, 0.01),
+    "visibility_weight": (16.0,),
 }
 #: The wider grid around the shipped choice: every value the neighbourhood's best sat on
 #: the edge of (thickness 6, cut 3, floor 0.5%) has neighbours on both sides.
@@ -89,7 +91,10 @@ SHIPPED = {
     "size_area": (0.05,),
     "size_power": (0.5,),
     "min_area": (0.005,),
+    "visibility_weight": (16.0,),
 }
+#: The shipped threshold (merge.threshold), after which the order is count-aware (size_count).
+SHIPPED_THRESHOLD = 7.0
 #: The count-aware size term around the shipped choice (merge.size_count).
 COUNT = {
     "thickness_weight": (6.0,),
@@ -97,6 +102,7 @@ COUNT = {
     "size_area": (0.05,),
     "size_power": (0.5,),
     "min_area": (0.005,),
+    "visibility_weight": (16.0,),
     "size_count": (0.0, 0.2, 0.4, 0.8, 1.6),
 }
 QUICK_K = (30,)
@@ -177,20 +183,25 @@ def level_scores(
     return mesh.id, scores, tree.scores, tree.n_pieces, float(np.mean(own))
 
 
+def shipped_tree(mesh: Prepared, **changes: float) -> MergeTree:
+    """The merge tree of the shipped merge parameters (``changes`` over them) on one mesh,
+    with the line-of-sight matrix traced when its weight is set."""
+    graph = dual_graph(mesh.working)
+    params = {**{k: v[0] for k, v in SHIPPED.items()}, **changes}
+    if params.get("visibility_weight"):
+        pieces = connected_pieces(graph.pairs, mesh.over[30])
+        params["visibility"] = piece_visibility(
+            mesh.working, pieces, DEFAULT_SAMPLES, rng=np.random.default_rng(0)
+        )
+    return merge_tree(graph, mesh.working.area_faces, mesh.over[30], mesh.thickness, **params)
+
+
 def order_scores(args: tuple[Prepared, float, float]) -> tuple[int, float, float]:
     """(id, 1-RI at the model's k, each person's count) with the count-aware order below the
     automatic count (the merge stage's ``size_count`` at ``threshold``), shipped parameters."""
     mesh, size_count, threshold = args
-    graph = dual_graph(mesh.working)
-    params = {k: v[0] for k, v in SHIPPED.items()}
-    tree = merge_tree(
-        graph,
-        mesh.working.area_faces,
-        mesh.over[30],
-        mesh.thickness,
-        **params,
-        size_count=size_count,
-        size_count_after=threshold if size_count else None,
+    tree = shipped_tree(
+        mesh, size_count=size_count, size_count_after=threshold if size_count else None
     )
     counts = [int(h.max()) + 1 for h in mesh.humans]
 
@@ -208,7 +219,9 @@ def order_scores(args: tuple[Prepared, float, float]) -> tuple[int, float, float
 def order_table(pool, meshes: list[Prepared], fold: dict[int, str]) -> None:
     """The count-aware order (``size_count``) by fold: the model's k and each person's count."""
     values = (0.0, 0.2, 0.4, 0.8, 1.6)
-    rows = {v: list(pool.map(order_scores, [(m, v, 4.0) for m in meshes])) for v in values}
+    rows = {
+        v: list(pool.map(order_scores, [(m, v, SHIPPED_THRESHOLD) for m in meshes])) for v in values
+    }
 
     def mean(v: float, f: str | None, col: int) -> float:
         return float(np.mean([r[col] for r in rows[v] if f is None or fold[r[0]] == f]))
@@ -285,16 +298,7 @@ def ceiling_scores(mesh: Prepared) -> tuple[int, float, float, float]:
     The pieces' figure gives every piece the segment holding most of its faces,
     for each person: the best any merge of these pieces could do.
     """
-    params = {k: v[0] for k, v in SHIPPED.items()}
-    shipped = merge_tree(
-        dual_graph(mesh.working),
-        mesh.working.area_faces,
-        mesh.over[30],
-        mesh.thickness,
-        **params,
-        size_count=0.8,
-        size_count_after=4.0,
-    )
+    shipped = shipped_tree(mesh, size_count=0.8, size_count_after=SHIPPED_THRESHOLD)
     oracle = consensus_tree(mesh)
     top = oracle.labels(oracle.n_pieces)[mesh.face_map]
     own, order, best = [], [], []

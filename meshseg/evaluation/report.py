@@ -4,8 +4,8 @@ From the per-mesh rows (:mod:`meshseg.evaluation.row`) and their summary
 (:func:`meshseg.evaluation.summary.summarize`):
 
 - :func:`summary_markdown` is ``summary.md``, made of :func:`markdown_table`
-  (overall), :func:`fold_table`, :func:`levels_table`, :func:`tree_table`, :func:`category_table`
-  and :func:`timing_table`;
+  (overall), :func:`fold_table`, :func:`levels_table`, :func:`tree_table`,
+  :func:`tree_by_count_table`, :func:`category_table` and :func:`timing_table`;
 - :func:`per_mesh_csv` and :func:`summary_csv` are the CSV files, undefined
   values (NaN) as empty cells and floats in full precision;
 - :func:`run_json` is ``run.json`` (NaN as null);
@@ -120,6 +120,14 @@ def tree_table(summary: Mapping[str, Any], keys: Sequence[str] = TABLE_KEYS) -> 
     return _md(rows)
 
 
+def tree_by_count_table(summary: Mapping[str, Any]) -> str:
+    """Markdown table of each person's count by how the person's count stands to ours."""
+    rows = [["person's count against ours", "share of people", "1-RI", "contribution"]]
+    for name, g in summary["overall"].get("tree_by_count", {}).items():
+        rows.append([name, f"{100 * g['share']:.0f} %", fmt(g["RI"]), fmt(g["contribution"])])
+    return _md(rows)
+
+
 def timing_table(summary: Mapping[str, Any]) -> str:
     """Mean seconds per mesh of every stage (overall), as a Markdown table."""
     stages = summary["overall"]["stage_seconds_per_mesh"]
@@ -187,6 +195,14 @@ def summary_markdown(summary: Mapping[str, Any], info: Mapping[str, Any]) -> str
             tree_table(summary).rstrip("\n"),
             "",
         ]
+        if overall.get("tree_by_count"):
+            lines += [
+                "By how each person's count stands to ours (every mesh weighs the same; "
+                "the contributions add up to the 1-RI of *all* above):",
+                "",
+                tree_by_count_table(summary).rstrip("\n"),
+                "",
+            ]
     for source, title in SOURCES:
         table = category_table(summary, source).rstrip("\n")
         lines += [f"## Per category: {title}", "", table, ""]
@@ -241,17 +257,20 @@ def stage_columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def per_mesh_csv(rows: Sequence[Mapping[str, Any]]) -> str:
-    """``per_mesh.csv``: :data:`ROW_FIELDS` then one ``seconds_<stage>`` column per stage.
+    """``per_mesh.csv``: :data:`ROW_FIELDS`, ``tree_RI`` (each person's count: the mean 1-RI of
+    the tree's cut at each person's count against that person; empty without a tree), then
+    one ``seconds_<stage>`` column per stage.
 
     Undefined values (NaN) are empty cells; floats are written in full precision.
     """
     extra = stage_columns(rows)
-    header = [*ROW_FIELDS, *extra]
+    header = [*ROW_FIELDS, "tree_RI", *extra]
     body = []
     for r in rows:
         stages = r.get("stage_seconds", {})
         body.append(
             [r[k] for k in ROW_FIELDS]
+            + [(r.get("tree") or {}).get("RI", float("nan"))]
             + [stages.get(c.removeprefix("seconds_"), float("nan")) for c in extra]
         )
     return _csv_text(header, body)

@@ -22,6 +22,20 @@ from meshseg.evaluation.plan import segment_count
 if TYPE_CHECKING:
     import trimesh
 
+#: The groups of "each person's count" by how the person's count stands to ours
+#: (:func:`count_offset_group`), coarsest first.
+COUNT_OFFSET_GROUPS = ("3+ fewer", "1-2 fewer", "the same", "1-2 more", "3+ more")
+
+
+def count_offset_group(person: int, ours: int) -> str:
+    """Which of :data:`COUNT_OFFSET_GROUPS` a person's segment count falls in against ours."""
+    d = person - ours
+    if d == 0:
+        return COUNT_OFFSET_GROUPS[2]
+    if d < 0:
+        return COUNT_OFFSET_GROUPS[0] if d <= -3 else COUNT_OFFSET_GROUPS[1]
+    return COUNT_OFFSET_GROUPS[4] if d >= 3 else COUNT_OFFSET_GROUPS[3]
+
 
 def score_mesh(
     mesh: trimesh.Trimesh,
@@ -60,8 +74,13 @@ def score_mesh(
         The metric keys (ours, the mean over the compared pairs),
         ``human_<key>`` (only with two human segmentations or more),
         ``one_segment_<key>``, ``levels``: per level a dict of
-        ``segments`` and the metric keys, and ``tree``: the metric keys of
-        each person's count (empty without ``cuts``).
+        ``segments`` and the metric keys, ``tree``: the metric keys of
+        each person's count (empty without ``cuts``), and ``tree_by_count``:
+        the same by how each person's count stands to the count of our run
+        compared with that person (:data:`COUNT_OFFSET_GROUPS`): per group its
+        ``share`` of this mesh's compared people and ``RI_sum``, the sum of
+        their 1-RI over all of them, so that the groups' sums add up to
+        ``tree["RI"]`` (empty without ``cuts``).
     """
     scorer = MeshScorer(mesh)
     prepared = [scorer.prepare(g, name) for g, name in zip(humans, names, strict=True)]
@@ -81,13 +100,24 @@ def score_mesh(
         for depth, level in enumerate(levels, start=1)
     ]
     scores["tree"] = {}
+    scores["tree_by_count"] = {}
     if cuts:
         cut = {n: scorer.prepare(labels, f"tree cut at {n}") for n, labels in cuts.items()}
-        own = [
-            scorer.score(cut[segment_count(g)], p)
-            for g, p in zip(humans, prepared, strict=True)
-            if segment_count(g) in cut
-        ]
+        ours_count = {k: segment_count(lab) for k, lab in labels.items()}
+        own, groups = [], []
+        for g, p, k in zip(humans, prepared, ks, strict=True):
+            n = segment_count(g)
+            if n in cut:
+                own.append(scorer.score(cut[n], p))
+                ref = ours_count.get(k)
+                groups.append(None if ref is None else count_offset_group(n, ref))
         if own:
             scores["tree"] = dict(mean_scores(own))
+            by_group: dict[str, dict[str, float]] = {}
+            for group, result in zip(groups, own, strict=True):
+                if group is not None:
+                    entry = by_group.setdefault(group, {"share": 0.0, "RI_sum": 0.0})
+                    entry["share"] += 1.0 / len(own)
+                    entry["RI_sum"] += float(result["RI"]) / len(own)
+            scores["tree_by_count"] = {g: by_group[g] for g in COUNT_OFFSET_GROUPS if g in by_group}
     return scores

@@ -18,6 +18,7 @@ import numpy as np
 from meshseg.evaluation.dataset import CATEGORIES, UNKNOWN_CATEGORY, fold_of
 from meshseg.evaluation.metrics import METRIC_KEYS
 from meshseg.evaluation.row import FAILED, OK, PARTIAL
+from meshseg.evaluation.score import COUNT_OFFSET_GROUPS
 
 #: The three score sources of a summary, with their row titles.
 SOURCES: tuple[tuple[str, str], ...] = (
@@ -31,6 +32,27 @@ def _nanmean(values: Iterable[float]) -> float:
     arr = np.array([v for v in values if v is not None], dtype=np.float64)
     arr = arr[~np.isnan(arr)]
     return float(arr.mean()) if len(arr) else float("nan")
+
+
+def _tree_by_count(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
+    """Each person's count by how the person's count stands to ours, over meshes.
+
+    Every mesh weighs the same, as in the ``tree`` figure: a group's ``share`` is
+    the mean over meshes of its share of each mesh's people, ``contribution`` the
+    mean of its 1-RI sums (the groups' contributions add up to the ``tree`` 1-RI),
+    and ``RI`` their ratio, the group's own mean 1-RI.
+    """
+    rows = [r for r in rows if r.get("tree_by_count")]
+    if not rows:
+        return {}
+    out = {}
+    for name in COUNT_OFFSET_GROUPS:
+        share = sum(r["tree_by_count"].get(name, {}).get("share", 0.0) for r in rows) / len(rows)
+        total = sum(r["tree_by_count"].get(name, {}).get("RI_sum", 0.0) for r in rows)
+        contribution = total / len(rows)
+        if share > 0:
+            out[name] = {"share": share, "contribution": contribution, "RI": contribution / share}
+    return out
 
 
 def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -65,6 +87,7 @@ def _group(name: str, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         if with_tree
         else {}
     )
+    group["tree_by_count"] = _tree_by_count(with_tree)
     group["seconds_per_mesh"] = _nanmean(r["seconds"] for r in scored)
     group["load_seconds_per_mesh"] = _nanmean(r["load_seconds"] for r in scored)
     group["score_seconds_per_mesh"] = _nanmean(r["score_seconds"] for r in scored)
@@ -111,7 +134,9 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         ``seconds_total``, ``stage_seconds_per_mesh`` (stage to mean seconds)
         ``levels`` (per tree level: mean ``segments`` and scores) and
         ``tree`` (each person's count: the merge tree's cut at each human
-        segmentation's count, scored against it; empty without a tree).
+        segmentation's count, scored against it; empty without a tree) and
+        ``tree_by_count`` (the same by how the person's count stands to ours:
+        group to ``share``, ``contribution`` and ``RI``).
     """
     order = {name: i for i, name in enumerate((*CATEGORIES, UNKNOWN_CATEGORY))}
     by_category: dict[str, list[Mapping[str, Any]]] = {}
