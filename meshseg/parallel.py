@@ -283,6 +283,10 @@ class WorkersUnavailable(Exception):
     """Worker processes or their shared buffer could not be created."""
 
 
+class ResultNotSent(RuntimeError):
+    """:func:`in_child`'s work finished, but its result could not be pickled back."""
+
+
 def in_thread(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Callable[[], Any]:
     """Start ``work(*args)`` in a thread; the function returned waits and gives its result.
 
@@ -318,9 +322,10 @@ def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Cal
     thread. The child inherits everything in memory; its result comes back pickled, so it
     should be small (an ensemble member's labels and tree, not its distance matrix). The
     function returned raises what ``work`` raised (the same exception when it pickles, else a
-    :class:`RuntimeError` with the child's traceback), or a :class:`RuntimeError` when the
-    child died. Waiting, or leaving early (an error, Ctrl-C), always ends the child. A fork
-    the OS refuses raises :class:`WorkersUnavailable` here.
+    :class:`RuntimeError` with the child's traceback), :class:`ResultNotSent` when the result
+    does not pickle, or a :class:`RuntimeError` when the child died. Waiting, or leaving early
+    (an error, Ctrl-C), always ends the child. A fork the OS refuses raises
+    :class:`WorkersUnavailable` here.
     """
     ctx = multiprocessing.get_context("fork")
     receive, send = ctx.Pipe(duplex=False)
@@ -367,12 +372,7 @@ def _child_body(work: Callable[..., Any], args: tuple, link, parent: int) -> Non
     try:
         link.send(answer)
     except Exception:  # the result does not pickle
-        link.send(
-            (
-                "error",
-                RuntimeError(f"worker's result could not be sent back:\n{traceback.format_exc()}"),
-            )
-        )
+        link.send(("error", ResultNotSent(f"{traceback.format_exc()}")))
     finally:
         link.close()
 

@@ -688,13 +688,22 @@ class Pipeline:
                 with parallel.cpus_lent(1):  # the child has the other one
                     first = finish(0, first, first_own, hooks)
                 first_seconds = first_prep + time.perf_counter() - tick
-                second, second_own = _member_from_child(wait(), work, state)
-                second_seconds = prepared[1][3] + time.perf_counter() - tick
-                for record in second_own[len(prepared[1][1]) :]:  # the child's, shown now
-                    index = record["index"]
-                    hooks.after_stage(
-                        index, member_stages[1][index], record["faces_in"], record["seconds"]
+                try:
+                    second, second_own = _member_from_child(wait(), work, state)
+                except parallel.ResultNotSent as exc:  # a stage left something unpicklable
+                    log.info(
+                        "ensemble: member 2 runs again here, its state did not pickle: %s", exc
                     )
+                    side_by_side = False
+                    second, second_own = prepared[1][0], prepared[1][1]
+                    second = finish(1, second, second_own, hooks)
+                else:
+                    for record in second_own[len(prepared[1][1]) :]:  # the child's, shown now
+                        index = record["index"]
+                        hooks.after_stage(
+                            index, member_stages[1][index], record["faces_in"], record["seconds"]
+                        )
+                second_seconds = prepared[1][3] + time.perf_counter() - tick
                 keep(0, first, first_own, None, first_seconds)
                 keep(1, second, second_own, None, second_seconds)
             else:

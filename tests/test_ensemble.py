@@ -352,3 +352,24 @@ def test_a_failing_member_in_the_child_fails_the_run_with_its_own_error(body, mo
         StageError, match=r"stages\[5\] \(kmeans\).*refused the member on \d+ faces in the child"
     ):
         Pipeline.from_spec(spec).run(body)
+
+
+def test_a_member_whose_state_does_not_pickle_runs_again_in_the_parent(body, monkeypatch, caplog):
+    from meshseg.pipeline.registry import default_registry
+
+    kmeans = default_registry.get("kmeans")
+    plain = kmeans.run
+
+    def leaves_a_lambda(self, state):
+        state = plain(self, state)
+        state.notes["callback"] = lambda: None  # a stage's notes travel in the records
+        return state
+
+    monkeypatch.setattr(kmeans, "run", leaves_a_lambda)
+    with caplog.at_level("INFO", logger="meshseg"):
+        result = Pipeline.from_spec(config_from_data(config(block(jobs=2)))).run(body)
+    assert "member 2 runs again here, its state did not pickle" in caplog.text
+    assert result.report["ensemble"]["side_by_side"] is False
+    alone = Pipeline.from_spec(config_from_data(config(block(jobs=1)))).run(body)
+    assert np.array_equal(result.labels, alone.labels)
+    assert without_seconds(result.report["stages"]) == without_seconds(alone.report["stages"])

@@ -62,3 +62,8 @@ def test_cpus_lent_to_a_child_are_not_handed_out_again(monkeypatch):
         with parallel.cpus_lent(3):
             assert parallel.default_n_jobs(5000, 1500) == 1
     assert parallel.default_n_jobs(5000, 1500) == 4
+
+
+def test_a_result_that_does_not_pickle_is_said_so():
+    with pytest.raises(parallel.ResultNotSent, match="pickle"):
+        parallel.in_child(lambda: lambda: None)()
