@@ -664,6 +664,18 @@ class Pipeline:
                 f" (the same run as member {same_as + 1})" if same_as is not None else "",
             )
 
+        def complete(
+            m: int, member: State, own: list[dict[str, Any]], same_as: int | None, seconds: float
+        ) -> None:
+            """Member ``m`` after :func:`prepare`: its other stages here, or the earlier run."""
+            if same_as is not None:
+                member = members[same_as]
+            else:
+                tick = time.perf_counter()
+                member = finish(m, member, own, hooks)
+                seconds += time.perf_counter() - tick
+            keep(m, member, own, same_as, seconds)
+
         m = 0
         if self._members_side_by_side(spec, work):
             # The first two members always run: the second in a forked child, beside the first.
@@ -707,14 +719,8 @@ class Pipeline:
                 keep(0, first, first_own, None, first_seconds)
                 keep(1, second, second_own, None, second_seconds)
             else:
-                for j, (member, own, same_as, seconds) in enumerate(prepared):
-                    if same_as is not None:
-                        member = members[same_as]
-                    else:
-                        tick = time.perf_counter()
-                        member = finish(j, member, own, hooks)
-                        seconds += time.perf_counter() - tick
-                    keep(j, member, own, same_as, seconds)
+                for j, ready in enumerate(prepared):
+                    complete(j, *ready)
             m = 2
         while m < len(spec.values):
             if m == 2 and rand_disagreement(members[0].labels, members[1].labels) <= spec.agree:
@@ -723,14 +729,7 @@ class Pipeline:
                     f"the other {len(spec.values) - 2} not run"
                 )
                 break
-            member, own, same_as, seconds = prepare(m)
-            if same_as is not None:
-                member = members[same_as]
-            else:
-                tick = time.perf_counter()
-                member = finish(m, member, own, hooks)
-                seconds += time.perf_counter() - tick
-            keep(m, member, own, same_as, seconds)
+            complete(m, *prepare(m))
             m += 1
         tick = time.perf_counter()
         chosen, table = medoid([member.labels for member in members])  # two: the first
