@@ -324,8 +324,8 @@ def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Cal
     function returned raises what ``work`` raised (the same exception when it pickles, else a
     :class:`RuntimeError` with the child's traceback), :class:`ResultNotSent` when the result
     does not pickle, or a :class:`RuntimeError` when the child died. Waiting, or leaving early
-    (an error, Ctrl-C), always ends the child. A fork the OS refuses raises
-    :class:`WorkersUnavailable` here.
+    (an error, Ctrl-C), always ends the child; so does its ``stop()``, for a caller that leaves
+    without waiting. A fork the OS refuses raises :class:`WorkersUnavailable` here.
     """
     ctx = multiprocessing.get_context("fork")
     receive, send = ctx.Pipe(duplex=False)
@@ -352,9 +352,13 @@ def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Cal
                 raise value
             return value
         finally:
-            stop_process(proc)
-            receive.close()
+            stop()
 
+    def stop() -> None:
+        stop_process(proc)
+        receive.close()
+
+    result.stop = stop  # type: ignore[attr-defined]
     return result
 
 

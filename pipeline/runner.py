@@ -697,8 +697,12 @@ class Pipeline:
                 hooks.on_member("ensemble: runs 1 and 2 side by side")
                 tick = time.perf_counter()
                 first, first_own, _, first_prep = prepared[0]
-                with parallel.cpus_lent(1):  # the child has the other one
-                    first = finish(0, first, first_own, hooks)
+                try:
+                    with parallel.cpus_lent(1):  # the child has the other one
+                        first = finish(0, first, first_own, hooks)
+                except BaseException:  # an error or Ctrl-C here: the child is not waited for
+                    wait.stop()
+                    raise
                 first_seconds = first_prep + time.perf_counter() - tick
                 try:
                     second, second_own = _member_from_child(wait(), work, state)

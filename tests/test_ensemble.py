@@ -373,3 +373,25 @@ def test_a_member_whose_state_does_not_pickle_runs_again_in_the_parent(body, mon
     alone = Pipeline.from_spec(config_from_data(config(block(jobs=1)))).run(body)
     assert np.array_equal(result.labels, alone.labels)
     assert without_seconds(result.report["stages"]) == without_seconds(alone.report["stages"])
+
+
+def test_a_failing_first_member_stops_the_child_beside_it(body, monkeypatch):
+    import multiprocessing
+
+    from meshseg.pipeline.registry import default_registry
+    from meshseg.testing import run_stage
+
+    kmeans = default_registry.get("kmeans")
+    plain = kmeans.run
+    first = len(run_stage("simplify", body, target_faces=VALUES[0]).mesh.faces)
+    parent = os.getpid()
+
+    def refuses_the_first_member(self, state):
+        if len(state.mesh.faces) == first and os.getpid() == parent:
+            raise StageError("refused the first member")
+        return plain(self, state)
+
+    monkeypatch.setattr(kmeans, "run", refuses_the_first_member)
+    with pytest.raises(StageError, match="refused the first member"):
+        Pipeline.from_spec(config_from_data(config(block(jobs=2)))).run(body)
+    assert multiprocessing.active_children() == []  # the second member's child is gone

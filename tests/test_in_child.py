@@ -67,3 +67,14 @@ def test_cpus_lent_to_a_child_are_not_handed_out_again(monkeypatch):
 def test_a_result_that_does_not_pickle_is_said_so():
     with pytest.raises(parallel.ResultNotSent, match="pickle"):
         parallel.in_child(lambda: lambda: None)()
+
+
+def test_stop_ends_a_child_that_is_not_waited_for():
+    import multiprocessing
+    import time
+
+    wait = parallel.in_child(time.sleep, 30)
+    (child,) = multiprocessing.active_children()
+    wait.stop()
+    assert not child.is_alive()
+    assert multiprocessing.active_children() == []
