@@ -315,17 +315,48 @@ def in_thread(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Ca
     return result
 
 
-def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Callable[[], Any]:
-    """Start ``work(*args)`` in a forked child; the function returned waits and gives its result.
+class Child:
+    """A forked child running one piece of work (:func:`in_child`): call it to wait for the
+    result, or :meth:`stop` it to leave without one."""
+
+    def __init__(self, proc: Any, receive: Any, name: str) -> None:
+        self._proc = proc
+        self._receive = receive
+        self.name = name
+
+    def __call__(self) -> Any:
+        """Wait for the child's result and end it; raise what the work raised."""
+        try:
+            try:
+                kind, value = self._receive.recv()
+            except EOFError:
+                self._proc.join(timeout=5)
+                raise RuntimeError(
+                    f"worker {self.name} died before it answered (exit code {self._proc.exitcode})"
+                ) from None
+            if kind == "error":
+                raise value
+            return value
+        finally:
+            self.stop()
+
+    def stop(self) -> None:
+        """End the child now (SIGTERM, then SIGKILL), whether or not it has answered."""
+        stop_process(self._proc)
+        self._receive.close()
+
+
+def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Child:
+    """Start ``work(*args)`` in a forked child; calling the :class:`Child` waits for the result.
 
     For work that holds the GIL (scipy's Dijkstra, the merge loop) and so gains nothing from a
     thread. The child inherits everything in memory; its result comes back pickled, so it
-    should be small (an ensemble member's labels and tree, not its distance matrix). The
-    function returned raises what ``work`` raised (the same exception when it pickles, else a
+    should be small (an ensemble member's labels and tree, not its distance matrix). Waiting
+    raises what ``work`` raised (the same exception when it pickles, else a
     :class:`RuntimeError` with the child's traceback), :class:`ResultNotSent` when the result
     does not pickle, or a :class:`RuntimeError` when the child died. Waiting, or leaving early
-    (an error, Ctrl-C), always ends the child; so does its ``stop()``, for a caller that leaves
-    without waiting. A fork the OS refuses raises :class:`WorkersUnavailable` here.
+    (an error, Ctrl-C), always ends the child; so does :meth:`Child.stop`, for a caller that
+    leaves without waiting. A fork the OS refuses raises :class:`WorkersUnavailable` here.
     """
     ctx = multiprocessing.get_context("fork")
     receive, send = ctx.Pipe(duplex=False)
@@ -338,28 +369,7 @@ def in_child(work: Callable[..., Any], *args: Any, name: str = "meshseg") -> Cal
         raise WorkersUnavailable(str(exc)) from exc
     finally:
         send.close()
-
-    def result() -> Any:
-        try:
-            try:
-                kind, value = receive.recv()
-            except EOFError:
-                proc.join(timeout=5)
-                raise RuntimeError(
-                    f"worker {name} died before it answered (exit code {proc.exitcode})"
-                ) from None
-            if kind == "error":
-                raise value
-            return value
-        finally:
-            stop()
-
-    def stop() -> None:
-        stop_process(proc)
-        receive.close()
-
-    result.stop = stop  # type: ignore[attr-defined]
-    return result
+    return Child(proc, receive, name)
 
 
 def _child_body(work: Callable[..., Any], args: tuple, link, parent: int) -> None:
