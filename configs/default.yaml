@@ -23,7 +23,7 @@ ensemble:
   # score moves by more (about a third of the benchmark's meshes stop after two runs).
   agree: 0.005
   # The first two runs always happen, so the second runs in a forked process beside the first
-  # when a CPU is free (not inside the benchmark's or a batch's workers, nor under 1500 faces);
+  # when a CPU is free (not inside the benchmark's or a batch's workers, nor under 1000 faces);
   # the labels are the same either way. `ensemble.jobs=1` runs them in turn.
   jobs: auto
 stages:

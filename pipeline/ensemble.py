@@ -59,7 +59,8 @@ class EnsembleSpec:
     jobs : int or None
         Processes for the first two members, which always run: 2 runs the second in a forked
         child beside the first, 1 one after the other; None (``auto``) runs them side by side
-        when this process is not itself a worker and the machine has a second CPU. The labels
+        when this process is not itself a worker, the machine has a second CPU and BLAS runs
+        one thread (:func:`meshseg.runtime.run_blas_threads`). The labels
         are the same either way (every stage's generator comes from the seed and its position).
     """
 

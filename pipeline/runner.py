@@ -57,12 +57,14 @@ from meshseg.pipeline.state import (
     State,
 )
 from meshseg.resources import check_memory
+from meshseg.runtime import blas_thread_counts
 
 log = logging.getLogger("meshseg")
 
 #: Inputs of at least this many faces run the ensemble's first two members side by side when
-#: the machine has a CPU to spare: below it a member takes about what a fork costs.
-SIDE_BY_SIDE_MIN_FACES = 1500
+#: the machine has a CPU to spare (``ensemble.jobs: auto``): a fork and the member's state sent
+#: back cost about 10 ms, and at 1282 faces side by side already took 0.093 s against 0.109 s.
+SIDE_BY_SIDE_MIN_FACES = 1000
 
 
 def _target(cls: type) -> str:
@@ -767,14 +769,19 @@ class Pipeline:
         return members[chosen], notes
 
     def _members_side_by_side(self, spec: EnsembleSpec, work: trimesh.Trimesh) -> bool:
-        """Whether the first two members run at once (``ensemble.jobs``; see
+        """Whether the first two members run at once (``ensemble.jobs``; with ``auto``, see
         :func:`meshseg.parallel.default_n_jobs`: not inside a worker process, nor on one CPU,
-        nor for inputs under ``SIDE_BY_SIDE_MIN_FACES`` faces, whose members take less than a
-        fork costs)."""
+        nor for inputs under ``SIDE_BY_SIDE_MIN_FACES`` faces; and only while BLAS runs one
+        thread, as :func:`meshseg.runtime.run_blas_threads` has it)."""
         if len(spec.values) < 2:
             return False
         if spec.jobs is None:
-            return parallel.default_n_jobs(len(work.faces), SIDE_BY_SIDE_MIN_FACES) > 1
+            if parallel.default_n_jobs(len(work.faces), SIDE_BY_SIDE_MIN_FACES) < 2:
+                return False
+            # Only where BLAS runs one thread (meshseg.segment, the command line): two members
+            # with a thread per core each would fight for the cores (0.29 s in turn against
+            # 0.59 s side by side at 1000 working faces), and another count could change labels.
+            return max(blas_thread_counts().values(), default=1) <= 1
         return spec.jobs > 1 and parallel.can_fork()
 
     def segment_count(self) -> int | None:

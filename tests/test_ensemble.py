@@ -262,11 +262,13 @@ def test_the_hooks_hear_each_run_and_the_choice(body):
 
     heard = Heard()
     result = Pipeline.from_spec(config_from_data(config(block()))).run(body, hooks=heard)
-    assert heard.lines[:3] == [
+    lines = [line for line in heard.lines if line != "ensemble: runs 1 and 2 side by side"]
+    assert len(heard.lines) - len(lines) == int(result.report["ensemble"]["side_by_side"])
+    assert lines[:3] == [
         f"ensemble: run {m + 1} of 3, simplify.target_faces={v}" for m, v in enumerate(VALUES)
     ]
     chosen = result.report["ensemble"]["chosen"]
-    assert heard.lines[3].startswith(f"ensemble: kept run {chosen + 1} ")
+    assert lines[3].startswith(f"ensemble: kept run {chosen + 1} ")
 
 
 # -- the first two members side by side ------------------------------------------
@@ -395,3 +397,21 @@ def test_a_failing_first_member_stops_the_child_beside_it(body, monkeypatch):
     with pytest.raises(StageError, match="refused the first member"):
         Pipeline.from_spec(config_from_data(config(block(jobs=2)))).run(body)
     assert multiprocessing.active_children() == []  # the second member's child is gone
+
+
+@pytest.mark.parametrize(("blas", "side_by_side"), [(1, True), (2, False)])
+def test_auto_runs_side_by_side_only_while_blas_runs_one_thread(
+    body, monkeypatch, blas, side_by_side
+):
+    import meshseg.pipeline.runner as runner
+    from meshseg import parallel
+
+    monkeypatch.setattr(parallel, "available_cpus", lambda: 2)
+    monkeypatch.setattr(runner, "blas_thread_counts", lambda: {"libopenblas.so": blas})
+    assert len(body.faces) >= runner.SIDE_BY_SIDE_MIN_FACES
+    result = Pipeline.from_spec(config_from_data(config(block()))).run(body)
+    assert result.report["ensemble"]["side_by_side"] is side_by_side
+    small = body_with_limbs(4, 500)[0]
+    assert len(small.faces) < runner.SIDE_BY_SIDE_MIN_FACES
+    spec = config_from_data(config(block(values=[300, 350, 400])))
+    assert Pipeline.from_spec(spec).run(small).report["ensemble"]["side_by_side"] is False
