@@ -58,6 +58,12 @@ PLACES = {
         1,
     ),
     "distance": ("meshseg.parallel", {}, ["--set", "distance.n_jobs=2"], 1),
+    "ensemble": (  # the second member's child, beside the first (ensemble.jobs)
+        "meshseg.parallel",
+        {"distance_min": 10**9},
+        ["--set", "ensemble.jobs=2"],
+        1,
+    ),
     "recurse": (
         "meshseg.stages.recurse",
         {"distance_min": 10**9},
@@ -142,7 +148,7 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="ne
     # a parent killed by SIGKILL cannot clean up: every kind of worker must die with it;
     # Ctrl-C and SIGTERM unwind the parent, which stops its workers (recurse: below)
     [(place, "sigkill") for place in PLACES]
-    + [("simplify", "ctrl-c"), ("distance", "sigterm")]
+    + [("simplify", "ctrl-c"), ("distance", "sigterm"), ("ensemble", "ctrl-c")]
     + [("recurse", "ctrl-c")],
 )
 def test_workers_end_with_the_run(place: str, how: str, mesh_file: Path, tmp_path: Path) -> None:
