@@ -13,7 +13,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import trimesh
@@ -605,9 +605,8 @@ class Pipeline:
         shown: list[dict[str, Any]] = []
         untouched: int | None = None
         began = time.perf_counter()
-        side_by_side = False
 
-        def prepare(m: int) -> tuple[State, list[dict[str, Any]], int | None, float]:
+        def prepare(m: int) -> _Prepared:
             """Member ``m`` through the varied stage; whether it is an earlier member again."""
             nonlocal untouched
             hooks.on_member(
@@ -628,7 +627,7 @@ class Pipeline:
                         untouched = m
                     else:
                         same_as = untouched
-            return member, own, same_as, time.perf_counter() - tick
+            return _Prepared(member, own, same_as, time.perf_counter() - tick)
 
         def finish(m: int, member: State, own: list[dict[str, Any]], run_hooks: RunHooks) -> State:
             """The rest of member ``m``'s stages, through ``ensemble.through``."""
@@ -666,67 +665,57 @@ class Pipeline:
                 f" (the same run as member {same_as + 1})" if same_as is not None else "",
             )
 
-        def complete(
-            m: int, member: State, own: list[dict[str, Any]], same_as: int | None, seconds: float
-        ) -> None:
+        def complete(m: int, ready: _Prepared) -> None:
             """Member ``m`` after :func:`prepare`: its other stages here, or the earlier run."""
-            if same_as is not None:
-                member = members[same_as]
+            if ready.same_as is not None:
+                keep(m, members[ready.same_as], ready.own, ready.same_as, ready.seconds)
             else:
                 tick = time.perf_counter()
-                member = finish(m, member, own, hooks)
-                seconds += time.perf_counter() - tick
-            keep(m, member, own, same_as, seconds)
+                member = finish(m, ready.member, ready.own, hooks)
+                keep(m, member, ready.own, None, ready.seconds + time.perf_counter() - tick)
+
+        def side_by_side(first: _Prepared, second: _Prepared) -> bool:
+            """Members 1 and 2, the second in a forked child; False if it could not start."""
+            try:
+                wait = parallel.in_child(
+                    _member_in_child, finish, second.member, second.own, name="meshseg-member"
+                )
+            except parallel.WorkersUnavailable as exc:
+                log.info("ensemble: member 2 runs after member 1 (%s)", exc)
+                return False
+            hooks.on_member("ensemble: runs 1 and 2 side by side")
+            tick = time.perf_counter()
+            try:
+                with parallel.cpus_lent(1):  # the child has the other one
+                    member = finish(0, first.member, first.own, hooks)
+                keep(0, member, first.own, None, first.seconds + time.perf_counter() - tick)
+            except BaseException:  # an error or Ctrl-C here: the child is not waited for
+                wait.stop()
+                raise
+            try:
+                member, own = _member_from_child(wait(), work, state)
+            except parallel.ResultNotSent as exc:  # a stage left something unpicklable
+                log.info("ensemble: member 2 runs again here, its state did not pickle: %s", exc)
+                complete(1, second)
+                return False
+            for record in own[len(second.own) :]:  # the child's stages, shown now
+                index = record["index"]
+                hooks.after_stage(
+                    index, member_stages[1][index], record["faces_in"], record["seconds"]
+                )
+            keep(1, member, own, None, second.seconds + time.perf_counter() - tick)
+            return True
 
         m = 0
+        ran_side_by_side = False
         if self._members_side_by_side(spec, work):
-            # The first two members always run: the second in a forked child, beside the first.
+            # The first two members always run: the second beside the first, unless it is
+            # the first again (a target above the input's faces).
             prepared = [prepare(0), prepare(1)]
-            wait = None
-            if prepared[1][2] is None:  # not the first member again
-                try:
-                    wait = parallel.in_child(
-                        _member_in_child,
-                        finish,
-                        prepared[1][0],
-                        prepared[1][1],
-                        name="meshseg-member",
-                    )
-                except parallel.WorkersUnavailable as exc:
-                    log.info("ensemble: member 2 runs after member 1 (%s)", exc)
-            if wait is not None:
-                side_by_side = True
-                hooks.on_member("ensemble: runs 1 and 2 side by side")
-                tick = time.perf_counter()
-                first, first_own, _, first_prep = prepared[0]
-                try:
-                    with parallel.cpus_lent(1):  # the child has the other one
-                        first = finish(0, first, first_own, hooks)
-                except BaseException:  # an error or Ctrl-C here: the child is not waited for
-                    wait.stop()
-                    raise
-                first_seconds = first_prep + time.perf_counter() - tick
-                try:
-                    second, second_own = _member_from_child(wait(), work, state)
-                except parallel.ResultNotSent as exc:  # a stage left something unpicklable
-                    log.info(
-                        "ensemble: member 2 runs again here, its state did not pickle: %s", exc
-                    )
-                    side_by_side = False
-                    second, second_own = prepared[1][0], prepared[1][1]
-                    second = finish(1, second, second_own, hooks)
-                else:
-                    for record in second_own[len(prepared[1][1]) :]:  # the child's, shown now
-                        index = record["index"]
-                        hooks.after_stage(
-                            index, member_stages[1][index], record["faces_in"], record["seconds"]
-                        )
-                second_seconds = prepared[1][3] + time.perf_counter() - tick
-                keep(0, first, first_own, None, first_seconds)
-                keep(1, second, second_own, None, second_seconds)
-            else:
-                for j, ready in enumerate(prepared):
-                    complete(j, *ready)
+            if prepared[1].same_as is None:
+                ran_side_by_side = side_by_side(*prepared)
+            for j in range(len(members), 2):  # in turn, where they did not run side by side
+                complete(j, prepared[j])
             m = 2
         while m < len(spec.values):
             if m == 2 and rand_disagreement(members[0].labels, members[1].labels) <= spec.agree:
@@ -735,7 +724,7 @@ class Pipeline:
                     f"the other {len(spec.values) - 2} not run"
                 )
                 break
-            complete(m, *prepare(m))
+            complete(m, prepare(m))
             m += 1
         tick = time.perf_counter()
         chosen, table = medoid([member.labels for member in members])  # two: the first
@@ -749,7 +738,7 @@ class Pipeline:
             "members": shown,
             # the members' wall time: their stage records overlap when two ran side by side
             "seconds": round(time.perf_counter() - began, 4),
-            "side_by_side": side_by_side,
+            "side_by_side": ran_side_by_side,
         }
         if len(members) < len(spec.values):
             notes["not_run"] = list(spec.values[len(members) :])
@@ -773,8 +762,6 @@ class Pipeline:
         :func:`meshseg.parallel.default_n_jobs`: not inside a worker process, nor on one CPU,
         nor for inputs under ``SIDE_BY_SIDE_MIN_FACES`` faces; and only while BLAS runs one
         thread, as :func:`meshseg.runtime.run_blas_threads` has it)."""
-        if len(spec.values) < 2:
-            return False
         if spec.jobs is None:
             if parallel.default_n_jobs(len(work.faces), SIDE_BY_SIDE_MIN_FACES) < 2:
                 return False
@@ -962,6 +949,15 @@ class Pipeline:
         state.eigenvalues = last.eigenvalues if count == 1 else None
         state.seeds = last.seeds if count == 1 else None
         return state
+
+
+class _Prepared(NamedTuple):
+    """An ensemble member run through its varied stage (``Pipeline._run_ensemble``)."""
+
+    member: State
+    own: list[dict[str, Any]]  # its stage records so far
+    same_as: int | None  # the earlier member it is again (the input left as it was)
+    seconds: float
 
 
 def _member_in_child(

@@ -333,22 +333,27 @@ def test_side_by_side_members_keep_a_member_that_is_the_input_again(body):
     assert np.array_equal(result.labels, alone)
 
 
-def test_a_failing_member_in_the_child_fails_the_run_with_its_own_error(body, monkeypatch):
+def refuse_member_in_kmeans(monkeypatch, body, member: int) -> None:
+    """kmeans raises on the given member's working mesh, saying which process it ran in."""
     from meshseg.pipeline.registry import default_registry
     from meshseg.testing import run_stage
 
     kmeans = default_registry.get("kmeans")
     plain = kmeans.run
-    second = len(run_stage("simplify", body, target_faces=VALUES[1]).mesh.faces)
+    faces = len(run_stage("simplify", body, target_faces=VALUES[member]).mesh.faces)
     parent = os.getpid()
 
-    def refuses_the_second_member(self, state):
-        if len(state.mesh.faces) == second:
+    def refuses(self, state):
+        if len(state.mesh.faces) == faces:
             where = "child" if os.getpid() != parent else "parent"
-            raise StageError(f"refused the member on {second} faces in the {where}")
+            raise StageError(f"refused the member on {faces} faces in the {where}")
         return plain(self, state)
 
-    monkeypatch.setattr(kmeans, "run", refuses_the_second_member)
+    monkeypatch.setattr(kmeans, "run", refuses)
+
+
+def test_a_failing_member_in_the_child_fails_the_run_with_its_own_error(body, monkeypatch):
+    refuse_member_in_kmeans(monkeypatch, body, 1)
     spec = config_from_data(config(block(jobs=2)))
     with pytest.raises(
         StageError, match=r"stages\[5\] \(kmeans\).*refused the member on \d+ faces in the child"
@@ -380,21 +385,8 @@ def test_a_member_whose_state_does_not_pickle_runs_again_in_the_parent(body, mon
 def test_a_failing_first_member_stops_the_child_beside_it(body, monkeypatch):
     import multiprocessing
 
-    from meshseg.pipeline.registry import default_registry
-    from meshseg.testing import run_stage
-
-    kmeans = default_registry.get("kmeans")
-    plain = kmeans.run
-    first = len(run_stage("simplify", body, target_faces=VALUES[0]).mesh.faces)
-    parent = os.getpid()
-
-    def refuses_the_first_member(self, state):
-        if len(state.mesh.faces) == first and os.getpid() == parent:
-            raise StageError("refused the first member")
-        return plain(self, state)
-
-    monkeypatch.setattr(kmeans, "run", refuses_the_first_member)
-    with pytest.raises(StageError, match="refused the first member"):
+    refuse_member_in_kmeans(monkeypatch, body, 0)
+    with pytest.raises(StageError, match=r"refused the member on \d+ faces in the parent"):
         Pipeline.from_spec(config_from_data(config(block(jobs=2)))).run(body)
     assert multiprocessing.active_children() == []  # the second member's child is gone
 
