@@ -8,6 +8,7 @@ import pytest
 from meshseg.algorithms.kernels import affinity_matrix, mean_distance
 from meshseg.algorithms.segment_count import allocate_segments
 from meshseg.algorithms.spectral import (
+    DENSE_EIGEN_FACES,
     choose_k,
     deterministic_signs,
     leading_eigenvectors,
@@ -15,6 +16,7 @@ from meshseg.algorithms.spectral import (
     minmax_seeds,
     normalize_affinity,
     normalize_rows,
+    symmetric_operator,
 )
 from meshseg.stages.kmeans import kmeans
 
@@ -153,3 +155,43 @@ def test_allocate_segments_by_area() -> None:
     assert allocate_segments(10, np.array([0.7, 0.3])).tolist() == [7, 3]
     assert allocate_segments(4, np.array([0.97, 0.01, 0.01, 0.01])).tolist() == [1, 1, 1, 1]
     assert allocate_segments(5, np.array([0.97, 0.01, 0.01, 0.01])).tolist() == [2, 1, 1, 1]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_symmetric_operator_multiplies_from_one_triangle(dtype, order) -> None:
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(50, 50))
+    a = (a + a.T) / 2
+    x = rng.normal(size=50).astype(dtype)
+    expected = a.astype(dtype) @ x
+    # garbage in the triangle the product does not read: a product that read it would differ
+    garbage = np.full((50, 50), 1e3)
+    if order == "C":  # row-major: read on and below the diagonal
+        stored = np.array(np.tril(a) + np.triu(garbage, 1), dtype=dtype, order="C")
+    else:  # column-major: read on and above the diagonal
+        stored = np.array(np.triu(a) + np.tril(garbage, -1), dtype=dtype, order="F")
+    op = symmetric_operator(stored)
+    assert not isinstance(op, np.ndarray)
+    rtol = 1e-5 if dtype == np.float32 else 1e-12
+    np.testing.assert_allclose(op.matvec(x), expected, rtol=rtol, atol=rtol)
+    np.testing.assert_allclose(op.matvec(x[:, None]).ravel(), expected, rtol=rtol, atol=rtol)
+
+
+def test_symmetric_operator_leaves_other_matrices_as_they_are() -> None:
+    ints = np.eye(4, dtype=np.int64)
+    strided = np.eye(8, dtype=np.float32)[::2, ::2]
+    assert symmetric_operator(ints) is ints
+    assert symmetric_operator(strided) is strided
+
+
+def test_arpack_route_matches_the_dense_decomposition() -> None:
+    n = DENSE_EIGEN_FACES + 200
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(n, n))
+    a = ((a + a.T) / 2).astype(np.float32)
+    values, vectors = leading_eigenvectors(a, 5, np.random.default_rng(0))
+    exact_values, exact_vectors = np.linalg.eigh(a.astype(np.float64))
+    np.testing.assert_allclose(values, exact_values[::-1][:5], rtol=1e-4)
+    overlap = np.abs(np.sum(vectors * exact_vectors[:, ::-1][:, :5], axis=0))
+    np.testing.assert_allclose(overlap, 1.0, atol=1e-3)

@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.blas
 import scipy.sparse.linalg as spla
 
 from meshseg.errors import StageError
@@ -59,6 +60,46 @@ def deterministic_signs(vectors: np.ndarray) -> np.ndarray:
     return vectors * signs
 
 
+def symmetric_operator(matrix: np.ndarray) -> spla.LinearOperator | np.ndarray:
+    """``matrix @ x`` for a symmetric matrix, reading one triangle of it (BLAS ``symv``).
+
+    A dense product with a matrix of a few thousand rows is bound by memory
+    traffic, and ``symv`` reads half of it: on and below the diagonal of a
+    C-ordered matrix, on and above it of a Fortran-ordered one. ARPACK's
+    products take about 30 % less time than ``matrix @ x`` at 3000 faces, with
+    the same labels (docs/performance.md). Matrices other than C- or
+    Fortran-contiguous float32 / float64 come back as they are.
+
+    Parameters
+    ----------
+    matrix : (n, n) float32 or float64
+        Symmetric; the other triangle is not read.
+
+    Returns
+    -------
+    scipy.sparse.linalg.LinearOperator or numpy.ndarray
+        An operator whose ``matvec`` takes (n,) or (n, 1) vectors, or ``matrix``
+        itself.
+    """
+    if matrix.dtype == np.float32:
+        symv = scipy.linalg.blas.ssymv
+    elif matrix.dtype == np.float64:
+        symv = scipy.linalg.blas.dsymv
+    else:
+        return matrix
+    if matrix.flags.c_contiguous:
+        fortran = matrix.T  # the same symmetric matrix, in the order BLAS reads without a copy
+    elif matrix.flags.f_contiguous:
+        fortran = matrix
+    else:
+        return matrix
+
+    def product(x: np.ndarray) -> np.ndarray:
+        return symv(1.0, fortran, np.ravel(x))
+
+    return spla.LinearOperator(matrix.shape, matvec=product, dtype=matrix.dtype)
+
+
 def leading_eigenvectors(
     matrix: np.ndarray, k: int, rng: np.random.Generator, tol: float = ARPACK_TOL
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +136,9 @@ def leading_eigenvectors(
         )
     else:
         v0 = rng.uniform(-1.0, 1.0, size=n).astype(matrix.dtype)
-        values, vectors = spla.eigsh(matrix, k=k, which="LA", v0=v0, tol=tol, maxiter=n * 20)
+        values, vectors = spla.eigsh(
+            symmetric_operator(matrix), k=k, which="LA", v0=v0, tol=tol, maxiter=n * 20
+        )
     order = np.argsort(values)[::-1]
     values = np.asarray(values[order], dtype=np.float64)
     vectors = np.asarray(vectors[:, order], dtype=np.float64)
