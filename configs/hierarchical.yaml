@@ -30,7 +30,8 @@ stages:
         - seed
         - kmeans
         # within a part every piece is measured against that part (its mean
-        # concavity, its area), so the bar is higher than at the top level:
-        # threshold 6, and pieces under 5% of the part merge away first
+        # concavity, its area): threshold 6 (the top level's 7 also holds its
+        # line-of-sight term, left out here), and pieces under 5% of the part
+        # merge away first
         - merge: {threshold: 6.0, thickness: 6.0, cut: 3.0, size_area: 0.05, size_power: 0.5, min_area: 0.05}
         - project: {eta: 0.02}

@@ -2,14 +2,15 @@
 # small to survive simplification to a few thousand faces (fingers on a whole
 # body, thin handles).
 #
-# The dense path holds several faces x faces matrices (17k faces = 2.3 GB
-# each), so it runs on at most a few thousand faces. Here the working mesh is
+# The dense path holds several faces x faces matrices (17k faces = 1.2 GB
+# each in float32), so it runs on at most a few thousand faces. Here the working mesh is
 # 20000 faces and the embedding comes from Nystrom's landmark approximation,
 # whose memory grows as faces x landmarks. The over-segmentation is merged into
 # parts with the default config's weights before its raised stop beside sharp
 # creases (merge.relative) and its line-of-sight term (merge.visibility, with its
-# threshold of 6.5), both measured on 4000 working faces only, and the
-# boundaries are refined on the full mesh's own creases. The README's "Large meshes" section compares the paths.
+# threshold of 7.0), both measured on 4000 working faces only, and the
+# boundaries are refined on the full mesh's own creases. docs/large-meshes.md
+# ("The two paths compared") compares the paths.
 seed: 0
 stages:
   # fast-simplification; inputs above 200k faces in two steps (to 100k, then 20k)

@@ -4,7 +4,7 @@
 
     ensemble:
       vary: simplify.target_faces   # one stage parameter, as --set names it
-      values: [3000, 3250, 3500]    # one member run per value (one value: no ensemble)
+      values: [3000, 2800, 3200]    # one member run per value (one value: no ensemble)
       through: project              # members run the stages up to this one; the rest run once
       max_faces: 200000             # larger inputs run once, with the stage's own value
       agree: 0.005                  # the first two within this 1-RI: the rest are not run
@@ -104,7 +104,7 @@ def check_ensemble(
     if not isinstance(block, Mapping):
         add(
             "ensemble",
-            "must be a mapping such as {vary: simplify.target_faces, values: [3000, 3500]}, "
+            "must be a mapping such as {vary: simplify.target_faces, values: [3000, 2800, 3200]}, "
             f"or null for none; got {block!r}",
         )
         return None
@@ -183,7 +183,10 @@ def check_ensemble(
         problems += 1
     agree = block.get("agree", 0.0)
     if isinstance(agree, bool) or not isinstance(agree, int | float) or not 0 <= agree < 1:
-        add("ensemble.agree", f"must be a 1-RI in [0, 1) (0: every member runs); got {agree!r}")
+        add(
+            "ensemble.agree",
+            f"must be a 1-RI in [0, 1) (0: only two identical runs stop the rest); got {agree!r}",
+        )
         problems += 1
     jobs = block.get("jobs", "auto")
     if jobs != "auto" and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
