@@ -59,20 +59,23 @@ def test_limbs_of_differing_thickness_are_each_one_part() -> None:
 
 
 def test_the_default_keeps_each_limb_of_differing_thickness_one_part() -> None:
-    """Once a known failure: on working meshes of 3000 and 3200 faces the thinnest limb is cut
-    across (salience 4.6 against the old threshold of 4), and those two members agree. Two
-    things now merge the slice back, each alone: the relative rule (merge.relative) raises the
-    stop to a quarter of the sharpest crease, and the shipped salience with its visibility
-    term (the two slices of a straight limb see each other) and threshold 7.0 keeps it below
-    the stop. The salience before the visibility term, without the rule, cuts it."""
+    """Once a known failure: on some of the ensemble's working sizes (3200 and 2800 faces) the
+    thinnest limb is cut across (salience 4.3-4.7 against the old threshold of 4). Two things
+    now merge the slice back, each alone: the relative rule (merge.relative) raises the stop to
+    a quarter of the sharpest crease, and the shipped salience with its visibility term (the two
+    slices of a straight limb see each other) and threshold 7.0 keeps it below the stop. The
+    salience before the visibility term, without the rule, cuts it on that working mesh."""
     mesh, truth = _limbs_of_four_thicknesses()
     result = meshseg.segment(mesh)
     assert result.k == 5
     assert rand_index_error(result.labels, truth) < 0.01
     assert _merge_notes(result)["threshold"] > 8.0  # raised: a quarter of the sharpest crease
     assert meshseg.segment(mesh, overrides={"merge.relative": 0.0}).k == 5
-    old = {"merge.relative": 0.0, "merge.visibility": 0.0, "merge.threshold": 4.0}
-    assert meshseg.segment(mesh, overrides=old).k == 6
+    single = {"ensemble": None, "simplify.target_faces": 3200}  # a member that used to cut it
+    old = {"merge.visibility": 0.0, "merge.threshold": 4.0}
+    assert meshseg.segment(mesh, overrides={**single, **old, "merge.relative": 0.0}).k == 6
+    assert meshseg.segment(mesh, overrides={**single, **old}).k == 5  # the rule alone
+    assert meshseg.segment(mesh, overrides={**single, "merge.relative": 0.0}).k == 5  # the term
 
 
 def test_thin_limbs_sliced_across_merge_back_beside_sharp_creases() -> None:
@@ -189,8 +192,8 @@ def test_the_hierarchical_config_finds_joints_below_the_limbs() -> None:
 
 def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     """A body with three thin limbs, each sliced across by the over-segmentation, whose merge
-    saliences straddle the default's threshold: 5.25, 7.0 and 8.75 give 6, 5 and 4 parts
-    (the slices' boundaries score about 6.5 and 7.4). So moving the shipped threshold (7.0,
+    saliences straddle the default's threshold: 5.25, 7.0 and 8.75 give 7, 5 and 4 parts
+    (the slices' boundaries score about 5.5, 6.5 and 7.4). So moving the shipped threshold (7.0,
     chosen by cross-validation) by 25 % either way fails here. The limbs meet the body at
     sharp creases, so the shipped relative rule raises the stop on this mesh (to 12, where it
     finds the 4 true parts); the threshold is what decides on meshes without such creases,
@@ -199,7 +202,7 @@ def test_the_shipped_threshold_is_pinned_to_25_percent() -> None:
     assert meshseg.segment(mesh).k == 4
     off = {"merge.relative": 0.0}
     assert meshseg.segment(mesh, overrides=off).k == 5
-    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 5.25}).k == 6
+    assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 5.25}).k == 7
     assert meshseg.segment(mesh, overrides={**off, "merge.threshold": 8.75}).k == 4
 
 
