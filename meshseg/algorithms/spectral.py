@@ -66,8 +66,9 @@ def symmetric_operator(matrix: np.ndarray) -> spla.LinearOperator | np.ndarray:
     A dense product with a matrix of a few thousand rows is bound by memory
     traffic, and ``symv`` reads half of it: on and below the diagonal of a
     C-ordered matrix, on and above it of a Fortran-ordered one. ARPACK's
-    products take about 30 % less time than ``matrix @ x`` at 3000 faces, with
-    the same labels (docs/performance.md). Matrices other than C- or
+    products take about 30 % less time than ``matrix @ x`` at 3000 faces; the
+    rounding differs, and 151 of the 152 benchmark meshes keep the same labels
+    (docs/performance.md). Matrices other than C- or
     Fortran-contiguous float32 / float64 come back as they are.
 
     Parameters
