@@ -149,6 +149,21 @@ def prepare(args: tuple[Path, list[Path], tuple[int, ...]]) -> Prepared:
     return Prepared(int(off.stem), working, face_map, humans, over, shape_diameter(working))
 
 
+def traced_tree(mesh: Prepared, k: int, params: dict) -> MergeTree:
+    """The merge tree of ``merge_tree`` keyword arguments ``params`` over the ``K = k``
+    over-segmentation, with the line-of-sight matrix traced when its weight is set
+    (``visibility_samples`` segments per pair of pieces, taken out of ``params``)."""
+    graph = dual_graph(mesh.working)
+    params = dict(params)
+    samples = int(params.pop("visibility_samples", DEFAULT_SAMPLES))
+    if params.get("visibility_weight"):
+        pieces = connected_pieces(graph.pairs, mesh.over[k])
+        params["visibility"] = piece_visibility(
+            mesh.working, pieces, samples, rng=np.random.default_rng(0)
+        )
+    return merge_tree(graph, mesh.working.area_faces, mesh.over[k], mesh.thickness, **params)
+
+
 def level_scores(
     args: tuple[Prepared, int, dict],
 ) -> tuple[int, np.ndarray, np.ndarray, int, float]:
@@ -159,15 +174,7 @@ def level_scores(
     person's number of parts scored against that person).
     """
     mesh, k, params = args
-    graph = dual_graph(mesh.working)
-    params = dict(params)
-    samples = int(params.pop("visibility_samples", DEFAULT_SAMPLES))
-    if params.get("visibility_weight"):
-        pieces = connected_pieces(graph.pairs, mesh.over[k])
-        params["visibility"] = piece_visibility(
-            mesh.working, pieces, samples, rng=np.random.default_rng(0)
-        )
-    tree = merge_tree(graph, mesh.working.area_faces, mesh.over[k], mesh.thickness, **params)
+    tree = traced_tree(mesh, k, params)
     scores = np.full(tree.n_pieces + 1, np.nan)
     per_human = np.full((tree.n_pieces + 1, len(mesh.humans)), np.nan)
     for count in range(tree.min_count, tree.n_pieces + 1):
@@ -184,16 +191,8 @@ def level_scores(
 
 
 def shipped_tree(mesh: Prepared, **changes: float) -> MergeTree:
-    """The merge tree of the shipped merge parameters (``changes`` over them) on one mesh,
-    with the line-of-sight matrix traced when its weight is set."""
-    graph = dual_graph(mesh.working)
-    params = {**{k: v[0] for k, v in SHIPPED.items()}, **changes}
-    if params.get("visibility_weight"):
-        pieces = connected_pieces(graph.pairs, mesh.over[30])
-        params["visibility"] = piece_visibility(
-            mesh.working, pieces, DEFAULT_SAMPLES, rng=np.random.default_rng(0)
-        )
-    return merge_tree(graph, mesh.working.area_faces, mesh.over[30], mesh.thickness, **params)
+    """The merge tree of the shipped merge parameters (``changes`` over them) on one mesh."""
+    return traced_tree(mesh, 30, {**{k: v[0] for k, v in SHIPPED.items()}, **changes})
 
 
 def order_scores(args: tuple[Prepared, float, float]) -> tuple[int, float, float]:
